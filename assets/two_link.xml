@@ -1,0 +1,33 @@
+<!-- Planar 2-link arm of the paper's Section IV.A: l1 = l2 = 1 m, joints about z, end-effector
+     site at the tip. Kinematic use only (qdot = u), so masses are nominal. -->
+<mujoco model="two_link">
+  <compiler angle="radian"/>
+  <option timestep="0.01" gravity="0 0 0"/>
+  <visual>
+    <global offwidth="1280" offheight="720"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.85 0.85 0.85"
+             width="512" height="512"/>
+    <material name="grid" texture="grid" texrepeat="8 8"/>
+    <material name="link" rgba="0.25 0.45 0.75 1"/>
+    <material name="joint" rgba="0.15 0.15 0.15 1"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 6" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" pos="0 0 -0.1" size="4 4 0.1" material="grid"/>
+    <camera name="overview" pos="0 0.1 5.8" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <body name="link1">
+      <joint name="shoulder" type="hinge" axis="0 0 1"/>
+      <geom type="cylinder" size="0.07 0.06" material="joint"/>
+      <geom type="capsule" fromto="0 0 0 1 0 0" size="0.04" material="link"/>
+      <body name="link2" pos="1 0 0">
+        <joint name="elbow" type="hinge" axis="0 0 1"/>
+        <geom type="cylinder" size="0.06 0.06" material="joint"/>
+        <geom type="capsule" fromto="0 0 0 1 0 0" size="0.035" material="link"/>
+        <site name="end_effector" pos="1 0 0" size="0.04" rgba="0.9 0.3 0.1 1"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>

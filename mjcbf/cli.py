@@ -1,0 +1,172 @@
+"""Command line: ``mjcbf run`` and ``mjcbf inspect`` (names and flags are a stable interface).
+
+Exit codes: 0 success, 2 user error (bad scenario, flag or file), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mjcbf.schema import ScenarioError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse exits with 2 too; keep its one-line style
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="mjcbf", description="Singularity avoidance with control barrier functions")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="simulate a scenario; write rollout, metrics, plots and video")
+    r.add_argument("scenario", type=Path)
+    r.add_argument("--out", type=Path, default=Path("runs"), help="output root (default runs/)")
+    r.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        help="MP4 path (default videos/<scenario name>[-nocbf].mp4)",
+    )
+    r.add_argument("--no-video", action="store_true", help="skip rendering")
+    r.add_argument("--no-cbf", action="store_true", help="run the nominal controller only")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)",
+    )
+
+    i = sub.add_parser("inspect", help="phi, singular values, eigenvalues and barriers at a state")
+    i.add_argument("scenario", type=Path)
+    i.add_argument("--state", type=float, nargs="+", required=True, metavar="V")
+    i.add_argument("--json", action="store_true", help="machine-readable output")
+    i.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    return p
+
+
+def cmd_run(args) -> int:
+    from mjcbf.render import VideoUnavailable
+    from mjcbf.runner import run_scenario
+    from mjcbf.scenario import load_scenario
+
+    scn = load_scenario(args.scenario, args.overrides)
+    try:
+        out = run_scenario(
+            scn, args.out, args.video, make_video=not args.no_video, cbf=not args.no_cbf
+        )
+    except VideoUnavailable as exc:
+        print(f"mjcbf: error: {exc}", file=sys.stderr)
+        print(
+            "mjcbf: the rollout and plots were written; rerun with --no-video to skip video",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    m = out.metrics
+    print(f"wrote {out.out_dir}/ (rollout.npz, metrics.json, plots)")
+    if out.video:
+        print(f"wrote {out.video}")
+    print(
+        f"  steps {m['steps']}, max |u| {np.round(m['max_abs_u'], 4).tolist()}, "
+        f"min sigma {m['min_sigma']:.4g}, min barrier {m['min_barrier']:.4g}, "
+        f"final task error {m['final_task_error']:.3g}"
+    )
+    if "comparison" in m:
+        print(
+            "  spike ratio (without / with CBF) "
+            f"{np.round(m['comparison']['spike_ratio'], 1).tolist()}"
+        )
+    if not m["complete"]:
+        print(f"mjcbf: run stopped early: {m['stop_reason']}", file=sys.stderr)
+        return EXIT_INTERNAL
+    return EXIT_OK
+
+
+def inspect_state(scn, state: np.ndarray) -> dict:
+    from mjcbf.build import build_barriers, build_system
+    from mjcbf.singularity import analyze, gram_side
+
+    system = build_system(scn)
+    if len(state) != system.n_state:
+        raise ScenarioError(
+            f"--state: expected {system.n_state} values (the state x), got {len(state)}"
+        )
+    barriers = build_barriers(scn, system)
+    rep = analyze(system.compute_phi(state))
+    values = {}
+    for b in barriers:
+        bv = b.evaluate(system, state)
+        values.update({label: float(h) for label, h in zip(b.labels, bv.h, strict=True)})
+    side = gram_side(system.n_task, system.n_input)
+    return {
+        "scenario": scn.name,
+        "state": state.tolist(),
+        "task": system.task(state).tolist(),
+        "phi": rep.phi.tolist(),
+        "singular_values": rep.singular_values.tolist(),
+        "M": "phi phi^T" if side == "left" else "phi^T phi",
+        "eigenvalues": rep.eigenvalues.tolist(),
+        "rank": rep.rank,
+        "full_rank": rep.full_rank,
+        "barriers": values,
+        "eps": scn.barrier.eps,
+    }
+
+
+def cmd_inspect(args) -> int:
+    from mjcbf.scenario import load_scenario
+
+    scn = load_scenario(args.scenario, args.overrides)
+    info = inspect_state(scn, np.array(args.state, dtype=float))
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return EXIT_OK
+    np.set_printoptions(precision=6, suppress=False)
+    print(f"scenario {info['scenario']}, state x = {info['state']}")
+    print(f"task z = {np.array(info['task'])}")
+    print(f"phi =\n{np.array(info['phi'])}")
+    print(f"singular values of phi: {np.array(info['singular_values'])}")
+    print(f"eigenvalues of M = {info['M']}: {np.array(info['eigenvalues'])}")
+    print(f"rank {info['rank']} ({'full' if info['full_rank'] else 'DEFICIENT'})")
+    for label, h in info["barriers"].items():
+        print(f"barrier {label}: h = {h:.6g}{'  (outside the safe set)' if h < 0 else ''}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return {"run": cmd_run, "inspect": cmd_inspect}[args.command](args)
+    except ScenarioError as exc:
+        if args.debug:
+            raise
+        print(f"mjcbf: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("mjcbf: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(
+            f"mjcbf: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
+            "traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

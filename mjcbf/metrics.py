@@ -1,0 +1,63 @@
+"""Numbers that summarize a rollout (metrics.json)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjcbf.rollout import STATUS_CODES, Rollout
+
+
+def _percentile(values: np.ndarray, q: float) -> float | None:
+    values = values[np.isfinite(values)]
+    return float(np.percentile(values, q)) if values.size else None
+
+
+def compute_metrics(r: Rollout, scenario_name: str, cbf: bool, segment_ends=()) -> dict:
+    """The public metrics of one run (keys are a stable interface)."""
+    err = np.linalg.norm(r.z_ref - r.z, axis=1) if r.steps else np.zeros(0)
+    status = r.filter_status
+    counts = {name: int(np.sum(status == code)) for name, code in STATUS_CODES.items()}
+    ends = []
+    for t_end in segment_ends:
+        idx = np.searchsorted(r.t, t_end - 1e-9 - r.dt / 2, side="right") - 1
+        if 0 <= idx < r.steps and r.t[idx] + r.dt >= t_end - 1e-9:
+            ends.append(float(err[idx]))
+        else:
+            ends.append(None)
+    return {
+        "scenario": scenario_name,
+        "cbf": bool(cbf),
+        "complete": bool(r.complete),
+        "stop_reason": r.stop_reason,
+        "steps": int(r.steps),
+        "dt": float(r.dt),
+        "max_abs_u": np.abs(r.u).max(axis=0).tolist() if r.steps else [],
+        "max_abs_u_ref": np.abs(r.u_ref).max(axis=0).tolist() if r.steps else [],
+        "min_sigma": float(r.sigma_min.min()) if r.steps else None,
+        "min_barrier": float(r.h.min()) if r.h.size else None,
+        "barrier_labels": list(r.barrier_labels),
+        "rms_task_error": float(np.sqrt(np.mean(err**2))) if r.steps else None,
+        "final_task_error": float(err[-1]) if r.steps else None,
+        "task_end_errors": ends,
+        "qp": {
+            "solved": counts["solved"] + counts["relaxed"],
+            "inactive": counts["inactive"],
+            "relaxed": counts["relaxed"],
+            "failed": counts["failed"],
+            "largest_constraint_violation": float(r.max_violation.max()) if r.steps else 0.0,
+        },
+        "filter_time_us": {
+            "median": _percentile(r.filter_time_us, 50),
+            "p99": _percentile(r.filter_time_us, 99),
+            "median_when_solving": _percentile(
+                np.where(status >= STATUS_CODES["solved"], r.filter_time_us, np.nan), 50
+            ),
+        },
+    }
+
+
+def spike_ratio(nominal: dict, filtered: dict) -> list[float]:
+    """max |u_j| without the barrier / with it, per input."""
+    a, b = np.array(nominal["max_abs_u"]), np.array(filtered["max_abs_u"])
+    with np.errstate(divide="ignore"):
+        return (a / b).tolist()

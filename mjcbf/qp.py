@@ -1,0 +1,163 @@
+"""QP backends behind one interface.
+
+Problem form (all backends):  min 1/2 x^T H x + g^T x  s.t.  C x >= l,  lb <= x <= ub.
+ProxSuite is the default: one dense QP object per filter, initialized once and then updated and
+warm-started each step. Any qpsolvers backend can be selected by name instead.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+INF = 1e20  # ProxSuite's "no bound"
+
+
+class QpError(RuntimeError):
+    """A QP backend could not be created or failed to solve."""
+
+
+@dataclass
+class QpSolution:
+    x: np.ndarray
+    solved: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+class QpSolver(ABC):
+    """Reusable solver for problems of fixed size (n variables, n_rows inequality rows)."""
+
+    name: str
+
+    def __init__(self, n: int, n_rows: int, box: bool) -> None:
+        self.n, self.n_rows, self.box = n, n_rows, box
+
+    @abstractmethod
+    def solve(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        C: np.ndarray,
+        l: np.ndarray,
+        lb: np.ndarray | None = None,
+        ub: np.ndarray | None = None,
+    ) -> QpSolution: ...
+
+    def settings_summary(self) -> dict:
+        return {"name": self.name}
+
+
+class ProxsuiteSolver(QpSolver):
+    """ProxSuite dense QP, reused across steps.
+
+    Tolerances follow what agreed with an exact active-set solver to 1e-6 on these small
+    problems: eps_abs 1e-9, eps_rel 0, duality-gap check at 1e-9. The first solve is cold (a
+    warm start before any solve crashes ProxSuite 0.8); later ones warm-start from the last.
+    """
+
+    name = "proxsuite"
+
+    def __init__(self, n: int, n_rows: int, box: bool, eps_abs: float = 1e-9) -> None:
+        super().__init__(n, n_rows, box)
+        import proxsuite
+
+        self._proxsuite = proxsuite
+        self.eps_abs = eps_abs
+        self._qp = proxsuite.proxqp.dense.QP(n, 0, n_rows, box_constraints=box)
+        st = self._qp.settings
+        st.eps_abs = eps_abs
+        st.eps_rel = 0.0
+        st.check_duality_gap = True
+        st.eps_duality_gap_abs = eps_abs
+        st.eps_duality_gap_rel = 0.0
+        st.verbose = False
+        self._initialized = False
+        self._upper = np.full(n_rows, INF)
+        self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+    def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        qp = self._qp
+        box = {}
+        if self.box:
+            box = {"l_box": lb, "u_box": ub}  # by keyword: positional picks another overload
+        t0 = time.perf_counter()
+        if not self._initialized:
+            qp.init(H=H, g=g, A=None, b=None, C=C, l=l, u=self._upper, **box)
+            qp.solve()
+            qp.settings.initial_guess = (
+                self._proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
+            self._initialized = True
+        else:
+            qp.update(H=H, g=g, C=C, l=l, u=self._upper, update_preconditioner=True, **box)
+            qp.solve()
+        elapsed = time.perf_counter() - t0
+        info = qp.results.info
+        solved = info.status == self._solved_status
+        return QpSolution(
+            x=np.array(qp.results.x),  # copy: results.x is a view into solver memory
+            solved=solved,
+            status="solved" if solved else str(info.status).rsplit(".", 1)[-1],
+            iterations=int(info.iter),
+            solve_time_s=elapsed,
+        )
+
+    def settings_summary(self) -> dict:
+        return {
+            "name": self.name,
+            "eps_abs": self.eps_abs,
+            "eps_rel": 0.0,
+            "check_duality_gap": True,
+            "warm_start": True,
+        }
+
+
+class QpsolversSolver(QpSolver):
+    """Any backend of the qpsolvers library, by its name (daqp, quadprog, osqp, clarabel, ...)."""
+
+    def __init__(self, n: int, n_rows: int, box: bool, backend: str) -> None:
+        super().__init__(n, n_rows, box)
+        import qpsolvers
+
+        if backend not in qpsolvers.available_solvers:
+            raise QpError(
+                f"qpsolvers backend '{backend}' is not installed; available: "
+                f"{sorted(qpsolvers.available_solvers)} (install it with pip, e.g. "
+                f"'pip install qpsolvers[{backend}]')"
+            )
+        self._qpsolvers = qpsolvers
+        self.backend = backend
+        self.name = f"qpsolvers:{backend}"
+
+    def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        t0 = time.perf_counter()
+        problem = self._qpsolvers.Problem(H, g, -C, -l, lb=lb, ub=ub)
+        try:
+            sol = self._qpsolvers.solve_problem(problem, solver=self.backend)
+        except Exception as exc:  # re-raise backend faults as ours
+            raise QpError(f"{self.name} failed: {exc}") from exc
+        elapsed = time.perf_counter() - t0
+        ok = bool(sol.found) and sol.x is not None
+        x = np.array(sol.x) if ok else np.full(self.n, np.nan)
+        return QpSolution(x, ok, "solved" if ok else "not_found", -1, elapsed)
+
+
+def solver_names() -> list[str]:
+    """Names accepted by make_solver."""
+    import qpsolvers
+
+    return ["proxsuite"] + [f"qpsolvers:{s}" for s in sorted(qpsolvers.available_solvers)]
+
+
+def make_solver(name: str, n: int, n_rows: int, box: bool) -> QpSolver:
+    """'proxsuite' (default, reused dense QP) or 'qpsolvers:<backend>'."""
+    if name == "proxsuite":
+        return ProxsuiteSolver(n, n_rows, box)
+    if name.startswith("qpsolvers:"):
+        return QpsolversSolver(n, n_rows, box, name.split(":", 1)[1])
+    raise QpError(f"unknown solver '{name}'; allowed: {solver_names()}")

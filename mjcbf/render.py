@@ -1,0 +1,177 @@
+"""Offscreen MuJoCo rendering of a finished rollout to MP4 (EGL by default, no display).
+
+Rendering reads a Rollout after the loop; it never sits inside the control loop. Scene
+decorations (targets, trails, ghosts) come from a callback that adds geoms to the scene.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjcbf.io import atomic_path
+
+#: quality presets: (MSAA samples, shadows, reflections, x264 preset)
+QUALITY = {
+    "fast": (0, False, False, "ultrafast"),
+    "high": (4, True, True, "medium"),
+}
+
+Decorate = Callable[[mujoco.MjvScene, int, mujoco.MjData], None]
+
+
+class VideoUnavailable(RuntimeError):
+    """Offscreen OpenGL could not be set up (no EGL/OSMesa); the run's data is still written."""
+
+
+def add_sphere(scene: mujoco.MjvScene, pos, radius: float, rgba) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(
+        g,
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        np.array([radius, 0, 0], dtype=float),
+        np.asarray(pos, dtype=float),
+        np.eye(3).ravel(),
+        np.asarray(rgba, dtype=np.float32),
+    )
+    scene.ngeom += 1
+
+
+def add_segment(scene: mujoco.MjvScene, p0, p1, width: float, rgba) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(
+        g,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        np.zeros(3),
+        np.zeros(3),
+        np.eye(3).ravel(),
+        np.asarray(rgba, dtype=np.float32),
+    )
+    mujoco.mjv_connector(
+        g,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        width,
+        np.asarray(p0, dtype=float),
+        np.asarray(p1, dtype=float),
+    )
+    scene.ngeom += 1
+
+
+def add_polyline(scene, points: np.ndarray, width: float, rgba, max_segments: int = 300) -> None:
+    """A trail as capsules, thinned to at most ``max_segments`` (scene geoms are limited)."""
+    if len(points) < 2:
+        return
+    step = max(1, int(np.ceil((len(points) - 1) / max_segments)))
+    pts = points[::step]
+    if not np.array_equal(pts[-1], points[-1]):
+        pts = np.vstack([pts, points[-1]])
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        if np.linalg.norm(b - a) > 1e-9:
+            add_segment(scene, a, b, width, rgba)
+
+
+def frame_indices(
+    n_samples: int, dt: float, fps: float, duration: float | None = None
+) -> np.ndarray:
+    """Rollout sample shown in each frame: frame k shows simulation time k / fps [s]."""
+    total = n_samples * dt if duration is None else min(duration, n_samples * dt)
+    n_frames = max(1, int(round(total * fps)))
+    t = np.arange(n_frames) / fps
+    return np.minimum(np.round(t / dt).astype(int), n_samples - 1)
+
+
+def render_video(
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    dt: float,
+    path: str | Path,
+    fps: float = 30.0,
+    width: int = 640,
+    height: int = 480,
+    quality: str = "fast",
+    camera: str | None = None,
+    decorate: Decorate | None = None,
+    duration: float | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> int:
+    """Render the positions ``qpos`` (N, nq) sampled every ``dt`` [s] to an MP4; returns frames.
+
+    The file appears under ``path`` only when complete (written to a temporary name first).
+    """
+    import imageio.v2 as imageio
+
+    samples, shadows, reflections, preset = QUALITY[quality]
+    model.vis.quality.offsamples = samples
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    try:
+        renderer = mujoco.Renderer(model, height=height, width=width, max_geom=2000)
+    except Exception as exc:  # GL context creation failures have several types
+        raise VideoUnavailable(
+            f"offscreen rendering is unavailable ({type(exc).__name__}: {exc}); "
+            "install EGL (e.g. libegl1 and Mesa) or set MUJOCO_GL=osmesa, or pass --no-video"
+        ) from None
+    cam = -1
+    if camera is not None:
+        cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam < 0:
+            names = [model.camera(i).name for i in range(model.ncam)]
+            renderer.close()
+            raise ValueError(f"camera '{camera}' does not exist. Available cameras: {names}")
+    data = mujoco.MjData(model)
+    frames = frame_indices(len(qpos), dt, fps, duration)
+    try:
+        with atomic_path(path) as tmp:
+            writer = imageio.get_writer(
+                str(tmp),
+                fps=fps,
+                codec="libx264",
+                quality=None,
+                macro_block_size=1,
+                pixelformat="yuv420p",
+                ffmpeg_params=["-preset", preset, "-crf", "20"],
+                ffmpeg_log_level="error",
+            )
+            try:
+                for k, idx in enumerate(frames):
+                    data.qpos[:] = qpos[idx]
+                    mujoco.mj_forward(model, data)
+                    renderer.update_scene(data, camera=cam)
+                    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+                    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
+                    if decorate is not None:
+                        decorate(renderer.scene, int(idx), data)
+                    writer.append_data(renderer.render())
+                    if progress is not None and k % 10 == 0:
+                        progress((k + 1) / len(frames))
+            finally:
+                writer.close()
+    finally:
+        renderer.close()
+    if progress is not None:
+        progress(1.0)
+    return len(frames)
+
+
+def text_progress(label: str, stream=None) -> Callable[[float], None]:
+    """A one-line progress indicator on stderr: '[label]  42%'."""
+    stream = stream or sys.stderr
+    last = [-1]
+
+    def report(fraction: float) -> None:
+        pct = int(fraction * 100)
+        if pct != last[0]:
+            last[0] = pct
+            end = "\n" if pct >= 100 else ""
+            stream.write(f"\r[{label}] {pct:3d}%{end}")
+            stream.flush()
+
+    return report

@@ -1,0 +1,157 @@
+"""One scenario run end to end: simulate (with and without the barrier), write data and video."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mjcbf import __version__
+from mjcbf.build import build
+from mjcbf.io import write_json
+from mjcbf.metrics import compute_metrics, spike_ratio
+from mjcbf.plots import plot_barriers, plot_joints, plot_task_path
+from mjcbf.render import add_polyline, add_sphere, render_video, text_progress
+from mjcbf.rollout import Rollout
+from mjcbf.scenario import Scenario
+from mjcbf.simulate import simulate
+
+
+@dataclass
+class RunOutput:
+    out_dir: Path
+    rollout: Rollout
+    metrics: dict
+    nominal: Rollout | None = None
+    video: Path | None = None
+    files: list[Path] = field(default_factory=list)
+
+
+def run_name(scn: Scenario, cbf: bool) -> str:
+    return scn.name if cbf else f"{scn.name}-nocbf"
+
+
+def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, object]:
+    """Build fresh objects and simulate; returns (rollout, metrics, setup)."""
+    setup = build(scn, cbf=cbf)
+    t0 = time.perf_counter()
+    rollout = simulate(
+        setup.system,
+        setup.controller,
+        scn.duration,
+        scn.control_dt,
+        safety_filter=setup.safety_filter,
+        monitor_barriers=setup.barriers,
+    )
+    wall = time.perf_counter() - t0
+    ends = [w.until for w in scn.controller.waypoints]
+    metrics = compute_metrics(rollout, scn.name, cbf, segment_ends=ends)
+    metrics["wall_time_s"] = wall
+    metrics["real_time_factor"] = rollout.steps * rollout.dt / wall if wall > 0 else None
+    metrics["scenario_file"] = str(scn.file)
+    metrics["mjcbf_version"] = __version__
+    if setup.safety_filter is not None:
+        metrics["filter"] = setup.safety_filter.describe()
+    metrics["eps"] = scn.barrier.eps
+    return rollout, metrics, setup
+
+
+def run_scenario(
+    scn: Scenario,
+    out_root: str | Path = "runs",
+    video: str | Path | None = None,
+    make_video: bool = True,
+    cbf: bool = True,
+    log=sys.stderr,
+) -> RunOutput:
+    """Run a scenario and write ``out_root/<name>[-nocbf]/`` and the MP4.
+
+    With the barrier, the nominal run is simulated too (written beside it as ``<name>-nocbf``)
+    so the figures and the spike ratio compare the two.
+    """
+    out_root = Path(out_root)
+    rollout, metrics, setup = simulate_scenario(scn, cbf)
+    nominal = None
+    if cbf:
+        nominal, nominal_metrics, _ = simulate_scenario(scn, cbf=False)
+        metrics["comparison"] = {
+            "nominal_max_abs_u": nominal_metrics["max_abs_u"],
+            "spike_ratio": spike_ratio(nominal_metrics, metrics),
+            "nominal_min_sigma": nominal_metrics["min_sigma"],
+            "nominal_min_barrier": nominal_metrics["min_barrier"],
+        }
+        nominal_dir = out_root / run_name(scn, False)
+        nominal.save(nominal_dir / "rollout.npz")
+        write_json(nominal_dir / "metrics.json", nominal_metrics)
+
+    out_dir = out_root / run_name(scn, cbf)
+    out = RunOutput(out_dir, rollout, metrics, nominal)
+    rollout.save(out_dir / "rollout.npz")
+    filtered = rollout if cbf else None
+    base = nominal if cbf else rollout
+    joint_names = getattr(setup.system, "joint_names", None)
+    plot_joints(base, filtered, out_dir / "joints.png", joint_names)
+    plot_barriers(base, filtered, out_dir / "barriers.png", eps=scn.barrier.eps)
+    targets = np.array([w.target for w in scn.controller.waypoints])
+    plot_task_path(base, filtered, out_dir / "task_path.png", targets)
+    out.files += [
+        out_dir / n for n in ("rollout.npz", "joints.png", "barriers.png", "task_path.png")
+    ]
+
+    if make_video:
+        path = Path(video) if video else Path("videos") / f"{run_name(scn, cbf)}.mp4"
+        frames = render_rollout_video(scn, setup.system, rollout, path, log=log)
+        metrics["video"] = {
+            "path": str(path),
+            "frames": frames,
+            "fps": scn.video.fps,
+            "width": scn.video.width,
+            "height": scn.video.height,
+            "quality": scn.video.quality,
+        }
+        out.video = path
+    write_json(out_dir / "metrics.json", metrics)  # last: its presence marks a finished run
+    out.files.append(out_dir / "metrics.json")
+    return out
+
+
+def render_rollout_video(
+    scn: Scenario, system, rollout: Rollout, path: Path, log=sys.stderr
+) -> int:
+    """Arm video: the arm, the targets (active one bright) and the end-effector trail."""
+    model = system.model
+    site = system.site_id
+    targets = [w.target for w in scn.controller.waypoints]
+    ends = np.array([w.until for w in scn.controller.waypoints])
+    rows = [("xyz".index(c)) for c in system.components]
+    trail: list[np.ndarray] = []
+
+    def decorate(scene, idx, data):
+        p = data.site_xpos[site].copy()
+        trail.append(p)
+        add_polyline(scene, np.array(trail), 0.012, (0.9, 0.35, 0.1, 0.9))
+        active = min(int(np.searchsorted(ends, rollout.t[idx], side="right")), len(targets) - 1)
+        for k, target in enumerate(targets):
+            pos = p.copy()
+            pos[rows] = target
+            rgba = (0.1, 0.75, 0.2, 0.95) if k == active else (0.1, 0.75, 0.2, 0.3)
+            add_sphere(scene, pos, 0.05, rgba)
+
+    v = scn.video
+    return render_video(
+        model,
+        rollout.qpos,
+        rollout.dt,
+        path,
+        fps=v.fps,
+        width=v.width,
+        height=v.height,
+        quality=v.quality,
+        camera=v.camera,
+        decorate=decorate,
+        duration=v.duration,
+        progress=text_progress(f"video {path.name}", log),
+    )

@@ -1,0 +1,217 @@
+"""The CBF-QP safety filter (paper eq. 8 with the task-space cost Q(x), eq. 9).
+
+    min_u (u - v)^T Q(x) (u - v)   s.t.  dh_i/dx (f + g u) >= -alpha(h_i),  lb <= u <= ub
+
+with Q = phi^T W phi (+ Gamma when d < m, or whenever Gamma is given).
+
+Numerics, all exact reformulations unless stated:
+- the cost is divided by trace(Q)/m (the minimizer does not change) and each row by the norm of
+  its input gradient, so solver tolerances mean the same thing on every system;
+- ``regularization`` (default 1e-9, relative to that normalized cost) is added to the diagonal so
+  the problem stays strictly convex where Q degenerates, i.e. at the singularity the barrier
+  keeps away (a state that starts there still gets a well-posed QP);
+- when v already satisfies every row and bound, u = v is optimal (zero cost) and the solver is not
+  called;
+- with ``slack_penalty`` set, one slack s >= 0 relaxes every row (C u + s >= l) at cost
+  penalty * s^2, so input bounds can never make the QP infeasible (Remark 2); each relaxed step is
+  reported. Without it, a failed solve raises NoSolutionFound.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjcbf.barriers import Barrier
+from mjcbf.class_k import ClassK, LinearClassK
+from mjcbf.qp import INF, QpSolution, make_solver
+from mjcbf.systems.base import ControlAffineSystem
+
+
+@dataclass
+class CbfProblem:
+    """One step's QP in solver form (normalized), plus what built it."""
+
+    H: np.ndarray
+    g: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    h: np.ndarray  # barrier values (k,)
+    row_scale: np.ndarray  # norm of each row's input gradient (k,)
+    v: np.ndarray  # nominal input (m,)
+
+
+@dataclass
+class FilterResult:
+    u: np.ndarray  # filtered input (m,)
+    h: np.ndarray  # barrier values (k,)
+    active: np.ndarray  # rows tight at the solution (k,) bool
+    status: str  # "inactive" | "solved" | "relaxed"
+    solver_called: bool
+    slack: float
+    max_violation: float  # largest normalized row violation l - C u (>= 0)
+    iterations: int
+    time_s: float  # the whole filter call [s]
+
+
+class NoSolutionFound(RuntimeError):
+    """The QP had no solution (and no slack was allowed). Carries the problem for inspection."""
+
+    def __init__(self, problem: CbfProblem, solution: QpSolution) -> None:
+        super().__init__(
+            f"CBF-QP not solved (status {solution.status}); barrier values {problem.h.tolist()}"
+        )
+        self.problem, self.solution = problem, solution
+
+
+class SafetyFilter:
+    """Minimally modifies a nominal input so every barrier row holds."""
+
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        barriers: Sequence[Barrier],
+        class_k: ClassK | None = None,
+        weight: np.ndarray | None = None,
+        gamma_reg: np.ndarray | None = None,
+        input_lower: np.ndarray | None = None,
+        input_upper: np.ndarray | None = None,
+        solver: str = "proxsuite",
+        slack_penalty: float | None = None,
+        regularization: float = 1e-9,
+        active_tolerance: float = 1e-7,
+    ) -> None:
+        m, d = system.n_input, system.n_task
+        self.system = system
+        self.barriers = list(barriers)
+        self.class_k = class_k or LinearClassK(1.0)
+        self.weight = np.eye(d) if weight is None else np.asarray(weight, dtype=float)
+        self._unit_weight = bool(np.array_equal(self.weight, np.eye(d)))
+        if gamma_reg is None and d < m:
+            raise ValueError("over-actuated system (d < m): a regularization Gamma is required")
+        self.gamma_reg = None if gamma_reg is None else np.asarray(gamma_reg, dtype=float)
+        self.has_bounds = input_lower is not None or input_upper is not None
+        self.lower = np.full(m, -INF) if input_lower is None else np.asarray(input_lower, float)
+        self.upper = np.full(m, INF) if input_upper is None else np.asarray(input_upper, float)
+        self.slack_penalty = slack_penalty
+        self.regularization = regularization
+        self.active_tolerance = active_tolerance
+        self._m = m
+        self._reg_eye = regularization * np.eye(m)
+        self.n_rows = sum(b.n_rows for b in self.barriers)
+        self.labels = [label for b in self.barriers for label in b.labels]
+
+        self._nvar = m + (1 if slack_penalty is not None else 0)
+        box = self.has_bounds or slack_penalty is not None
+        self.solver = make_solver(solver, self._nvar, self.n_rows, box)
+        self.solver_name = solver
+        # Buffers for the solver-form problem, reused every step.
+        self._H = np.zeros((self._nvar, self._nvar))
+        self._g = np.zeros(self._nvar)
+        self._C = np.zeros((self.n_rows, self._nvar))
+        self._l = np.zeros(self.n_rows)
+        self._lb = self._ub = None
+        if box:
+            self._lb = np.concatenate([self.lower, [0.0]])[: self._nvar]
+            self._ub = np.concatenate([self.upper, [INF]])[: self._nvar]
+        if slack_penalty is not None:
+            self._C[:, m] = 1.0
+            self._H[m, m] = slack_penalty
+
+    # ----------------------------------------------------------------------------------------
+    def compute_cost_matrix(self, x: np.ndarray) -> np.ndarray:
+        """Q(x) = phi^T W phi (+ Gamma) (m, m), in the system's units."""
+        phi = self.system.compute_phi(x)
+        Q = phi.T @ phi if self._unit_weight else phi.T @ self.weight @ phi
+        if self.gamma_reg is not None:
+            Q += self.gamma_reg
+        return Q
+
+    def build_problem(self, x: np.ndarray, v: np.ndarray) -> CbfProblem:
+        """The step's QP (without solving it), so tests can inspect it."""
+        sys = self.system
+        m = self._m
+        if len(self.barriers) == 1:  # the common case, without concatenation
+            bv = self.barriers[0].evaluate(sys, x)
+            h, grad = bv.h, bv.grad
+        else:
+            values = [b.evaluate(sys, x) for b in self.barriers]
+            h = np.concatenate([bv.h for bv in values])
+            grad = np.concatenate([bv.grad for bv in values])
+        A = grad if sys.identity_input else grad @ sys.input_matrix(x)  # L_g h (k, m)
+        b = -self.class_k(h)  # -alpha(h) - L_f h
+        if not sys.driftless:
+            b -= grad @ sys.drift(x)
+        scale = np.sqrt((A * A).sum(axis=1))
+        scale[scale < 1e-12] = 1.0
+        np.divide(A, scale[:, None], out=self._C[:, :m])
+        np.divide(b, scale, out=self._l)
+
+        Q = self.compute_cost_matrix(x)
+        q_scale = Q.trace() / m
+        if q_scale > 0:
+            Q /= q_scale
+        Q += self._reg_eye
+        self._H[:m, :m] = Q
+        np.matmul(Q, -v, out=self._g[:m])
+        return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
+
+    def filter(self, x: np.ndarray, v: np.ndarray) -> FilterResult:
+        """Safe input closest to v in the task-space metric Q(x)."""
+        t0 = time.perf_counter()
+        v = np.asarray(v, dtype=float)
+        p = self.build_problem(x, v)
+        m = self._m
+        Cu = p.C[:, :m]
+        margin_v = Cu @ v
+        margin_v -= p.l
+        in_bounds = not self.has_bounds or bool((v >= self.lower).all() and (v <= self.upper).all())
+        if margin_v.min() >= 0.0 and in_bounds:
+            return FilterResult(
+                u=v.copy(),
+                h=p.h,
+                active=np.zeros(self.n_rows, dtype=bool),
+                status="inactive",
+                solver_called=False,
+                slack=0.0,
+                max_violation=0.0,
+                iterations=0,
+                time_s=time.perf_counter() - t0,
+            )
+        sol = self.solver.solve(p.H, p.g, p.C, p.l, p.lb, p.ub)
+        if not sol.solved or not math.isfinite(sol.x.sum()):
+            raise NoSolutionFound(p, sol)
+        u = sol.x[:m]
+        slack = float(sol.x[m]) if self.slack_penalty is not None else 0.0
+        margin = Cu @ u
+        margin -= p.l
+        worst = float(margin.min())
+        relaxed = slack > self.active_tolerance
+        return FilterResult(
+            u=u,
+            h=p.h,
+            active=margin <= self.active_tolerance,
+            status="relaxed" if relaxed else "solved",
+            solver_called=True,
+            slack=slack,
+            max_violation=-worst if worst < 0.0 else 0.0,
+            iterations=sol.iterations,
+            time_s=time.perf_counter() - t0,
+        )
+
+    def describe(self) -> dict:
+        """Everything that decides the filter's answer, for metrics and logs."""
+        return {
+            "barriers": self.labels,
+            "class_k": self.class_k.describe(),
+            "solver": self.solver.settings_summary(),
+            "regularization": self.regularization,
+            "slack_penalty": self.slack_penalty,
+            "input_bounds": bool(self.has_bounds),
+        }

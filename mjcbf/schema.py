@@ -1,0 +1,175 @@
+"""Strict reading of scenario mappings: each error names the file, the key and what is allowed."""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_REQUIRED = object()
+
+
+class ScenarioError(ValueError):
+    """A user mistake in a scenario file or override: one line, file and key named."""
+
+
+class Section:
+    """A mapping being read; ``finish()`` rejects keys nobody asked for."""
+
+    def __init__(self, data: Any, file: Path | str, path: str = "") -> None:
+        self.file, self.path = str(file), path
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            self.fail("", f"must be a mapping, got {type(data).__name__}")
+        self.data = data
+        self._used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def fail(self, name: str, message: str):
+        where = self.key(name) if name else (self.path or "<top level>")
+        raise ScenarioError(f"{self.file}: {where}: {message}")
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def _raw(self, name: str, default: Any) -> Any:
+        self._used.add(name)
+        value = self.data.get(name)
+        if value is None:
+            if default is _REQUIRED:
+                self.fail(name, "is required")
+            return default
+        return value
+
+    def number(self, name, default=_REQUIRED, *, min=None, max=None, strict_min=False, unit=""):
+        value = self._raw(name, default)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(name, f"must be a number{_unit(unit)}, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(name, f"must be finite, got {value!r}")
+        if min is not None and (value <= min if strict_min else value < min):
+            self.fail(
+                name, f"must be {'>' if strict_min else '>='} {min:g}{_unit(unit)}, got {value:g}"
+            )
+        if max is not None and value > max:
+            self.fail(name, f"must be <= {max:g}{_unit(unit)}, got {value:g}")
+        return value
+
+    def integer(self, name, default=_REQUIRED, *, min=None, max=None):
+        value = self._raw(name, default)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(name, f"must be an integer, got {value!r}")
+        if min is not None and value < min:
+            self.fail(name, f"must be >= {min}, got {value}")
+        if max is not None and value > max:
+            self.fail(name, f"must be <= {max}, got {value}")
+        return int(value)
+
+    def boolean(self, name, default=_REQUIRED) -> bool:
+        value = self._raw(name, default)
+        if not isinstance(value, bool):
+            self.fail(name, f"must be true or false, got {value!r}")
+        return value
+
+    def string(self, name, default=_REQUIRED) -> str:
+        value = self._raw(name, default)
+        if value is None:
+            return None
+        if not isinstance(value, str) or not value:
+            self.fail(name, f"must be a non-empty string, got {value!r}")
+        return value
+
+    def choice(self, name, allowed: Sequence[str], default=_REQUIRED) -> str:
+        value = self._raw(name, default)
+        if value not in allowed:
+            self.fail(
+                name, f"must be one of {list(allowed)}, got {value!r}{_suggest(value, allowed)}"
+            )
+        return value
+
+    def vector(
+        self,
+        name,
+        length: int | None = None,
+        default=_REQUIRED,
+        *,
+        unit="",
+        min=None,
+        strict_min=False,
+    ) -> np.ndarray | None:
+        value = self._raw(name, default)
+        if value is None:
+            return None
+        if isinstance(value, int | float) and not isinstance(value, bool) and length is not None:
+            value = [value] * length  # a scalar applies to every entry
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value
+        ):
+            self.fail(name, f"must be a list of numbers{_unit(unit)}, got {value!r}")
+        if length is not None and len(value) != length:
+            self.fail(name, f"must have {length} entries{_unit(unit)}, got {len(value)}")
+        arr = np.array(value, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            self.fail(name, f"must be finite, got {value!r}")
+        if min is not None and np.any(arr <= min if strict_min else arr < min):
+            self.fail(name, f"entries must be {'>' if strict_min else '>='} {min:g}, got {value!r}")
+        return arr
+
+    def strings(self, name, default=_REQUIRED) -> list[str] | None:
+        value = self._raw(name, default)
+        if value is None:
+            return None
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            self.fail(name, f"must be a non-empty list of strings, got {value!r}")
+        return list(value)
+
+    def section(self, name, default=_REQUIRED) -> Section:
+        value = self._raw(name, {} if default is not _REQUIRED else _REQUIRED)
+        return Section(value, self.file, self.key(name))
+
+    def sections(self, name) -> list[Section]:
+        value = self._raw(name, _REQUIRED)
+        if not isinstance(value, list) or not value:
+            self.fail(name, "must be a non-empty list of mappings")
+        return [Section(v, self.file, f"{self.key(name)}[{i}]") for i, v in enumerate(value)]
+
+    def path_to(self, name, base: Path, default=_REQUIRED) -> Path | None:
+        value = self.string(name, default)
+        if value is None:
+            return None
+        p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
+        if not p.is_file():
+            self.fail(name, f"file not found: {p}")
+        return p
+
+    def finish(self) -> None:
+        unknown = [k for k in self.data if k not in self._used]
+        if unknown:
+            k = unknown[0]
+            self.fail(
+                str(k),
+                f"unknown key{_suggest(k, sorted(self._used))}; allowed: {sorted(self._used)}",
+            )
+
+
+def _unit(unit: str) -> str:
+    return f" [{unit}]" if unit else ""
+
+
+def _suggest(value: Any, allowed: Iterable[str]) -> str:
+    if not isinstance(value, str):
+        return ""
+    close = difflib.get_close_matches(value, list(allowed), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""

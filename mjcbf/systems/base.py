@@ -1,0 +1,69 @@
+"""The control-affine system interface: xdot = f(x) + g(x) u, z = gamma(x) (paper eq. 1)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+
+class ControlAffineSystem(ABC):
+    """A system the safety filter can reason about.
+
+    It knows its dynamics, its task output and the input-output map phi(x) = J(x) g(x)
+    (paper eq. 3); it knows nothing of barriers or solvers.
+    """
+
+    #: state dimension n
+    n_state: int
+    #: input dimension m
+    n_input: int
+    #: task-output dimension d
+    n_task: int
+    #: f(x) = 0 everywhere (lets the filter skip L_f h)
+    driftless: bool = False
+    #: g(x) = I everywhere (lets the filter skip a product)
+    identity_input: bool = False
+
+    @abstractmethod
+    def state(self) -> np.ndarray:
+        """Current state x (n,) (a copy)."""
+
+    @abstractmethod
+    def set_state(self, x: np.ndarray) -> None:
+        """Overwrite the simulated state with x (n,)."""
+
+    @abstractmethod
+    def drift(self, x: np.ndarray) -> np.ndarray:
+        """f(x) (n,)."""
+
+    @abstractmethod
+    def input_matrix(self, x: np.ndarray) -> np.ndarray:
+        """g(x) (n, m)."""
+
+    @abstractmethod
+    def task(self, x: np.ndarray) -> np.ndarray:
+        """Task output z = gamma(x) (d,)."""
+
+    @abstractmethod
+    def task_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """J(x) = d gamma / dx (d, n)."""
+
+    def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """z_ref - z (d,); systems with angular task components wrap them here."""
+        return z_ref - z
+
+    def compute_phi(self, x: np.ndarray) -> np.ndarray:
+        """phi(x) = J(x) g(x) (d, m), the input-to-task-velocity map."""
+        return self.task_jacobian(x) @ self.input_matrix(x)
+
+    def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
+        """d phi / d x_k stacked as (n, d, m). Needed by the generic eigenvalue barrier."""
+        raise NotImplementedError(
+            f"{type(self).__name__} does not provide d phi/dx; "
+            "the generic eigenvalue barrier cannot be used with it"
+        )
+
+    @abstractmethod
+    def step(self, u: np.ndarray, dt: float) -> None:
+        """Advance the simulation by dt [s] holding the input u (m,) constant."""
