@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import sys
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -11,7 +15,7 @@ from mjcbf.barriers import Barrier, EigenvalueBarrier, TwoLinkAnalyticBarrier
 from mjcbf.class_k import CLASS_K_TYPES
 from mjcbf.controllers import TaskSpaceController
 from mjcbf.qp import QpError
-from mjcbf.references import Waypoint, WaypointReference
+from mjcbf.references import PathReference, Waypoint, WaypointReference
 from mjcbf.safety_filter import SafetyFilter
 from mjcbf.scenario import Scenario
 from mjcbf.schema import ScenarioError
@@ -30,6 +34,14 @@ class Setup:
     safety_filter: SafetyFilter | None
 
 
+def default_cache_dir() -> Path:
+    """Where singular maps are cached: $MJCBF_CACHE_DIR, else ~/.cache/mjcbf."""
+    env = os.environ.get("MJCBF_CACHE_DIR")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjcbf"
+
+
 def build_system(scn: Scenario) -> ControlAffineSystem:
     cfg = scn.system
     try:
@@ -37,6 +49,8 @@ def build_system(scn: Scenario) -> ControlAffineSystem:
     except ValueError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else "cannot load"
         raise ScenarioError(f"{scn.file}: system.model: {cfg.model}: {first}") from None
+    if scn.system_type == "magnetic_needle":
+        return _build_needle(scn, model)
     try:
         system = MujocoArm(model, site=cfg.site, joints=cfg.joints, components=cfg.components)
     except ModelError as exc:
@@ -53,8 +67,89 @@ def build_system(scn: Scenario) -> ControlAffineSystem:
     return system
 
 
+def _build_needle(scn: Scenario, model: mujoco.MjModel) -> ControlAffineSystem:
+    from mjcbf.systems.magnetic_needle import MagneticNeedle
+
+    cfg = scn.system
+    try:
+        system = MagneticNeedle(
+            model,
+            coils_of(scn),
+            cfg.needle_moment,
+            cfg.c_t,
+            cfg.c_r,
+            physics_dt=cfg.physics_dt,
+            dynamics=cfg.dynamics,
+        )
+    except ModelError as exc:
+        raise ScenarioError(f"{scn.file}: system.model: {exc}") from None
+    system.set_state(cfg.initial_state)
+    return system
+
+
+def coils_of(scn: Scenario):
+    from mjcbf.magnetics import CoilArray
+
+    return CoilArray(scn.system.coil_positions, scn.system.coil_moments)
+
+
+# Obstacles built from one map and alpha, shared by the runs of one process (immutable).
+_OBSTACLES: dict[tuple, object] = {}
+
+
+def build_singular_map(scn: Scenario, cache_dir: Path | None = None, progress=None):
+    """The scenario's singular map (cached on disk, keyed by every parameter)."""
+    from mjcbf.singular_map import MapGrid
+    from mjcbf.singular_map import build_singular_map as _build
+
+    cfg, mc = scn.system, scn.barrier.map
+    grid = MapGrid(cfg.workspace_radius, mc.nx, mc.ny, mc.ntheta)
+    return _build(
+        coils_of(scn),
+        cfg.needle_moment,
+        cfg.c_t,
+        cfg.c_r,
+        grid,
+        mc.threshold,
+        cache_dir=cache_dir or default_cache_dir(),
+        progress=progress,
+    )
+
+
+def build_singular_obstacles(scn: Scenario, log=None):
+    from mjcbf.singular_set import SingularObstacles
+
+    smap = build_singular_map(scn)
+    key = (smap.key, scn.barrier.alpha)
+    if key not in _OBSTACLES:
+        if log is not None:
+            print(
+                f"meshing the singular set: {len(smap.points)} map points, tiled over one "
+                f"theta period (alpha {scn.barrier.alpha:g})",
+                file=log,
+            )
+        t0 = time.perf_counter()
+        geometry = SingularObstacles.from_map(smap, scn.barrier.alpha)
+        if log is not None:
+            n_mesh = sum(o.kind == "mesh" for o in geometry.obstacles.obstacles)
+            print(
+                f"  {n_mesh} mesh obstacles, "
+                f"{len(geometry.obstacles.obstacles) - n_mesh} point obstacles, "
+                f"{geometry.obstacles.n_triangles} triangles in "
+                f"{time.perf_counter() - t0:.2f} s",
+                file=log,
+            )
+        _OBSTACLES[key] = geometry
+    return smap, _OBSTACLES[key]
+
+
 def build_barriers(scn: Scenario, system: ControlAffineSystem) -> list[Barrier]:
     cfg = scn.barrier
+    if cfg.type == "singular_set":
+        from mjcbf.singular_set import SingularSetBarrier
+
+        _, geometry = build_singular_obstacles(scn, log=sys.stderr)
+        return [SingularSetBarrier(geometry, cfg.delta, cfg.activation_distance, cfg.max_rows)]
     if cfg.type == "two_link_analytic":
         lengths = system.planar_link_lengths() if isinstance(system, MujocoArm) else ()
         if len(lengths) != 2 or system.n_task != 2:
@@ -93,9 +188,16 @@ def build_filter(
         raise ScenarioError(f"{scn.file}: filter.solver: {exc}") from None
 
 
+def build_reference(scn: Scenario):
+    c = scn.controller
+    if c.path is not None:
+        p = c.path
+        return PathReference(p.points, p.speed, p.orientation, p.start_time)
+    return WaypointReference([Waypoint(w.target, w.until) for w in c.waypoints])
+
+
 def build_controller(scn: Scenario, system: ControlAffineSystem) -> TaskSpaceController:
-    ref = WaypointReference([Waypoint(w.target, w.until) for w in scn.controller.waypoints])
-    return TaskSpaceController(system, ref, scn.controller.kp)
+    return TaskSpaceController(system, build_reference(scn), scn.controller.kp)
 
 
 def build(scn: Scenario, cbf: bool = True) -> Setup:

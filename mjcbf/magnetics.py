@@ -13,6 +13,7 @@ moment ``m_n (cos theta, sin theta, 0)``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -28,6 +29,7 @@ __all__ = [
     "compute_field",
     "compute_field_gradient",
     "compute_actuation_matrix",
+    "compute_actuation_matrix_at",
     "compute_velocity_map",
 ]
 
@@ -252,3 +254,47 @@ def compute_velocity_map(G: ArrayLike, c_t: float, c_r: float) -> NDArray[np.flo
         raise ValueError("viscous coefficients must be positive")
     inv = np.array([1.0 / c_t, 1.0 / c_t, 1.0 / c_r])
     return g * inv[:, None]
+
+
+def compute_actuation_matrix_at(
+    coils: CoilArray, pose: NDArray[np.float64], needle_moment: float
+) -> NDArray[np.float64]:
+    """G (3, k) at one pose (3,), the control loop's path.
+
+    Same formulas as the vectorised ``_actuation_block``, on Python floats: for one pose and four
+    coils that is ~6 us against ~36 us for numpy's per-call overhead (measured), and the
+    simulation evaluates it at every physics step.
+    """
+    x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
+    nx, ny = needle_moment * math.cos(theta), needle_moment * math.sin(theta)
+    out = np.empty((3, coils.count))
+    for c, ((px, py, pz), (mx, my, mz)) in enumerate(_coil_lists(coils)):
+        dx, dy, dz = x - px, y - py, -pz
+        inv_r = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv_r2 = inv_r * inv_r
+        ex, ey, ez = dx * inv_r, dy * inv_r, dz * inv_r
+        m_e = mx * ex + my * ey + mz * ez
+        e_n = ex * nx + ey * ny
+        m_n = mx * nx + my * ny
+        force_scale = 3.0 * _K * inv_r2 * inv_r2
+        five_me_en = 5.0 * m_e * e_n
+        out[0, c] = force_scale * (mx * e_n + m_n * ex + m_e * nx - five_me_en * ex)
+        out[1, c] = force_scale * (my * e_n + m_n * ey + m_e * ny - five_me_en * ey)
+        field_scale = _K * inv_r2 * inv_r
+        out[2, c] = field_scale * (nx * (3.0 * m_e * ey - my) - ny * (3.0 * m_e * ex - mx))
+    return out
+
+
+def _coil_lists(coils: CoilArray) -> tuple:
+    """Coil positions and moments as tuples of floats, cached on the (immutable) coil array."""
+    cached = coils.__dict__.get("_float_lists")
+    if cached is None:
+        cached = tuple(
+            zip(
+                map(tuple, coils.positions.tolist()),
+                map(tuple, coils.moments_per_amp.tolist()),
+                strict=True,
+            )
+        )
+        object.__setattr__(coils, "_float_lists", cached)
+    return cached

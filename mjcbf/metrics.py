@@ -12,11 +12,21 @@ def _percentile(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q)) if values.size else None
 
 
-def compute_metrics(r: Rollout, scenario_name: str, cbf: bool, segment_ends=()) -> dict:
-    """The public metrics of one run (keys are a stable interface)."""
-    err = np.linalg.norm(r.z_ref - r.z, axis=1) if r.steps else np.zeros(0)
+def compute_metrics(
+    r: Rollout, scenario_name: str, cbf: bool, segment_ends=(), task_error=None
+) -> dict:
+    """The public metrics of one run (keys are a stable interface).
+
+    ``task_error`` (N, d) overrides z_ref - z (systems with angles wrap them).
+    """
+    diff = r.z_ref - r.z if task_error is None else task_error
+    err = np.linalg.norm(diff, axis=1) if r.steps else np.zeros(0)
     status = r.filter_status
     counts = {name: int(np.sum(status == code)) for name, code in STATUS_CODES.items()}
+    if not r.complete and r.stop_reason.startswith("QP failed") and counts["failed"] == 0:
+        # simulate() stops at the failed step and keeps only the steps before it, so the
+        # failed step's status is not in the arrays: count it from the stop reason.
+        counts["failed"] = 1
     ends = []
     for t_end in segment_ends:
         idx = np.searchsorted(r.t, t_end - 1e-9 - r.dt / 2, side="right") - 1
@@ -59,5 +69,7 @@ def compute_metrics(r: Rollout, scenario_name: str, cbf: bool, segment_ends=()) 
 def spike_ratio(nominal: dict, filtered: dict) -> list[float]:
     """max |u_j| without the barrier / with it, per input."""
     a, b = np.array(nominal["max_abs_u"]), np.array(filtered["max_abs_u"])
+    if a.size == 0 or b.size == 0:  # a run that stopped before its first step
+        return []
     with np.errstate(divide="ignore"):
         return (a / b).tolist()

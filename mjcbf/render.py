@@ -99,12 +99,15 @@ def render_video(
     quality: str = "fast",
     camera: str | None = None,
     decorate: Decorate | None = None,
+    prepare: Callable[[int, mujoco.MjData], None] | None = None,
     duration: float | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> int:
     """Render the positions ``qpos`` (N, nq) sampled every ``dt`` [s] to an MP4; returns frames.
 
-    The file appears under ``path`` only when complete (written to a temporary name first).
+    ``prepare(sample, data)`` runs before kinematics (set mocap poses or model colours there),
+    ``decorate(scene, sample, data)`` after the scene update (add geoms). The file appears under
+    ``path`` only when complete (written to a temporary name first).
     """
     import imageio.v2 as imageio
 
@@ -143,6 +146,8 @@ def render_video(
             try:
                 for k, idx in enumerate(frames):
                     data.qpos[:] = qpos[idx]
+                    if prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
+                        prepare(int(idx), data)
                     mujoco.mj_forward(model, data)
                     renderer.update_scene(data, camera=cam)
                     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows

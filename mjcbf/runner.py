@@ -47,8 +47,15 @@ def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, object]:
         monitor_barriers=setup.barriers,
     )
     wall = time.perf_counter() - t0
-    ends = [w.until for w in scn.controller.waypoints]
-    metrics = compute_metrics(rollout, scn.name, cbf, segment_ends=ends)
+    waypoints = scn.controller.waypoints or []
+    task_error = np.array(
+        [setup.system.task_error(zr, z) for zr, z in zip(rollout.z_ref, rollout.z, strict=True)]
+    ).reshape(rollout.z.shape)
+    metrics = compute_metrics(
+        rollout, scn.name, cbf, [w.until for w in waypoints], task_error=task_error
+    )
+    if scn.system_type == "magnetic_needle":
+        metrics.update(needle_metrics(rollout, setup.barriers))
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = rollout.steps * rollout.dt / wall if wall > 0 else None
     metrics["scenario_file"] = str(scn.file)
@@ -57,6 +64,28 @@ def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, object]:
         metrics["filter"] = setup.safety_filter.describe()
     metrics["eps"] = scn.barrier.eps
     return rollout, metrics, setup
+
+
+def needle_metrics(r: Rollout, barriers) -> dict:
+    """The paper's needle numbers: RMS position [mm] and orientation [rad] error, peak current."""
+    from mjcbf.systems.magnetic_needle import wrap_angle
+
+    if not r.steps:
+        return {}
+    e = r.z_ref - r.z
+    pos = np.hypot(e[:, 0], e[:, 1])
+    ang = wrap_angle(e[:, 2])
+    out = {
+        "rms_position_error_mm": float(1e3 * np.sqrt(np.mean(pos**2))),
+        "max_position_error_mm": float(1e3 * pos.max()),
+        "rms_orientation_error_rad": float(np.sqrt(np.mean(ang**2))),
+        "max_current_A": float(np.abs(r.u).max()),
+    }
+    if barriers and hasattr(barriers[0], "distance"):
+        d = np.array([barriers[0].distance(x) for x in r.x])
+        out["min_obstacle_distance"] = float(d.min())
+        out["min_distance_barrier"] = float(0.5 * (d.min() ** 2 - barriers[0].delta ** 2))
+    return out
 
 
 def run_scenario(
@@ -90,20 +119,26 @@ def run_scenario(
     out_dir = out_root / run_name(scn, cbf)
     out = RunOutput(out_dir, rollout, metrics, nominal)
     rollout.save(out_dir / "rollout.npz")
+    out.files.append(out_dir / "rollout.npz")
     filtered = rollout if cbf else None
     base = nominal if cbf else rollout
-    joint_names = getattr(setup.system, "joint_names", None)
-    plot_joints(base, filtered, out_dir / "joints.png", joint_names)
-    plot_barriers(base, filtered, out_dir / "barriers.png", eps=scn.barrier.eps)
-    targets = np.array([w.target for w in scn.controller.waypoints])
-    plot_task_path(base, filtered, out_dir / "task_path.png", targets)
-    out.files += [
-        out_dir / n for n in ("rollout.npz", "joints.png", "barriers.png", "task_path.png")
-    ]
+    if scn.system_type == "magnetic_needle":
+        out.files += write_needle_plots(scn, base, filtered, out_dir)
+    else:
+        out.files += write_arm_plots(scn, setup, base, filtered, out_dir)
 
     if make_video:
         path = Path(video) if video else Path("videos") / f"{run_name(scn, cbf)}.mp4"
-        frames = render_rollout_video(scn, setup.system, rollout, path, log=log)
+        if scn.system_type == "magnetic_needle":
+            from mjcbf.build import build_reference
+            from mjcbf.needle_outputs import render_needle_video
+
+            limit = None if scn.filter.input_upper is None else float(scn.filter.input_upper.max())
+            frames = render_needle_video(
+                scn, setup.system, rollout, path, build_reference(scn).sample(), limit, log=log
+            )
+        else:
+            frames = render_rollout_video(scn, setup.system, rollout, path, log=log)
         metrics["video"] = {
             "path": str(path),
             "frames": frames,
@@ -116,6 +151,33 @@ def run_scenario(
     write_json(out_dir / "metrics.json", metrics)  # last: its presence marks a finished run
     out.files.append(out_dir / "metrics.json")
     return out
+
+
+def write_arm_plots(scn, setup, base, filtered, out_dir: Path) -> list[Path]:
+    joint_names = getattr(setup.system, "joint_names", None)
+    plot_joints(base, filtered, out_dir / "joints.png", joint_names)
+    plot_barriers(base, filtered, out_dir / "barriers.png", eps=scn.barrier.eps)
+    targets = np.array([w.target for w in scn.controller.waypoints])
+    plot_task_path(base, filtered, out_dir / "task_path.png", targets)
+    return [out_dir / n for n in ("joints.png", "barriers.png", "task_path.png")]
+
+
+def write_needle_plots(scn, base, filtered, out_dir: Path) -> list[Path]:
+    from mjcbf.build import build_reference, build_singular_map
+    from mjcbf.needle_outputs import plot_needle_signals, plot_snapshots
+    from mjcbf.singular_map import plot_singular_map
+
+    shown = filtered or base
+    plot_snapshots(
+        shown, build_reference(scn).sample(), out_dir / "snapshots.png", scn.system.workspace_radius
+    )
+    plot_singular_map(build_singular_map(scn), out_dir / "trajectory_3d.png", trajectory=shown.x)
+    limit = None if scn.filter.input_upper is None else float(scn.filter.input_upper.max())
+    plot_needle_signals(base, filtered, out_dir / "signals.png", scn.barrier.map.threshold, limit)
+    plot_barriers(base, filtered, out_dir / "barriers.png")
+    return [
+        out_dir / n for n in ("snapshots.png", "trajectory_3d.png", "signals.png", "barriers.png")
+    ]
 
 
 def render_rollout_video(

@@ -152,6 +152,7 @@ class SafetyFilter:
         scale[scale < 1e-12] = 1.0
         np.divide(A, scale[:, None], out=self._C[:, :m])
         np.divide(b, scale, out=self._l)
+        np.maximum(self._l, -INF, out=self._l)  # unused rows (h = +inf) are always satisfied
 
         Q = self.compute_cost_matrix(x)
         q_scale = Q.trace() / m

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,8 +12,9 @@ import yaml
 
 from mjcbf.schema import ScenarioError, Section
 
-SYSTEM_TYPES = ("mujoco_arm",)
-BARRIER_TYPES = ("two_link_analytic", "eigenvalue")
+SYSTEM_TYPES = ("mujoco_arm", "magnetic_needle")
+BARRIER_TYPES = ("two_link_analytic", "eigenvalue", "singular_set")
+DYNAMICS = ("mujoco", "first_order")
 CLASS_K_TYPES = ("linear", "odd_quadratic")
 QUALITY_PRESETS = ("fast", "high")
 
@@ -27,6 +29,40 @@ class ArmConfig:
 
 
 @dataclass
+class NeedleConfig:
+    model: Path
+    coil_positions: np.ndarray  # (k, 3) [m]
+    coil_moments: np.ndarray  # (k, 3) [A m^2 / A]
+    needle_moment: float  # [A m^2]
+    c_t: float  # [N s / m]
+    c_r: float  # [N m s]
+    workspace_radius: float  # [m]
+    physics_dt: float  # [s]
+    dynamics: str
+    initial_state: np.ndarray  # (3,) [m, m, rad]
+
+    @property
+    def components(self) -> list[str]:
+        return ["x", "y", "theta"]
+
+
+@dataclass
+class PathConfig:
+    points: np.ndarray  # (P, 2) [m]
+    speed: float  # [m/s]
+    orientation: float  # [rad]
+    start_time: float  # [s]
+
+
+@dataclass
+class MapConfig:
+    nx: int
+    ny: int
+    ntheta: int
+    threshold: float  # sigma_min of the velocity map [m/s per A]
+
+
+@dataclass
 class WaypointConfig:
     target: np.ndarray
     until: float
@@ -35,15 +71,22 @@ class WaypointConfig:
 @dataclass
 class ControllerConfig:
     kp: np.ndarray
-    waypoints: list[WaypointConfig]
+    waypoints: list[WaypointConfig] | None
+    path: PathConfig | None
 
 
 @dataclass
 class BarrierConfig:
     type: str
-    eps: float
+    eps: float | None  # eigenvalue barriers: lambda_i >= eps
     class_k: str
     gamma: float
+    # singular_set barriers
+    map: MapConfig | None = None
+    alpha: float | None = None  # alpha-shape radius [unit-cube units]
+    delta: float | None = None  # minimum distance to an obstacle [unit-cube units]
+    activation_distance: float | None = None  # [unit-cube units]
+    max_rows: int | None = None
 
 
 @dataclass
@@ -88,7 +131,28 @@ class Scenario:
 
 
 class _SafeLoader(yaml.SafeLoader):
-    """SafeLoader: tags that would construct Python objects are refused."""
+    """SafeLoader (tags that would construct Python objects are refused) that also reads
+    1e6 and 1.0e-3 as numbers: YAML 1.1, which PyYAML follows, wants a dot and a signed
+    exponent and would silently give the string '1.0e6'."""
+
+
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+_SafeLoader.yaml_implicit_resolvers = {
+    k: [(tag, rx) for tag, rx in v if tag != "tag:yaml.org,2002:float"]
+    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_SafeLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def parse_yaml_value(text: str):
+    return yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
 
 
 def read_yaml(path: Path) -> dict:
@@ -119,7 +183,7 @@ def apply_overrides(data: dict, overrides: list[str], file: Path) -> dict:
             )
         key, _, text = item.partition("=")
         try:
-            value = yaml.safe_load(text) if text else None
+            value = parse_yaml_value(text) if text else None
         except yaml.YAMLError:
             raise ScenarioError(f"{file}: --set {key}: cannot parse value {text!r}") from None
         node = data
@@ -150,9 +214,13 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
 
     sys_sec = top.section("system")
     system_type = sys_sec.choice("type", SYSTEM_TYPES)
-    system = _parse_arm(sys_sec, base)
+    if system_type == "mujoco_arm":
+        system = _parse_arm(sys_sec, base)
+        m = len(system.initial_state)
+    else:
+        system = _parse_needle(sys_sec, base)
+        m = len(system.coil_positions)
     sys_sec.finish()
-    n = len(system.initial_state)
     d = len(system.components)
 
     sim = top.section("simulation")
@@ -161,30 +229,89 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
     ratio = duration / control_dt
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         sim.fail("duration", f"must be an integer multiple of control_dt ({control_dt:g} s)")
+    if system_type == "magnetic_needle":
+        sub = control_dt / system.physics_dt
+        if abs(sub - round(sub)) > 1e-9 * max(1.0, sub) or round(sub) < 1:
+            sim.fail(
+                "control_dt",
+                f"must be an integer multiple of system.physics_dt ({system.physics_dt:g} s)",
+            )
     sim.finish()
 
     ctl = top.section("controller")
     kp = ctl.vector("kp", d, min=0, strict_min=True, unit="1/s")
-    waypoints = []
-    for wp in ctl.sections("waypoints"):
-        waypoints.append(WaypointConfig(wp.vector("target", d), wp.number("until", unit="s")))
-        wp.finish()
-    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
-        if b.until <= a.until:
-            ctl.fail("waypoints", "'until' times must increase")
+    waypoints = path = None
+    if system_type == "mujoco_arm":
+        waypoints = []
+        for wp in ctl.sections("waypoints"):
+            waypoints.append(WaypointConfig(wp.vector("target", d), wp.number("until", unit="s")))
+            wp.finish()
+        for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+            if b.until <= a.until:
+                ctl.fail("waypoints", "'until' times must increase")
+    else:
+        ps = ctl.section("path")
+        pts = ps.data.get("points")
+        if not isinstance(pts, list) or len(pts) < 2:
+            ps.fail("points", "must be a list of at least two [x, y] points [m]")
+        points = np.array(
+            [
+                Section({"p": p}, file, ps.key(f"points[{i}]")).vector("p", 2)
+                for i, p in enumerate(pts)
+            ]
+        )
+        ps._used.add("points")
+        path = PathConfig(
+            points=points,
+            speed=ps.number("speed", min=0, strict_min=True, unit="m/s"),
+            orientation=ps.number("orientation", unit="rad"),
+            start_time=ps.number("start_time", 0.0, min=0, unit="s"),
+        )
+        ps.finish()
+        r = system.workspace_radius
+        outside = np.linalg.norm(points, axis=1) > r + 1e-12
+        if outside.any():
+            i = int(np.argmax(outside))
+            ps.fail(f"points[{i}]", f"lies outside the workspace disk of radius {r:g} m")
     ctl.finish()
 
     bar = top.section("barrier")
-    barrier = BarrierConfig(
-        type=bar.choice("type", BARRIER_TYPES),
-        eps=bar.number("eps", min=0, strict_min=True),
-        class_k=bar.choice("class_k", CLASS_K_TYPES, "linear"),
-        gamma=bar.number("gamma", 1.0, min=0, strict_min=True, unit="1/s"),
-    )
+    btype = bar.choice("type", BARRIER_TYPES)
+    allowed = ("singular_set",) if system_type == "magnetic_needle" else BARRIER_TYPES[:2]
+    if btype not in allowed:
+        bar.fail("type", f"must be one of {list(allowed)} for system type '{system_type}'")
+    if btype == "singular_set":
+        ms = bar.section("map")
+        map_cfg = MapConfig(
+            nx=ms.integer("nx", 121, min=3, max=2001),
+            ny=ms.integer("ny", 121, min=3, max=2001),
+            ntheta=ms.integer("ntheta", 90, min=3, max=2001),
+            threshold=ms.number("threshold", 1e-3, min=0, strict_min=True, unit="m/s per A"),
+        )
+        ms.finish()
+        barrier = BarrierConfig(
+            type=btype,
+            eps=None,
+            class_k=bar.choice("class_k", CLASS_K_TYPES, "odd_quadratic"),
+            gamma=bar.number("gamma", 1.0, min=0, strict_min=True),
+            map=map_cfg,
+            alpha=bar.number("alpha", 0.03, min=0, strict_min=True),
+            delta=bar.number("delta", 0.02, min=0),
+            activation_distance=bar.number("activation_distance", 0.15, min=0, strict_min=True),
+            max_rows=bar.integer("max_rows", 4, min=1, max=64),
+        )
+        if barrier.activation_distance <= barrier.delta:
+            bar.fail("activation_distance", f"must exceed delta ({barrier.delta:g})")
+    else:
+        barrier = BarrierConfig(
+            type=btype,
+            eps=bar.number("eps", min=0, strict_min=True),
+            class_k=bar.choice("class_k", CLASS_K_TYPES, "linear"),
+            gamma=bar.number("gamma", 1.0, min=0, strict_min=True, unit="1/s"),
+        )
     bar.finish()
 
     flt = top.section("filter", None)
-    m = n
     filt = FilterConfig(
         solver=flt.string("solver", "proxsuite"),
         weight=flt.vector("weight", d, None, min=0, strict_min=True),
@@ -219,7 +346,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
         system=system,
         duration=duration,
         control_dt=control_dt,
-        controller=ControllerConfig(kp, waypoints),
+        controller=ControllerConfig(kp, waypoints, path),
         barrier=barrier,
         filter=filt,
         video=video,
@@ -238,3 +365,64 @@ def _parse_arm(sec: Section, base: Path) -> ArmConfig:
     if cfg.joints is not None and len(cfg.joints) != len(cfg.initial_state):
         sec.fail("initial_state", f"must have one entry per joint ({len(cfg.joints)})")
     return cfg
+
+
+def _parse_needle(sec: Section, base: Path) -> NeedleConfig:
+    coils = sec.section("coils", None)
+    if coils.has("positions"):
+        pos = _matrix(coils, "positions", 3, "m")
+        mom = _matrix(coils, "moments_per_amp", 3, "A m^2 per A")
+        if len(mom) != len(pos):
+            coils.fail("moments_per_amp", f"must have one row per coil ({len(pos)})")
+    else:
+        from mjcbf.magnetics import CoilArray
+
+        count = coils.integer("count", 4, min=3, max=16)
+        ring = CoilArray.planar_ring(
+            count=count,
+            radius=coils.number("radius", 0.08, min=0, strict_min=True, unit="m"),
+            moment_per_amp=coils.number(
+                "moment_per_amp", 4.26, min=0, strict_min=True, unit="A m^2 per A"
+            ),
+            angles_deg=coils.vector("angles_deg", count, None, unit="deg"),
+        )
+        pos, mom = np.array(ring.positions), np.array(ring.moments_per_amp)
+    coils.finish()
+    needle = sec.section("needle", None)
+    moment = needle.number("moment", 0.0383, min=0, strict_min=True, unit="A m^2")
+    needle.finish()
+    drag = sec.section("drag", None)
+    c_t = drag.number("translational", 0.151, min=0, strict_min=True, unit="N s/m")
+    c_r = drag.number("rotational", 7.0e-7, min=0, strict_min=True, unit="N m s")
+    drag.finish()
+    radius = sec.number("workspace_radius", 0.0175, min=0, strict_min=True, unit="m")
+    cfg = NeedleConfig(
+        model=sec.path_to("model", base),
+        coil_positions=pos,
+        coil_moments=mom,
+        needle_moment=moment,
+        c_t=c_t,
+        c_r=c_r,
+        workspace_radius=radius,
+        physics_dt=sec.number("physics_dt", 1e-3, min=0, strict_min=True, unit="s"),
+        dynamics=sec.choice("dynamics", DYNAMICS, "mujoco"),
+        initial_state=sec.vector("initial_state", 3, unit="m, m, rad"),
+    )
+    if np.hypot(*cfg.initial_state[:2]) > radius:
+        sec.fail(
+            "initial_state", f"position lies outside the workspace disk of radius {radius:g} m"
+        )
+    return cfg
+
+
+def _matrix(sec: Section, name: str, cols: int, unit: str) -> np.ndarray:
+    rows = sec.data.get(name)
+    sec._used.add(name)
+    if not isinstance(rows, list) or not rows:
+        sec.fail(name, f"must be a list of [{', '.join(['v'] * cols)}] rows [{unit}]")
+    return np.array(
+        [
+            Section({"r": r}, sec.file, sec.key(f"{name}[{i}]")).vector("r", cols)
+            for i, r in enumerate(rows)
+        ]
+    )
