@@ -22,7 +22,7 @@
     <geom name="table" type="plane" pos="0 0 -0.004" size="0.2 0.2 0.01" material="table"/>
     <geom name="dish" type="cylinder" pos="0 0 -0.003" size="0.0175 0.0015" material="dish"
           contype="0" conaffinity="0"/>
-    <camera name="overview" pos="0 0 0.2" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <camera name="overview" pos="0 0 0.15" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <camera name="dish" pos="0 0 0.06" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <!-- coil bodies: placed and oriented from the scenario; axis = local z -->
     <body name="coil0" pos="0.08 0 0"><geom name="coil0" type="cylinder" size="0.03 0.015" material="coil" contype="0" conaffinity="0"/></body>

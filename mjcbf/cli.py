@@ -48,6 +48,16 @@ def make_parser() -> argparse.ArgumentParser:
         help="override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)",
     )
 
+    mp = sub.add_parser("map", help="singular map of a magnetic-needle scenario (cached)")
+    mp.add_argument("scenario", type=Path)
+    mp.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default runs/<scenario name>-map/)",
+    )
+    mp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
     i = sub.add_parser("inspect", help="phi, singular values, eigenvalues and barriers at a state")
     i.add_argument("scenario", type=Path)
     i.add_argument("--state", type=float, nargs="+", required=True, metavar="V")
@@ -93,6 +103,53 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
+def cmd_map(args) -> int:
+    from mjcbf.build import build_singular_map, build_singular_obstacles
+    from mjcbf.render import text_progress
+    from mjcbf.scenario import load_scenario
+    from mjcbf.singular_map import plot_singular_map
+
+    scn = load_scenario(args.scenario, args.overrides)
+    if scn.system_type != "magnetic_needle":
+        raise ScenarioError(
+            f"{scn.file}: system.type: 'mjcbf map' needs a magnetic_needle scenario, "
+            f"got '{scn.system_type}'"
+        )
+    out = args.out or Path("runs") / f"{scn.name}-map"
+    smap = build_singular_map(scn, progress=text_progress("singular map"))
+    smap.save(out / "singular_points.npz")
+    plot_singular_map(smap, out / "singular_points.png")
+    _, geometry = build_singular_obstacles(scn, log=sys.stderr)
+    kinds = [o.kind for o in geometry.obstacles.obstacles]
+    print(
+        f"wrote {out}/singular_points.npz ({len(smap.points)} of {smap.grid_size} grid poses "
+        f"with sigma_min < {smap.threshold:g}) and singular_points.png"
+    )
+    print(
+        f"  obstacles: {kinds.count('mesh')} meshes "
+        f"({geometry.obstacles.n_triangles} triangles), {kinds.count('point')} points"
+    )
+    return EXIT_OK
+
+
+def needle_details(system, state: np.ndarray) -> dict:
+    """The rig's parameters and maps at a state (public keys of 'inspect --json')."""
+    coils = system.coils
+    return {
+        "coils": [
+            {
+                "position": coils.positions[c].tolist(),
+                "moment_per_amp": coils.moments_per_amp[c].tolist(),
+            }
+            for c in range(coils.count)
+        ],
+        "needle_moment": system.needle_moment,
+        "drag": {"translational": system.c_t, "rotational": system.c_r},
+        "actuation_matrix": system.actuation_matrix(state).tolist(),
+        "velocity_map": system.input_matrix(state).tolist(),
+    }
+
+
 def inspect_state(scn, state: np.ndarray) -> dict:
     from mjcbf.build import build_barriers, build_system
     from mjcbf.singularity import analyze, gram_side
@@ -109,7 +166,7 @@ def inspect_state(scn, state: np.ndarray) -> dict:
         bv = b.evaluate(system, state)
         values.update({label: float(h) for label, h in zip(b.labels, bv.h, strict=True)})
     side = gram_side(system.n_task, system.n_input)
-    return {
+    info = {
         "scenario": scn.name,
         "state": state.tolist(),
         "task": system.task(state).tolist(),
@@ -122,6 +179,9 @@ def inspect_state(scn, state: np.ndarray) -> dict:
         "barriers": values,
         "eps": scn.barrier.eps,
     }
+    if scn.system_type == "magnetic_needle":
+        info.update(needle_details(system, state))
+    return info
 
 
 def cmd_inspect(args) -> int:
@@ -148,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
     try:
-        return {"run": cmd_run, "inspect": cmd_inspect}[args.command](args)
+        commands = {"run": cmd_run, "map": cmd_map, "inspect": cmd_inspect}
+        return commands[args.command](args)
     except ScenarioError as exc:
         if args.debug:
             raise

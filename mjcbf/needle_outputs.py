@@ -116,9 +116,11 @@ def render_needle_video(
     trail: list[np.ndarray] = []
 
     def decorate(scene, idx, data):
-        add_polyline(scene, path3, 0.0004, (0.2, 0.35, 0.95, 0.8))
+        # Opaque and few segments: transparent geoms are sorted and blended per frame, which
+        # costs most of the frame time on a software renderer.
+        add_polyline(scene, path3, 0.0004, (0.2, 0.35, 0.95, 1.0))
         trail.append(np.array([rollout.z[idx, 0], rollout.z[idx, 1], 0.0016]))
-        add_polyline(scene, np.array(trail), 0.0003, (1.0, 0.55, 0.1, 0.9), max_segments=200)
+        add_polyline(scene, np.array(trail), 0.0003, (1.0, 0.55, 0.1, 1.0), max_segments=80)
 
     def prepare(idx, data):
         if mocap >= 0:

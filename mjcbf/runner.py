@@ -135,7 +135,7 @@ def run_scenario(
 
             limit = None if scn.filter.input_upper is None else float(scn.filter.input_upper.max())
             frames = render_needle_video(
-                scn, setup.system, rollout, path, build_reference(scn).sample(), limit, log=log
+                scn, setup.system, rollout, path, build_reference(scn).points, limit, log=log
             )
         else:
             frames = render_rollout_video(scn, setup.system, rollout, path, log=log)
@@ -194,7 +194,7 @@ def render_rollout_video(
     def decorate(scene, idx, data):
         p = data.site_xpos[site].copy()
         trail.append(p)
-        add_polyline(scene, np.array(trail), 0.012, (0.9, 0.35, 0.1, 0.9))
+        add_polyline(scene, np.array(trail), 0.012, (0.9, 0.35, 0.1, 1.0), max_segments=150)
         active = min(int(np.searchsorted(ends, rollout.t[idx], side="right")), len(targets) - 1)
         for k, target in enumerate(targets):
             pos = p.copy()
