@@ -34,6 +34,11 @@ def _segment(pose, half=NEEDLE_HALF_LENGTH):
 def plot_snapshots(r: Rollout, path_points: np.ndarray, out: Path, radius: float, n: int = 6):
     """Like the paper's Fig. 5: snapshots of the needle (dark) over its reference ghost (grey)."""
     times = np.linspace(0, r.steps - 1, n + 2).astype(int)[1:-1]
+    # Show the moment of largest tilt (where the barrier acts) in place of its nearest snapshot.
+    tilt = np.abs(wrap_angle(r.z[:, 2] - r.z_ref[:, 2]))
+    peak = int(np.argmax(tilt))
+    times[int(np.argmin(np.abs(times - peak)))] = peak
+    times = np.unique(times)
     cols = 3
     rows = int(np.ceil(n / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 4 * rows), squeeze=False)

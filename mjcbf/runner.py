@@ -81,6 +81,8 @@ def needle_metrics(r: Rollout, barriers) -> dict:
         "rms_orientation_error_rad": float(np.sqrt(np.mean(ang**2))),
         "max_current_A": float(np.abs(r.u).max()),
     }
+    if barriers and hasattr(barriers[0], "truncations"):
+        out["barrier_rows_truncated"] = int(barriers[0].truncations)
     if barriers and hasattr(barriers[0], "distance"):
         d = np.array([barriers[0].distance(x) for x in r.x])
         out["min_obstacle_distance"] = float(d.min())

@@ -10,10 +10,16 @@ The chain rule through the scaling: dh/dX = (s - p_O)^T diag(1 / extent). The QP
 dh/dX V(X) u >= -alpha(h): the gradient times the input map (the paper writes dh/dx alone).
 
 Periodicity: reversing the dipole flips every column of G, so the singular set is pi-periodic in
-theta, while theta itself wraps at 2 pi. The map covers theta in [0, pi); the cloud is tiled by
-one period to [-pi/2, 3 pi/2) before meshing, and each query's theta is reduced into [0, pi). A
-query then sees, within half a period, exactly the obstacles of the periodic set, so the barrier
-is continuous across the seam (theta = 0 = pi, where one of the singular lines lies).
+theta, while theta itself wraps at 2 pi. The map covers theta in [0, pi); the cloud is tiled to
+three whole periods, [-pi, 2 pi), before meshing, and each query's theta is reduced into [0, pi).
+A query then sees, within a full period, exactly the obstacles of the periodic set (the only
+artificial cuts are a period away), so the barrier is continuous across the seam (theta = 0 = pi,
+where one of the singular lines of the cardinal rig lies).
+
+Grid points are exactly co-spherical in many ways, which makes Delaunay tetrahedra flat; the
+alpha shape discards flat tetrahedra and the set falls apart into slivers. A deterministic jitter
+of 1e-4 unit-cube units (3.5 um in x, y; 0.02 deg in theta, far below the grid spacing) breaks
+the ties.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjcbf.barriers import Barrier, BarrierValues
-from mjcbf.obstacles import ObstacleSet, UnitCubeScaling
+from mjcbf.obstacles import ObstacleSet, UnitCubeScaling, alpha_shape
 from mjcbf.singular_map import SingularMap
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -37,12 +43,12 @@ def workspace_scaling(workspace_radius: float) -> UnitCubeScaling:
     return UnitCubeScaling(np.array([-R, -R, 0.0]), np.array([R, R, THETA_PERIOD]))
 
 
-def tile_theta(points: np.ndarray) -> np.ndarray:
-    """Copies of the cloud shifted by -pi and +pi, kept for theta in [-pi/2, 3 pi/2)."""
-    shifted = [points + np.array([0.0, 0.0, k * THETA_PERIOD]) for k in (-1, 0, 1)]
-    tiled = np.concatenate(shifted)
-    keep = (tiled[:, 2] >= -THETA_PERIOD / 2) & (tiled[:, 2] < 1.5 * THETA_PERIOD)
-    return tiled[keep]
+JITTER = 1e-4  # [unit-cube units], see the module docstring
+
+
+def tile_periods(unit_points: np.ndarray) -> np.ndarray:
+    """Scaled cloud (theta in [0, 1) = [0, pi)) and its exact translates by -1 and +1 period."""
+    return np.concatenate([unit_points + np.array([0.0, 0.0, k]) for k in (-1.0, 0.0, 1.0)])
 
 
 @dataclass
@@ -57,8 +63,19 @@ class SingularObstacles:
     @classmethod
     def from_map(cls, smap: SingularMap, alpha: float) -> SingularObstacles:
         scaling = workspace_scaling(smap.grid.workspace_radius)
-        unit = scaling.to_unit(tile_theta(smap.points))
-        return cls(scaling, ObstacleSet.from_point_cloud(unit, alpha), alpha, len(unit))
+        # Jitter once, then tile: the copies must be exact translates, or the barrier would
+        # differ across the seam.
+        base = scaling.to_unit(smap.points)
+        base = base + np.random.default_rng(0).normal(0.0, JITTER, base.shape)
+        unit = tile_periods(base)
+        # Keep what can come near a query (theta in [0, 1) unit): the cut copies at the far
+        # ends of the tiling, a period away, are dropped.
+        kept = [
+            o
+            for o in alpha_shape(unit, alpha)
+            if o.vertices[:, 2].max() >= -0.5 and o.vertices[:, 2].min() <= 1.5
+        ]
+        return cls(scaling, ObstacleSet(kept), alpha, len(unit))
 
     def to_unit(self, x: np.ndarray) -> np.ndarray:
         """Scaled pose of state x, theta reduced into [0, pi)."""
@@ -98,11 +115,15 @@ class SingularSetBarrier(Barrier):
         self.labels = [f"obstacle_{i + 1}" for i in range(self.n_rows)]
         self._inv_extent = 1.0 / (geometry.scaling.upper - geometry.scaling.lower)
         self.last_obstacle_ids = np.zeros(0, dtype=int)
+        #: evaluations that found more obstacles in reach than rows (the farthest were left out)
+        self.truncations = 0
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         s = self.geometry.to_unit(x)
         near = self.geometry.obstacles.closest_points(s, self.activation_distance)
         k = min(len(near.obstacle_ids), self.n_rows)
+        if len(near.obstacle_ids) > self.n_rows:
+            self.truncations += 1
         h = np.full(self.n_rows, np.inf)
         grad = np.zeros((self.n_rows, 3))
         if k:

@@ -50,8 +50,8 @@ barrier:
     threshold: 1.0e-3       # [m/s per A] sigma_min of the velocity map under which a pose is singular
   alpha: 0.05               # alpha-shape radius [unit-cube units]
   delta: 0.02               # minimum distance to an obstacle [unit-cube units]
-  activation_distance: 0.08 # obstacles nearer than this give barrier rows [unit-cube units]
-  max_rows: 4
+  activation_distance: 0.06 # obstacles nearer than this give barrier rows [unit-cube units]
+  max_rows: 4               # rows for the nearest obstacles in reach (metrics count any overflow)
   class_k: odd_quadratic    # gamma h |h|: the paper's gamma h^2, made correct for h < 0
   gamma: 5000.0
 filter:
