@@ -49,6 +49,13 @@ def build_system(scn: Scenario) -> ControlAffineSystem:
     except ValueError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else "cannot load"
         raise ScenarioError(f"{scn.file}: system.model: {cfg.model}: {first}") from None
+    camera = scn.video.camera
+    if camera is not None and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise ScenarioError(
+            f"{scn.file}: video.camera: camera '{camera}' does not exist in {cfg.model.name}; "
+            f"available cameras: {names}"
+        )
     if scn.system_type == "magnetic_needle":
         return _build_needle(scn, model)
     try:

@@ -87,11 +87,22 @@ def cmd_run(args) -> int:
     print(f"wrote {out.out_dir}/ (rollout.npz, metrics.json, plots)")
     if out.video:
         print(f"wrote {out.video}")
+
+    def num(v, fmt=".4g"):
+        return "n/a" if v is None else format(v, fmt)
+
     print(
         f"  steps {m['steps']}, max |u| {np.round(m['max_abs_u'], 4).tolist()}, "
-        f"min sigma {m['min_sigma']:.4g}, min barrier {m['min_barrier']:.4g}, "
-        f"final task error {m['final_task_error']:.3g}"
+        f"min sigma {num(m['min_sigma'])}, min barrier {num(m['min_barrier'])}, "
+        f"final task error {num(m['final_task_error'], '.3g')}"
     )
+    for key, label in (
+        ("rms_position_error_mm", "RMS position error [mm]"),
+        ("rms_orientation_error_rad", "RMS orientation error [rad]"),
+        ("max_current_A", "max current [A]"),
+    ):
+        if key in m:
+            print(f"  {label} {num(m[key])}")
     if "comparison" in m:
         print(
             "  spike ratio (without / with CBF) "
@@ -157,7 +168,7 @@ def inspect_state(scn, state: np.ndarray) -> dict:
     system = build_system(scn)
     if len(state) != system.n_state:
         raise ScenarioError(
-            f"--state: expected {system.n_state} values (the state x), got {len(state)}"
+            f"{scn.file}: --state: expected {system.n_state} values (the state x), got {len(state)}"
         )
     barriers = build_barriers(scn, system)
     rep = analyze(system.compute_phi(state))

@@ -58,6 +58,10 @@ class ProxsuiteSolver(QpSolver):
     Tolerances follow what agreed with an exact active-set solver to 1e-6 on these small
     problems: eps_abs 1e-9, eps_rel 0, duality-gap check at 1e-9. The first solve is cold (a
     warm start before any solve crashes ProxSuite 0.8); later ones warm-start from the last.
+
+    With box constraints, ProxSuite's default infeasibility tolerances (1e-4) declared about 3 %
+    of feasible warm-started problems PRIMAL_INFEASIBLE; they are tightened to 1e-10, and a
+    warm-started solve that still fails is retried once, cold, on a fresh QP object.
     """
 
     name = "proxsuite"
@@ -68,17 +72,22 @@ class ProxsuiteSolver(QpSolver):
 
         self._proxsuite = proxsuite
         self.eps_abs = eps_abs
-        self._qp = proxsuite.proxqp.dense.QP(n, 0, n_rows, box_constraints=box)
-        st = self._qp.settings
-        st.eps_abs = eps_abs
-        st.eps_rel = 0.0
-        st.check_duality_gap = True
-        st.eps_duality_gap_abs = eps_abs
-        st.eps_duality_gap_rel = 0.0
-        st.verbose = False
+        self._qp = self._new_qp()
         self._initialized = False
         self._upper = np.full(n_rows, INF)
         self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+    def _new_qp(self):
+        qp = self._proxsuite.proxqp.dense.QP(self.n, 0, self.n_rows, box_constraints=self.box)
+        st = qp.settings
+        st.eps_abs = self.eps_abs
+        st.eps_rel = 0.0
+        st.check_duality_gap = True
+        st.eps_duality_gap_abs = self.eps_abs
+        st.eps_duality_gap_rel = 0.0
+        st.eps_primal_inf = st.eps_dual_inf = 1e-10  # the default 1e-4 gives false verdicts
+        st.verbose = False
+        return qp
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
         qp = self._qp
@@ -96,6 +105,14 @@ class ProxsuiteSolver(QpSolver):
         else:
             qp.update(H=H, g=g, C=C, l=l, u=self._upper, update_preconditioner=True, **box)
             qp.solve()
+            if qp.results.info.status != self._solved_status:
+                # A warm start can fail where a cold solve succeeds: retry once from scratch.
+                qp = self._qp = self._new_qp()
+                qp.init(H=H, g=g, A=None, b=None, C=C, l=l, u=self._upper, **box)
+                qp.solve()
+                qp.settings.initial_guess = (
+                    self._proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                )
         elapsed = time.perf_counter() - t0
         info = qp.results.info
         solved = info.status == self._solved_status

@@ -12,9 +12,10 @@ Numerics, all exact reformulations unless stated:
   keeps away (a state that starts there still gets a well-posed QP);
 - when v already satisfies every row and bound, u = v is optimal (zero cost) and the solver is not
   called;
-- with ``slack_penalty`` set, one slack s >= 0 relaxes every row (C u + s >= l) at cost
-  penalty * s^2, so input bounds can never make the QP infeasible (Remark 2); each relaxed step is
-  reported. Without it, a failed solve raises NoSolutionFound.
+- with ``slack_penalty`` set, one slack s >= 0 relaxes every row (C u + s >= l) at the exact
+  penalty cost penalty * s + s^2 / 2 (normalized units): s stays 0 whenever the rows can be met,
+  so input bounds can never make the QP infeasible (Remark 2) and each relaxed step is a real
+  violation, counted and reported. Without it, a failed solve raises NoSolutionFound.
 """
 
 from __future__ import annotations
@@ -121,8 +122,12 @@ class SafetyFilter:
             self._lb = np.concatenate([self.lower, [0.0]])[: self._nvar]
             self._ub = np.concatenate([self.upper, [INF]])[: self._nvar]
         if slack_penalty is not None:
+            # Exact (L1) penalty: cost penalty * s (+ s^2 / 2 for strict convexity). Whenever
+            # the hard problem is feasible and its multipliers are below the penalty, s = 0
+            # exactly; a quadratic penalty alone would relax every active row a little.
             self._C[:, m] = 1.0
-            self._H[m, m] = slack_penalty
+            self._H[m, m] = 1.0
+            self._g[m] = slack_penalty
 
     # ----------------------------------------------------------------------------------------
     def compute_cost_matrix(self, x: np.ndarray) -> np.ndarray:
@@ -185,6 +190,11 @@ class SafetyFilter:
                 iterations=0,
                 time_s=time.perf_counter() - t0,
             )
+        if self.slack_penalty is None and np.any((np.abs(Cu).max(axis=1) < 1e-12) & (p.l > 1e-9)):
+            # A violated row that no input can change (e.g. h < 0 where dh/dx g = 0): infeasible.
+            # Say so now: ProxSuite cannot certify it and ran to its iteration limit (~10 s).
+            nan = np.full(self._nvar, np.nan)
+            raise NoSolutionFound(p, QpSolution(nan, False, "row_without_input_gradient", 0, 0.0))
         sol = self.solver.solve(p.H, p.g, p.C, p.l, p.lb, p.ub)
         if not sol.solved or not math.isfinite(sol.x.sum()):
             raise NoSolutionFound(p, sol)

@@ -21,7 +21,7 @@ controller:
     - target: [0.6, 1.2]                                   # regular target
       until: 10.0
 barrier:
-  type: two_link_analytic   # or 'eigenvalue' (generic, numeric; same values)
+  type: two_link_analytic   # or eigenvalue: generic and numeric, same lambda_1 (and it adds lambda_2)
   eps: 0.05                 # lambda_1 >= eps, i.e. sigma_min >= 0.224
   class_k: linear
   gamma: 1.0                # [1/s]
