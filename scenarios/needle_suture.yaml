@@ -57,7 +57,9 @@ barrier:
 filter:
   solver: proxsuite
   weight: [1.0, 1.0, 1.0e-6]          # W on (xdot [m/s], ydot [m/s], thetadot [rad/s])
-  gamma_reg: [1.0e-9, 1.0e-9, 1.0e-9, 1.0e-9]   # Gamma [(m/s)^2 per A^2]: d < m needs it
+  # Gamma [(m/s)^2 per A^2]: d < m needs it. It also sets the conditioning: at 1e-9 Q spanned
+  # 7 decades and ProxSuite missed the exact optimum by 5e-3 A along the flat direction.
+  gamma_reg: [1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5]
   input_lower: [-4.0, -4.0, -4.0, -4.0]   # [A]
   input_upper: [4.0, 4.0, 4.0, 4.0]
   slack_penalty: 1.0e6      # bounds can make the CBF rows infeasible: relax, count, report

@@ -19,6 +19,8 @@ STRIDE = 5  # keep every 5th control step
 #: golden name -> (scenario file, overrides)
 GOLDENS = {
     "two_link_singularity": (ROOT / "scenarios" / "two_link_singularity.yaml", []),
+    # The first 20 s of the suture: approach, two stitches and the barrier's tilt at 14-18 s.
+    "needle_suture": (ROOT / "scenarios" / "needle_suture.yaml", ["simulation.duration=20.0"]),
 }
 
 

@@ -17,6 +17,8 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 ATOL = {"t": 1e-12, "x": 1e-6, "u": 1e-5, "h": 1e-6}
+#: The needle's state is in metres and its barrier in squared unit-cube units: tighter.
+ATOL_BY_NAME = {"needle_suture": {"t": 1e-12, "x": 1e-8, "u": 1e-6, "h": 1e-9}}
 REGENERATE = "python tests/regenerate_goldens.py"
 
 
@@ -44,10 +46,14 @@ def _compare(name: str, actual: dict, golden: dict) -> None:
     assert int(actual["steps"]) == int(golden["steps"])
     assert int(actual["stride"]) == int(golden["stride"])
     assert float(actual["dt"]) == float(golden["dt"])
-    for key, atol in ATOL.items():
+    for key, atol in ATOL_BY_NAME.get(name, ATOL).items():
         a, g = actual[key], golden[key]
         assert a.shape == g.shape, f"{name}: {key} shape {a.shape} != golden {g.shape}"
-        err = float(np.max(np.abs(a - g))) if a.size else 0.0
+        # Unused barrier rows are +inf in both: they must agree exactly, the rest within atol.
+        same_inf = np.isinf(a) & np.isinf(g) & (np.sign(a) == np.sign(g))
+        assert np.array_equal(np.isinf(a), np.isinf(g)), f"{name}: {key} unused rows moved"
+        diff = np.abs(np.where(same_inf, 0.0, a) - np.where(same_inf, 0.0, g))
+        err = float(np.max(diff)) if a.size else 0.0
         assert err <= atol, (
             f"{name}: {key} differs from the golden by {err:.3g} (tolerance {atol:g}); if the "
             f"change is intended, regenerate with `{REGENERATE}`"
@@ -60,11 +66,12 @@ def test_golden_trajectory(name: str) -> None:
     _compare(name, REGEN.compute_golden(name), golden)
 
 
-def test_golden_is_solver_independent() -> None:
+@pytest.mark.parametrize("name", sorted(REGEN.GOLDENS))
+def test_golden_is_solver_independent(name: str) -> None:
     """An exact active-set backend reproduces the golden within the same tolerances."""
-    golden = _load_golden("two_link_singularity")
-    actual = REGEN.compute_golden("two_link_singularity", ["filter.solver=qpsolvers:daqp"])
-    _compare("two_link_singularity (daqp)", actual, golden)
+    golden = _load_golden(name)
+    actual = REGEN.compute_golden(name, ["filter.solver=qpsolvers:daqp"])
+    _compare(name, actual, golden)
 
 
 def test_golden_file_is_small_and_plausible() -> None:
