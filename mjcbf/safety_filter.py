@@ -48,7 +48,7 @@ class CbfProblem:
     v: np.ndarray  # nominal input (m,)
 
 
-@dataclass
+@dataclass(slots=True)
 class FilterResult:
     u: np.ndarray  # filtered input (m,)
     h: np.ndarray  # barrier values (k,)
@@ -105,6 +105,8 @@ class SafetyFilter:
         self.active_tolerance = active_tolerance
         self._m = m
         self._reg_eye = regularization * np.eye(m)
+        self._no_rows = np.zeros(sum(b.n_rows for b in self.barriers), dtype=bool)
+        self._no_rows.flags.writeable = False
         self.n_rows = sum(b.n_rows for b in self.barriers)
         self.labels = [label for b in self.barriers for label in b.labels]
 
@@ -138,10 +140,9 @@ class SafetyFilter:
             Q += self.gamma_reg
         return Q
 
-    def build_problem(self, x: np.ndarray, v: np.ndarray) -> CbfProblem:
-        """The step's QP (without solving it), so tests can inspect it."""
+    def _rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Barrier values h (k,) and the raw CBF rows A u >= b (A (k, m), b (k,))."""
         sys = self.system
-        m = self._m
         if len(self.barriers) == 1:  # the common case, without concatenation
             bv = self.barriers[0].evaluate(sys, x)
             h, grad = bv.h, bv.grad
@@ -153,12 +154,17 @@ class SafetyFilter:
         b = -self.class_k(h)  # -alpha(h) - L_f h
         if not sys.driftless:
             b -= grad @ sys.drift(x)
+        return h, A, b
+
+    def _fill(self, x: np.ndarray, v: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Write the normalized QP into the reused buffers; returns the row scales (k,)."""
+        m = self._m
         scale = np.sqrt((A * A).sum(axis=1))
-        scale[scale < 1e-12] = 1.0
+        self._unreachable = scale < 1e-12  # rows no input can change
+        scale[self._unreachable] = 1.0
         np.divide(A, scale[:, None], out=self._C[:, :m])
         np.divide(b, scale, out=self._l)
         np.maximum(self._l, -INF, out=self._l)  # unused rows (h = +inf) are always satisfied
-
         Q = self.compute_cost_matrix(x)
         q_scale = Q.trace() / m
         if q_scale > 0:
@@ -166,23 +172,30 @@ class SafetyFilter:
         Q += self._reg_eye
         self._H[:m, :m] = Q
         np.matmul(Q, -v, out=self._g[:m])
+        return scale
+
+    def build_problem(self, x: np.ndarray, v: np.ndarray) -> CbfProblem:
+        """The step's QP (without solving it), so tests can inspect it."""
+        v = np.asarray(v, dtype=float)
+        h, A, b = self._rows(x)
+        scale = self._fill(x, v, A, b)
         return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
 
     def filter(self, x: np.ndarray, v: np.ndarray) -> FilterResult:
         """Safe input closest to v in the task-space metric Q(x)."""
         t0 = time.perf_counter()
         v = np.asarray(v, dtype=float)
-        p = self.build_problem(x, v)
-        m = self._m
-        Cu = p.C[:, :m]
-        margin_v = Cu @ v
-        margin_v -= p.l
-        in_bounds = not self.has_bounds or bool((v >= self.lower).all() and (v <= self.upper).all())
-        if margin_v.min() >= 0.0 and in_bounds:
+        h, A, b = self._rows(x)
+        # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
+        # Checked on the raw rows, before the cost is even formed (positive row scaling does not
+        # change which rows hold).
+        if (A @ v - b).min() >= 0.0 and (
+            not self.has_bounds or ((v >= self.lower).all() and (v <= self.upper).all())
+        ):
             return FilterResult(
                 u=v.copy(),
-                h=p.h,
-                active=np.zeros(self.n_rows, dtype=bool),
+                h=h,
+                active=self._no_rows,
                 status="inactive",
                 solver_called=False,
                 slack=0.0,
@@ -190,23 +203,38 @@ class SafetyFilter:
                 iterations=0,
                 time_s=time.perf_counter() - t0,
             )
-        if self.slack_penalty is None and np.any((np.abs(Cu).max(axis=1) < 1e-12) & (p.l > 1e-9)):
+        m = self._m
+        scale = self._fill(x, v, A, b)
+        Cu = self._C[:, :m]
+        if (
+            self.slack_penalty is None
+            and self._unreachable.any()
+            and (self._unreachable & (self._l > 1e-9)).any()
+        ):
             # A violated row that no input can change (e.g. h < 0 where dh/dx g = 0): infeasible.
             # Say so now: ProxSuite cannot certify it and ran to its iteration limit (~10 s).
             nan = np.full(self._nvar, np.nan)
-            raise NoSolutionFound(p, QpSolution(nan, False, "row_without_input_gradient", 0, 0.0))
-        sol = self.solver.solve(p.H, p.g, p.C, p.l, p.lb, p.ub)
+            problem = CbfProblem(
+                self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
+            )
+            raise NoSolutionFound(
+                problem, QpSolution(nan, False, "row_without_input_gradient", 0, 0.0)
+            )
+        sol = self.solver.solve(self._H, self._g, self._C, self._l, self._lb, self._ub)
         if not sol.solved or not math.isfinite(sol.x.sum()):
-            raise NoSolutionFound(p, sol)
+            problem = CbfProblem(
+                self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
+            )
+            raise NoSolutionFound(problem, sol)
         u = sol.x[:m]
         slack = float(sol.x[m]) if self.slack_penalty is not None else 0.0
         margin = Cu @ u
-        margin -= p.l
+        margin -= self._l
         worst = float(margin.min())
         relaxed = slack > self.active_tolerance
         return FilterResult(
             u=u,
-            h=p.h,
+            h=h,
             active=margin <= self.active_tolerance,
             status="relaxed" if relaxed else "solved",
             solver_called=True,
