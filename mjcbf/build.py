@@ -32,6 +32,7 @@ class Setup:
     controller: TaskSpaceController
     barriers: list[Barrier]
     safety_filter: SafetyFilter | None
+    warnings: list[str]
 
 
 def default_cache_dir() -> Path:
@@ -207,8 +208,71 @@ def build_controller(scn: Scenario, system: ControlAffineSystem) -> TaskSpaceCon
     return TaskSpaceController(system, build_reference(scn), scn.controller.kp)
 
 
+def check_setup(scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]) -> list[str]:
+    """Warnings about a scenario that runs but may not do what the user expects."""
+    warnings = []
+    x0 = system.state()
+    h0 = np.concatenate([b.evaluate(system, x0).h for b in barriers]) if barriers else []
+    sigma0 = float(np.linalg.svd(system.compute_phi(x0), compute_uv=False)[-1])
+    if sigma0 < 1e-9:
+        warnings.append(
+            f"{scn.file}: system.initial_state: the initial state is singular "
+            f"(sigma_min = {sigma0:.2g}): no input can move the barrier there at first order; "
+            "without filter.slack_penalty the filtered run stops at the first QP"
+        )
+    elif len(h0) and np.min(h0) < 0:
+        warnings.append(
+            f"{scn.file}: system.initial_state: the initial state is outside the safe set "
+            f"(min h = {np.min(h0):.3g}); the filter drives it back (metrics: recovered_at_s)"
+        )
+    if isinstance(system, MujocoArm) and scn.controller.waypoints:
+        reach = sum(system.planar_link_lengths())
+        anchor = system.first_joint_anchor()
+        for k, w in enumerate(scn.controller.waypoints):
+            dist = float(np.linalg.norm(w.target - anchor))
+            if dist > reach + 1e-9:
+                warnings.append(
+                    f"{scn.file}: controller.waypoints[{k}].target: {dist:.3g} m from the first "
+                    f"joint, beyond the arm's reach ({reach:.3g} m); the arm will stretch toward "
+                    "it, into the singularity"
+                )
+    return warnings
+
+
+def check_barrier_satisfiable(scn: Scenario, system: ControlAffineSystem) -> None:
+    """Refuse an eps no state can meet (lambda_i >= eps nowhere): the run could only fail."""
+    cfg = scn.barrier
+    if cfg.type not in ("two_link_analytic", "eigenvalue"):
+        return
+    if cfg.type == "two_link_analytic":
+        from mjcbf.barriers import two_link_eigenvalues
+
+        l1, l2 = system.planar_link_lengths()
+        best = float(np.max(two_link_eigenvalues(np.linspace(-np.pi, np.pi, 20001), l1, l2)[0]))
+        how = "its largest value over q2"
+    else:
+        rng = np.random.default_rng(0)
+        samples = rng.uniform(-np.pi, np.pi, (2000, system.n_state))
+        best = max(float(np.linalg.eigvalsh(_gram(system.compute_phi(q)))[0]) for q in samples)
+        how = "the largest over 2000 sampled states"
+    if cfg.eps >= best:
+        raise ScenarioError(
+            f"{scn.file}: barrier.eps: {cfg.eps:g} can never be satisfied: lambda_1 of this "
+            f"model is at most {best:.4g} ({how}); choose eps below it"
+        )
+
+
+def _gram(phi: np.ndarray) -> np.ndarray:
+    from mjcbf.singularity import compute_gram
+
+    return compute_gram(phi)
+
+
 def build(scn: Scenario, cbf: bool = True) -> Setup:
     system = build_system(scn)
+    check_barrier_satisfiable(scn, system)
     barriers = build_barriers(scn, system)
     flt = build_filter(scn, system, barriers) if cbf else None
-    return Setup(scn, system, build_controller(scn, system), barriers, flt)
+    warnings = check_setup(scn, system, barriers)
+    system.set_state(scn.system.initial_state)  # the checks must leave no trace
+    return Setup(scn, system, build_controller(scn, system), barriers, flt, warnings)

@@ -7,14 +7,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from mjcbf.schema import ScenarioError
 
-EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -84,6 +86,13 @@ def cmd_run(args) -> int:
         )
         return EXIT_INTERNAL
     m = out.metrics
+    if m.get("interrupted"):
+        print(
+            f"mjcbf: interrupted: {m['stop_reason'] or 'while rendering'}; the steps so far "
+            f"are saved in {out.out_dir}/ (metrics.json: complete false)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     print(f"wrote {out.out_dir}/ (rollout.npz, metrics.json, plots)")
     if out.video:
         print(f"wrote {out.video}")
@@ -215,9 +224,16 @@ def cmd_inspect(args) -> int:
     return EXIT_OK
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # a kill (SIGTERM) saves what exists, like Ctrl-C
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         commands = {"run": cmd_run, "map": cmd_map, "inspect": cmd_inspect}
         return commands[args.command](args)
@@ -228,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("mjcbf: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:
             raise
@@ -238,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

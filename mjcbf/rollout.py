@@ -33,6 +33,7 @@ class Rollout:
     barrier_labels: list[str] = field(default_factory=list)
     complete: bool = True
     stop_reason: str = ""
+    interrupted: bool = False  # stopped by Ctrl-C (or SIGTERM)
 
     @property
     def steps(self) -> int:
@@ -58,7 +59,7 @@ class Rollout:
                 value = data[f.name]
                 if f.name in ("dt",):
                     value = float(value)
-                elif f.name == "complete":
+                elif f.name in ("complete", "interrupted"):
                     value = bool(value)
                 elif f.name == "stop_reason":
                     value = str(value)

@@ -63,7 +63,22 @@ def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, object]:
     if setup.safety_filter is not None:
         metrics["filter"] = setup.safety_filter.describe()
     metrics["eps"] = scn.barrier.eps
+    metrics["interrupted"] = bool(rollout.interrupted)
+    metrics["warnings"] = list(setup.warnings)
+    metrics.update(recovery_metrics(rollout))
     return rollout, metrics, setup
+
+
+def recovery_metrics(r: Rollout) -> dict:
+    """For a start outside the safe set: the initial margin and when every barrier held again."""
+    if not r.steps or not r.h.size:
+        return {}
+    worst = r.h.min(axis=1)
+    out = {"initial_min_barrier": float(worst[0])}
+    if worst[0] < 0:
+        safe = np.flatnonzero(worst >= 0)
+        out["recovered_at_s"] = float(r.t[safe[0]]) if safe.size else None
+    return out
 
 
 def needle_metrics(r: Rollout, barriers) -> dict:
@@ -105,8 +120,10 @@ def run_scenario(
     """
     out_root = Path(out_root)
     rollout, metrics, setup = simulate_scenario(scn, cbf)
+    for warning in setup.warnings:
+        print(f"mjcbf: warning: {warning}", file=log)
     nominal = None
-    if cbf:
+    if cbf and not rollout.interrupted:
         nominal, nominal_metrics, _ = simulate_scenario(scn, cbf=False)
         metrics["comparison"] = {
             "nominal_max_abs_u": nominal_metrics["max_abs_u"],
@@ -117,30 +134,37 @@ def run_scenario(
         nominal_dir = out_root / run_name(scn, False)
         nominal.save(nominal_dir / "rollout.npz")
         write_json(nominal_dir / "metrics.json", nominal_metrics)
+        metrics["interrupted"] |= nominal.interrupted
 
     out_dir = out_root / run_name(scn, cbf)
     out = RunOutput(out_dir, rollout, metrics, nominal)
     rollout.save(out_dir / "rollout.npz")
     out.files.append(out_dir / "rollout.npz")
-    filtered = rollout if cbf else None
-    base = nominal if cbf else rollout
-    if scn.system_type == "magnetic_needle":
-        out.files += write_needle_plots(scn, base, filtered, out_dir)
-    else:
-        out.files += write_arm_plots(scn, setup, base, filtered, out_dir)
-
-    if make_video:
-        path = Path(video) if video else Path("videos") / f"{run_name(scn, cbf)}.mp4"
+    filtered, base = (rollout, nominal) if cbf else (None, rollout)  # nominal: None if stopped
+    runs = [r for r in (base, filtered) if r is not None]
+    if all(r.steps > 0 for r in runs):
         if scn.system_type == "magnetic_needle":
-            from mjcbf.build import build_reference
-            from mjcbf.needle_outputs import render_needle_video
-
-            limit = None if scn.filter.input_upper is None else float(scn.filter.input_upper.max())
-            frames = render_needle_video(
-                scn, setup.system, rollout, path, build_reference(scn).points, limit, log=log
-            )
+            out.files += write_needle_plots(scn, base, filtered, out_dir)
         else:
-            frames = render_rollout_video(scn, setup.system, rollout, path, log=log)
+            out.files += write_arm_plots(scn, setup, base, filtered, out_dir)
+    else:
+        metrics["plots"] = "skipped: a run has no steps"
+
+    if make_video and metrics["interrupted"]:
+        metrics["video"] = {"skipped": "run interrupted"}
+    elif make_video and rollout.steps == 0:
+        metrics["video"] = {"skipped": "no steps to show"}
+    elif make_video:
+        path = Path(video) if video else Path("videos") / f"{run_name(scn, cbf)}.mp4"
+        try:
+            frames = render(scn, setup, rollout, path, log)
+        except KeyboardInterrupt:
+            # The MP4 was being written under a temporary name, now removed: save the rest.
+            metrics["interrupted"] = True
+            metrics["video"] = {"path": str(path), "interrupted": True}
+            write_json(out_dir / "metrics.json", metrics)
+            out.files.append(out_dir / "metrics.json")
+            return out
         metrics["video"] = {
             "path": str(path),
             "frames": frames,
@@ -153,6 +177,19 @@ def run_scenario(
     write_json(out_dir / "metrics.json", metrics)  # last: its presence marks a finished run
     out.files.append(out_dir / "metrics.json")
     return out
+
+
+def render(scn: Scenario, setup, rollout: Rollout, path: Path, log) -> int:
+    """The scenario's video of ``rollout``; returns the frame count."""
+    if scn.system_type == "magnetic_needle":
+        from mjcbf.build import build_reference
+        from mjcbf.needle_outputs import render_needle_video
+
+        limit = None if scn.filter.input_upper is None else float(scn.filter.input_upper.max())
+        return render_needle_video(
+            scn, setup.system, rollout, path, build_reference(scn).points, limit, log=log
+        )
+    return render_rollout_video(scn, setup.system, rollout, path, log=log)
 
 
 def write_arm_plots(scn, setup, base, filtered, out_dir: Path) -> list[Path]:

@@ -57,39 +57,50 @@ def simulate(
     )
     done = steps
     every = max(1, steps // 50)
-    for i in range(steps):
-        t = i * dt
-        x = system.state()
-        u_ref, z_ref = controller.compute(t, x)
-        r.x[i], r.u_ref[i], r.z_ref[i] = x, u_ref, z_ref
-        r.z[i] = system.task(x)
-        r.sigma_min[i] = np.linalg.svd(system.compute_phi(x), compute_uv=False)[-1]
-        if has_qpos:
-            r.qpos[i] = system.data.qpos
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_ref))):
-            what = "state" if not np.all(np.isfinite(x)) else "nominal input"
-            done, r.stop_reason = i, f"non-finite {what} at t = {t:.4f} s"
-            break
-        if safety_filter is not None:
-            try:
-                res = safety_filter.filter(x, u_ref)
-            except NoSolutionFound as exc:
-                r.filter_status[i] = STATUS_CODES["failed"]
-                done, r.stop_reason = i, f"QP failed at t = {t:.4f} s: {exc}"
+    i = 0
+    try:
+        for i in range(steps):
+            t = i * dt
+            x = system.state()
+            r.x[i] = x
+            if has_qpos:
+                r.qpos[i] = system.data.qpos
+            if not np.all(np.isfinite(x)):
+                done, r.stop_reason = i, f"non-finite state at t = {t:.4f} s: {x.tolist()}"
                 break
-            u = res.u
-            r.h[i], r.active[i] = res.h, res.active
-            r.filter_status[i] = STATUS_CODES[res.status]
-            r.filter_time_us[i] = res.time_s * 1e6
-            r.slack[i], r.max_violation[i] = res.slack, res.max_violation
-        else:
-            u = u_ref
-            if barriers:
-                r.h[i] = np.concatenate([b.evaluate(system, x).h for b in barriers])
-        r.u[i] = u
-        system.step(u, dt)
-        if progress is not None and i % every == 0:
-            progress((i + 1) / steps)
+            u_ref, z_ref = controller.compute(t, x)
+            r.u_ref[i], r.z_ref[i] = u_ref, z_ref
+            r.z[i] = system.task(x)
+            if not np.all(np.isfinite(z_ref)):
+                done, r.stop_reason = i, f"non-finite reference at t = {t:.4f} s"
+                break
+            if not np.all(np.isfinite(u_ref)):
+                done, r.stop_reason = i, f"non-finite nominal input at t = {t:.4f} s"
+                break
+            r.sigma_min[i] = np.linalg.svd(system.compute_phi(x), compute_uv=False)[-1]
+            if safety_filter is not None:
+                try:
+                    res = safety_filter.filter(x, u_ref)
+                except NoSolutionFound as exc:
+                    r.filter_status[i] = STATUS_CODES["failed"]
+                    done, r.stop_reason = i, f"QP failed at t = {t:.4f} s: {exc}"
+                    break
+                u = res.u
+                r.h[i], r.active[i] = res.h, res.active
+                r.filter_status[i] = STATUS_CODES[res.status]
+                r.filter_time_us[i] = res.time_s * 1e6
+                r.slack[i], r.max_violation[i] = res.slack, res.max_violation
+            else:
+                u = u_ref
+                if barriers:
+                    r.h[i] = np.concatenate([b.evaluate(system, x).h for b in barriers])
+            r.u[i] = u
+            system.step(u, dt)
+            if progress is not None and i % every == 0:
+                progress((i + 1) / steps)
+    except KeyboardInterrupt:
+        # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
+        done, r.stop_reason, r.interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
     if done < steps:
         r.complete = False
         for name in (

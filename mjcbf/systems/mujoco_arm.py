@@ -162,6 +162,13 @@ class MujocoArm(ControlAffineSystem):
         s.qvel[:] = 0.0
         return out
 
+    def first_joint_anchor(self) -> np.ndarray:
+        """Task-space position of the first actuated joint's anchor [m] (fixed for a base joint)."""
+        s = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, s)
+        j = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, self.joint_names[0])
+        return s.xanchor[j][self._rows].copy()
+
     def planar_link_lengths(self) -> tuple[float, ...]:
         """Distances between consecutive joint anchors and the task site [m] (at qpos0)."""
         s = mujoco.MjData(self.model)
