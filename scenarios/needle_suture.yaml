@@ -62,7 +62,10 @@ filter:
   gamma_reg: [1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5]
   input_lower: [-4.0, -4.0, -4.0, -4.0]   # [A]
   input_upper: [4.0, 4.0, 4.0, 4.0]
-  slack_penalty: 1.0e6      # bounds can make the CBF rows infeasible: relax, count, report
+  # Bounds can make the CBF rows infeasible: one slack relaxes them at an exact (L1) penalty,
+  # in normalized units: above the rows' multipliers (order 1), far below 1e6, where ProxSuite
+  # needed up to 18000 iterations (130 ms) per QP. Relaxed steps are counted in metrics.
+  slack_penalty: 1.0e3
 video:
   fps: 30
   width: 640
