@@ -7,6 +7,7 @@ decorations (targets, trails, ghosts) come from a callback that adds geoms to th
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -170,13 +171,22 @@ def text_progress(label: str, stream=None) -> Callable[[float], None]:
     """A one-line progress indicator on stderr: '[label]  42%'."""
     stream = stream or sys.stderr
     last = [-1]
+    tty = bool(getattr(stream, "isatty", lambda: False)())
+    t0 = time.perf_counter()
 
     def report(fraction: float) -> None:
         pct = int(fraction * 100)
-        if pct != last[0]:
+        # On a terminal: one line updated in place; in a log: a line every 10 %.
+        step = 1 if tty else 10
+        if pct // step != last[0] // step or (pct >= 100 and last[0] < 100):
             last[0] = pct
-            end = "\n" if pct >= 100 else ""
-            stream.write(f"\r[{label}] {pct:3d}%{end}")
+            elapsed = time.perf_counter() - t0
+            eta = elapsed * (1 - fraction) / fraction if fraction > 0 else 0.0
+            text = f"[{label}] {pct:3d}%  {elapsed:5.1f} s elapsed, ~{eta:4.1f} s left"
+            if tty:
+                stream.write(f"\r{text}" + ("\n" if pct >= 100 else ""))
+            else:
+                stream.write(text + "\n")
             stream.flush()
 
     return report
