@@ -1,10 +1,14 @@
-"""A kinematic arm on any MJCF model: qdot = u, task = a site's position.
+"""A kinematic arm on any MJCF model: qdot = u, task = a site's position and/or orientation.
 
 The paper's arm model is first order (qdot = u, f = 0, g = I). MuJoCo's dynamics are second
 order, so we realize the kinematic model exactly: each control step sets ``qvel = u`` and
 integrates the joint positions with ``mj_integratePos`` (zero-order hold, exact for hinge and
 slide joints), then recomputes kinematics. No forces, no tracking error; the MuJoCo model
 supplies geometry, Jacobians (``mj_jacSite``, ``mj_jacDot``) and rendering.
+
+Task rows: ``x, y, z`` (site position [m], rows of ``jacp``) and ``rx, ry, rz`` (site orientation
+as a world-frame rotation vector [rad], rows of the angular-velocity Jacobian ``jacr``; the error
+is formed on SO(3), see mjcbf.orientation), in any order and combination.
 """
 
 from __future__ import annotations
@@ -15,9 +19,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjcbf.orientation import (
+    POSITION_COMPONENTS,
+    TASK_COMPONENTS,
+    mat_to_quat,
+    orientation_error,
+    quat_to_rotvec,
+    split_components,
+)
 from mjcbf.systems.base import ControlAffineSystem
-
-POSITION_COMPONENTS = {"x": 0, "y": 1, "z": 2}
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -68,20 +78,32 @@ class MujocoArm(ControlAffineSystem):
         self.dof_adr = np.array([model.jnt_dofadr[j] for j in joint_ids], dtype=int)
 
         for c in components:
-            if c not in POSITION_COMPONENTS:
+            if c not in TASK_COMPONENTS:
                 raise ModelError(
-                    f"task component '{c}' is not supported; allowed: {list(POSITION_COMPONENTS)}"
+                    f"task component '{c}' is not supported; allowed: {list(TASK_COMPONENTS)}"
                 )
+        if len(set(components)) != len(components):
+            raise ModelError(f"task components repeat: {list(components)}")
         self.components = list(components)
-        self._rows = np.array([POSITION_COMPONENTS[c] for c in components], dtype=int)
-        self._ix = np.ix_(self._rows, self.dof_adr)  # precomputed: np.ix_ per call is slow
+        pos, rot, axes = split_components(self.components)
+        #: task indices of the position rows and of the rotation rows
+        self.position_index, self.rotation_index = pos, rot
+        self._has_rotation = bool(rot)
+        # world axes (x, y, z) of the position rows, in task order
+        self._rows = np.array([POSITION_COMPONENTS[self.components[i]] for i in pos], dtype=int)
+        self._axes = np.array(axes, dtype=int)  # 0-2 position, 3-5 rotation, per task row
+        self._ix = np.ix_(self._axes, self.dof_adr)  # precomputed: np.ix_ per call is slow
+        # rotation-vector entry (0-2) of each rotation row, for the SO(3) error
+        self._rot_axes = self._axes[rot] - 3
 
         self.n_state = self.n_input = len(joint_ids)
-        self.n_task = len(self._rows)
+        self.n_task = len(self.components)
 
         # Buffers reused every call: the control loop must not allocate what it can keep.
-        self._jacp = np.zeros((3, model.nv))
-        self._jacr = np.zeros((3, model.nv))
+        # jacp and jacr are contiguous row blocks of one (6, nv) array: J is one fancy index.
+        self._jac = np.zeros((6, model.nv))
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
+        self._pose = np.zeros(6)  # site position and rotation vector
         self._cached_key = b""
         self._eye = np.eye(self.n_input)
         self._zeros = np.zeros(self.n_state)
@@ -128,10 +150,16 @@ class MujocoArm(ControlAffineSystem):
             s.qpos[self.qpos_adr] = x
             mujoco.mj_kinematics(self.model, s)
             mujoco.mj_comPos(self.model, s)
-            mujoco.mj_jacSite(self.model, s, self._jacp, None, self.site_id)
-            self._J = self._jacp[self._ix]  # a fresh array: earlier results stay valid
+            jacr = self._jacr if self._has_rotation else None
+            mujoco.mj_jacSite(self.model, s, self._jacp, jacr, self.site_id)
+            self._J = self._jac[self._ix]  # a fresh array: earlier results stay valid
             self._J.flags.writeable = False
-            self._z = s.site_xpos[self.site_id][self._rows]
+            if self._has_rotation:
+                self._pose[:3] = s.site_xpos[self.site_id]
+                self._pose[3:] = quat_to_rotvec(mat_to_quat(s.site_xmat[self.site_id]))
+                self._z = self._pose[self._axes]
+            else:
+                self._z = s.site_xpos[self.site_id][self._rows]
             self._z.flags.writeable = False
             self._cached_key = key
         return self._scratch
@@ -141,15 +169,34 @@ class MujocoArm(ControlAffineSystem):
         return self._z
 
     def task_jacobian(self, x: np.ndarray) -> np.ndarray:
-        """J(x) (d, n), read-only (cached per state)."""
+        """J(x) (d, n), read-only (cached per state).
+
+        Rotational rows are the angular-velocity Jacobian (world frame): they map qdot to the
+        site's angular velocity, not to the rate of the recorded rotation vector.
+        """
         self._prepare(x)
         return self._J
+
+    def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """z_ref - z for position rows; the rotation vector of R_ref R^T for rotation rows."""
+        if not self._has_rotation:
+            return z_ref - z
+        err = np.asarray(z_ref, dtype=float) - z
+        rot = self.rotation_index
+        r_ref, r = np.zeros(3), np.zeros(3)
+        r_ref[self._rot_axes] = np.asarray(z_ref)[rot]
+        r[self._rot_axes] = np.asarray(z)[rot]
+        err[rot] = orientation_error(r_ref, r)[self._rot_axes]
+        return err
 
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
         return self.task_jacobian(x)  # g = I
 
     def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
-        """dJ/dq_k (n, d, n), exact: mj_jacDot with a unit joint velocity along q_k."""
+        """dJ/dq_k (n, d, n), exact: mj_jacDot with a unit joint velocity along q_k.
+
+        Position rows from its ``jacp`` output, rotation rows from its ``jacr`` output.
+        """
         s = self._prepare(x)
         out = np.empty((self.n_state, self.n_task, self.n_input))
         point = s.site_xpos[self.site_id]
@@ -158,12 +205,13 @@ class MujocoArm(ControlAffineSystem):
             s.qvel[dof] = 1.0
             mujoco.mj_comVel(self.model, s)
             mujoco.mj_jacDot(self.model, s, self._jacp, self._jacr, point, self.site_body)
-            out[k] = self._jacp[self._ix]
+            out[k] = self._jac[self._ix]
         s.qvel[:] = 0.0
         return out
 
     def first_joint_anchor(self) -> np.ndarray:
-        """Task-space position of the first actuated joint's anchor [m] (fixed for a base joint)."""
+        """The first actuated joint's anchor [m] in the task's position components, in task order
+        (fixed for a base joint; empty for an orientation-only task)."""
         s = mujoco.MjData(self.model)
         mujoco.mj_kinematics(self.model, s)
         j = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, self.joint_names[0])

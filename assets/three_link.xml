@@ -1,0 +1,40 @@
+<!-- Planar 3-link arm: l1 = 1.0, l2 = 0.8, l3 = 0.6 m, joints about z, end-effector site at the
+     tip. With a 2-D position task it is redundant (d = 2 < m = 3); its only position
+     singularities are the configurations with all links on one line (q2, q3 in {0, pi}), e.g.
+     fully stretched. Kinematic use only (qdot = u), so masses are nominal. -->
+<mujoco model="three_link">
+  <compiler angle="radian"/>
+  <option timestep="0.01" gravity="0 0 0"/>
+  <visual>
+    <global offwidth="1280" offheight="720"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.85 0.85 0.85"
+             width="512" height="512"/>
+    <material name="grid" texture="grid" texrepeat="8 8"/>
+    <material name="link" rgba="0.25 0.45 0.75 1"/>
+    <material name="joint" rgba="0.15 0.15 0.15 1"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 7" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" pos="0 0 -0.1" size="5 5 0.1" material="grid"/>
+    <camera name="overview" pos="0 0.2 7.2" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <body name="link1">
+      <joint name="j1" type="hinge" axis="0 0 1"/>
+      <geom type="cylinder" size="0.07 0.06" material="joint"/>
+      <geom type="capsule" fromto="0 0 0 1 0 0" size="0.04" material="link"/>
+      <body name="link2" pos="1 0 0">
+        <joint name="j2" type="hinge" axis="0 0 1"/>
+        <geom type="cylinder" size="0.06 0.06" material="joint"/>
+        <geom type="capsule" fromto="0 0 0 0.8 0 0" size="0.035" material="link"/>
+        <body name="link3" pos="0.8 0 0">
+          <joint name="j3" type="hinge" axis="0 0 1"/>
+          <geom type="cylinder" size="0.05 0.06" material="joint"/>
+          <geom type="capsule" fromto="0 0 0 0.6 0 0" size="0.03" material="link"/>
+          <site name="end_effector" pos="0.6 0 0" size="0.04" rgba="0.9 0.3 0.1 1"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
