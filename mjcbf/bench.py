@@ -52,8 +52,11 @@ BEGIN, END = "<!-- BEGIN mjcbf bench -->", "<!-- END mjcbf bench -->"
 #: shortened scenarios for --quick (they still contain solver calls)
 QUICK_OVERRIDES = {
     "mujoco_arm": ["simulation.duration=2.0", "video.duration=0.5"],
-    "magnetic_needle": ["simulation.duration=15.0", "video.duration=0.5"],
+    "magnetic_needle": ["simulation.duration=12.0", "video.duration=0.5"],
 }
+
+#: clean rollouts per scenario type (pooled for the filter-step statistics; 1 with --quick)
+ROLLOUT_REPEATS = {"mujoco_arm": 5, "magnetic_needle": 3}
 
 #: acceptance targets of the benchmark issue
 TARGETS = {
@@ -161,6 +164,7 @@ def machine_info() -> dict:
             "openblas_core_detected": _openblas_core(),
             "mujoco_gl": os.environ.get("MUJOCO_GL"),
             "load_average_start": list(os.getloadavg()),
+            "speed_probe_us_start": speed_probe(),
         },
     }
 
@@ -180,6 +184,73 @@ def _timed(module, name: str, into: dict, key: str):
 
     with mock.patch.object(module, name, wrapper):
         yield
+
+
+def _cpu_counters() -> tuple[float, float, float]:
+    """(busy, steal) CPU seconds of the whole machine (/proc/stat, all cores) and this
+    process's own CPU seconds (all threads, plus finished children such as ffmpeg)."""
+    own = sum(os.times()[:4])
+    try:
+        vals = [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:9]]
+    except (OSError, ValueError):
+        return math.nan, math.nan, own
+    tick = os.sysconf("SC_CLK_TCK")
+    busy = vals[0] + vals[1] + vals[2] + vals[5] + vals[6]  # user nice system irq softirq
+    return busy / tick, vals[7] / tick, own
+
+
+def speed_probe(n: int = 3000) -> float:
+    """Median time [us] of one 2x2 numpy matmul: how fast the machine runs small numpy calls
+    right now (compare runs with it; it rises when the cores are shared)."""
+    a = np.ones((2, 2))
+    t = np.empty(n)
+    for i in range(n):
+        t0 = ns()
+        a @ a
+        t[i] = ns() - t0
+    return float(np.median(t)) / 1e3
+
+
+@contextlib.contextmanager
+def _section(name: str, into: list):
+    """Wall [s], this process's CPU [s], and the CPU that other processes (and the hypervisor,
+    as steal) took meanwhile, in cores: above ~0.1 the timings of the section are inflated."""
+    w0 = time.perf_counter()
+    b0, s0, o0 = _cpu_counters()
+    try:
+        yield
+    finally:
+        wall = time.perf_counter() - w0
+        b1, s1, o1 = _cpu_counters()
+        into.append(
+            {
+                "section": name,
+                "wall_s": wall,
+                "cpu_s": o1 - o0,
+                "other_processes_cores": max(0.0, (b1 - b0) - (o1 - o0)) / wall,
+                "steal_cores": (s1 - s0) / wall,
+                "load_1min_end": os.getloadavg()[0],
+                "speed_probe_us_end": speed_probe(),
+            }
+        )
+
+
+class _Phases:
+    """Consecutive sections of one scenario: each call ends the last and starts the next."""
+
+    def __init__(self, prefix: str, into: list, log) -> None:
+        self.prefix, self.into, self.log, self._cm = prefix, into, log, None
+
+    def __call__(self, name: str) -> None:
+        self.close()
+        print(f"[bench] {self.prefix}: {name}", file=self.log)
+        self._cm = _section(f"{self.prefix}: {name}", self.into)
+        self._cm.__enter__()
+
+    def close(self) -> None:
+        if self._cm is not None:
+            self._cm.__exit__(None, None, None)
+            self._cm = None
 
 
 def _quiet():
@@ -607,8 +678,9 @@ def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) 
     with _quiet():
         exact, reference = exact_reference(problems)
     cvxpy_info: dict = {}
-    results = []
-    for row in solver_table(n, rows, box, cvxpy_info):
+    table = solver_table(n, rows, box, cvxpy_info)
+    results, runnable = [], []
+    for row in table:
         entry = {
             "key": row["key"],
             "label": row["label"],
@@ -624,9 +696,13 @@ def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) 
             )
             continue
         todo = problems if not row["slow"] or not slow_limit else problems[:slow_limit]
-        times, errors, failures = [], [], 0
-        with _quiet():
-            for p in range(1 if row["slow"] else passes):
+        runnable.append((row, entry, todo, {"times": [], "errors": [], "failures": 0}))
+    # Passes outermost, so a change of machine load spreads over all solvers alike.
+    with _quiet():
+        for p in range(passes):
+            for row, _, todo, acc in runnable:
+                if row["slow"] and p > 0:
+                    continue
                 solve = row["make"]()  # fresh per pass: the warm-start chain restarts
                 gc.collect()
                 for i, (H, g, C, l, lb, ub) in enumerate(todo):
@@ -635,22 +711,23 @@ def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) 
                         x = solve(H, g, C, l, lb, ub)
                     except Exception:  # noqa: BLE001 - a backend fault counts as a failure
                         x = None
-                    times.append(ns() - t0)
+                    acc["times"].append(ns() - t0)
                     if p == 0:
                         if x is None or not np.all(np.isfinite(x)):
-                            failures += 1
+                            acc["failures"] += 1
                         else:
-                            errors.append(float(np.abs(np.asarray(x) - exact[i]).max()))
-        st = _stats(times)
-        err = max(errors) if errors else None
+                            acc["errors"].append(float(np.abs(np.asarray(x) - exact[i]).max()))
+    for row, entry, todo, acc in runnable:
+        st = _stats(acc["times"])
+        err = max(acc["errors"]) if acc["errors"] else None
         entry.update(
             median_us=st["median_us"],
             p99_us=st["p99_us"],
             solves=st["n"],
             problems=len(todo),
-            failures=failures,
+            failures=acc["failures"],
             max_abs_error=err,
-            within_tol=bool(failures == 0 and err is not None and err <= EXACT_TOL),
+            within_tol=bool(acc["failures"] == 0 and err is not None and err <= EXACT_TOL),
         )
         if row["key"] == "cvxpy" and cvxpy_info.get("solver"):
             entry["settings"] += f": {cvxpy_info['solver']}"
@@ -677,8 +754,10 @@ def time_run_with_video(scn, tmp: Path) -> dict:
     from mjcbf.runner import run_scenario
 
     phases: dict[str, float] = {}
+    render_ns: list[int] = []
     video = tmp / f"{scn.name}.mp4"
     with contextlib.ExitStack() as stack:
+        stack.enter_context(_timed_renderer(render_ns))
         stack.enter_context(_timed(mjcbf.runner, "render_rollout_video", phases, "video_s"))
         stack.enter_context(_timed(mjcbf.needle_outputs, "render_needle_video", phases, "video_s"))
         stack.enter_context(_timed(mjcbf.runner, "write_arm_plots", phases, "plots_s"))
@@ -699,6 +778,9 @@ def time_run_with_video(scn, tmp: Path) -> dict:
         "video_frames": frames,
         "video_fps": frames / phases["video_s"] if phases["video_s"] > 0 else None,
         "video_seconds": frames / scn.video.fps,
+        "video_render_ms_per_frame": _render_ms(render_ns),
+        "video_render_fps": 1e3 / _render_ms(render_ns) if render_ns else None,
+        "video_config": f"{scn.video.width}x{scn.video.height} {scn.video.quality}",
     }
 
 
@@ -715,7 +797,7 @@ def time_cli_run(path: Path, tmp: Path) -> dict:
 
 
 # ------------------------------------------------------------------------------ scenarios
-def bench_scenario(path: Path, quick: bool, tmp: Path, log) -> dict:
+def bench_scenario(path: Path, quick: bool, tmp: Path, log, sections: list) -> dict:
     """Every measurement of one scenario."""
     from mjcbf.build import build
     from mjcbf.runner import simulate_scenario
@@ -724,49 +806,62 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log) -> dict:
     probe = load_scenario(path)
     overrides = QUICK_OVERRIDES.get(probe.system_type, []) if quick else []
     scn = load_scenario(path, overrides)
-    print(f"[bench] {scn.name}: setup", file=log)
+    phase = _Phases(scn.name, sections, log)
+    phase("setup")
     t0 = time.perf_counter()
     with _quiet():
         build(scn, cbf=True)  # the first build meshes the singular set (needle), cached after
     setup_s = time.perf_counter() - t0
 
-    print(f"[bench] {scn.name}: rollout", file=log)
-    gc.collect()
+    phase("rollouts")
+    repeats = 1 if quick else ROLLOUT_REPEATS.get(scn.system_type, 3)
+    runs = []
     with _quiet():
-        rollout, metrics, _ = simulate_scenario(scn, cbf=True)
-    ft = rollout.filter_time_us
+        if not quick:
+            simulate_scenario(scn, cbf=True)  # warm-up, untimed: caches, lazy imports
+        for _ in range(repeats):
+            gc.collect()
+            runs.append(simulate_scenario(scn, cbf=True)[:2])
+    rollout = runs[0][0]
     called = rollout.filter_status >= 2
     steps = rollout.steps
+    ft = np.concatenate([r.filter_time_us for r, _ in runs])
+    called_all = np.concatenate([r.filter_status >= 2 for r, _ in runs])
+    walls = [m["wall_time_s"] for _, m in runs]
     in_rollout = {
         "all": _stats_us(ft),
-        "solving": _stats_us(ft[called]),
-        "inactive": _stats_us(ft[~called]),
+        "solving": _stats_us(ft[called_all]),
+        "inactive": _stats_us(ft[~called_all]),
+        "per_rollout_median_us": [float(np.median(r.filter_time_us)) for r, _ in runs],
+        "rollouts": repeats,
         "solver_calls": int(called.sum()),
         "steps": int(steps),
     }
+    wall = float(np.median(walls))
     sim = {
         "simulated_s": steps * scn.control_dt,
-        "wall_s": metrics["wall_time_s"],
-        "real_time_factor": metrics["real_time_factor"],
-        "mean_loop_step_us": metrics["wall_time_s"] / steps * 1e6 if steps else None,
+        "wall_s": wall,
+        "wall_s_each": walls,
+        "real_time_factor": steps * scn.control_dt / wall,
+        "mean_loop_step_us": wall / steps * 1e6 if steps else None,
         "complete": bool(rollout.complete),
     }
 
-    print(f"[bench] {scn.name}: recording QPs", file=log)
+    phase("recording QPs")
     with _quiet():
         problems, solve_ns, _ = record_qps(scn)
     in_rollout["qp_solve"] = _stats(solve_ns)
 
-    print(f"[bench] {scn.name}: filter pieces", file=log)
+    phase("filter pieces")
     with _quiet():
         breakdown = time_pieces(scn, rollout, 1 if quick else 3, 150 if quick else None)
 
-    print(f"[bench] {scn.name}: solvers on {len(problems)} QPs", file=log)
+    phase(f"solvers on {len(problems)} QPs")
     if quick:
         problems = problems[:10]
     solvers = compare_solvers(problems, 1 if quick else 3, 5 if quick else None)
 
-    print(f"[bench] {scn.name}: run with video", file=log)
+    phase("run with video")
     with _quiet():
         with_video = time_run_with_video(scn, tmp / scn.name)
     out = {
@@ -782,13 +877,14 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log) -> dict:
         "solvers": solvers,
     }
     if not quick and scn.system_type == "mujoco_arm":
-        print(f"[bench] {scn.name}: mjcbf run in a new process", file=log)
+        phase("mjcbf run in a new process")
         out["cli_run"] = time_cli_run(path, tmp / "cli")
+    phase.close()
     return out
 
 
 # ------------------------------------------------------------------------------ rendering
-def bench_render(path: Path, frames: int, tmp: Path, log) -> dict:
+def bench_render(path: Path, frames: int, tmp: Path, log, sections: list) -> dict:
     """Render fps of the arm (plain model and the arm video's scene) and encode cost."""
     import mujoco
 
@@ -803,9 +899,11 @@ def bench_render(path: Path, frames: int, tmp: Path, log) -> dict:
     qpos = rollout.qpos
     gl_renderer = None
     results = []
-    for quality, (samples, shadows, reflections, preset) in render.QUALITY.items():
+    phase = _Phases("render", sections, log)
+    for quality, preset_cfg in render.QUALITY.items():
+        samples, shadows, reflections, preset = preset_cfg[:4]  # (MSAA, shadows, refl., x264)
         for width, height in RESOLUTIONS:
-            print(f"[bench] render {quality} {width}x{height}", file=log)
+            phase(f"{quality} {width}x{height}")
             model = build(base, cbf=False).system.model
             model.vis.quality.offsamples = samples
             model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
@@ -817,7 +915,7 @@ def bench_render(path: Path, frames: int, tmp: Path, log) -> dict:
             if gl_renderer is None:
                 gl_renderer = _gl_renderer_name(renderer)
             data = mujoco.MjData(model)
-            warm = 2
+            warm = 1 if frames < 10 else 2
             idx = np.linspace(0, len(qpos) - 1, frames + warm).astype(int)
             scene_ns, render_ns, images = [], [], []
             for k, i in enumerate(idx):
@@ -868,6 +966,7 @@ def bench_render(path: Path, frames: int, tmp: Path, log) -> dict:
                 }
             )
             del images
+    phase.close()
     return {"gl_renderer": gl_renderer, "scenario": base.name, "results": results}
 
 
@@ -916,13 +1015,11 @@ def time_encode(images: list, fps: float, preset: str, path: Path) -> dict:
     }
 
 
-def time_render_video(scn, rollout, path: Path, render_fn: Callable) -> dict:
-    """The arm video as mjcbf makes it (decorations, encoder): renderer time and total wall."""
+@contextlib.contextmanager
+def _timed_renderer(times: list[int]):
+    """While active, every ``mujoco.Renderer.render`` call appends its time [ns] to times."""
     import mujoco
 
-    from mjcbf.build import build
-
-    times: list[int] = []
     base = mujoco.Renderer
 
     class TimedRenderer(base):
@@ -932,12 +1029,28 @@ def time_render_video(scn, rollout, path: Path, render_fn: Callable) -> dict:
             times.append(ns() - t0)
             return out
 
-    system = build(scn, cbf=False).system
     with mock.patch.object(mujoco, "Renderer", TimedRenderer):
+        yield
+
+
+def _render_ms(times: list[int]) -> float | None:
+    """Median render time [ms], the first (context warm-up) frame left out."""
+    if not times:
+        return None
+    return float(np.median(times[1:] if len(times) > 1 else times)) / 1e6
+
+
+def time_render_video(scn, rollout, path: Path, render_fn: Callable) -> dict:
+    """The arm video as mjcbf makes it (decorations, encoder): renderer time and total wall."""
+    from mjcbf.build import build
+
+    times: list[int] = []
+    system = build(scn, cbf=False).system
+    with _timed_renderer(times):
         t0 = time.perf_counter()
         frames = render_fn(scn, system, rollout, path, log=io.StringIO())
         wall = time.perf_counter() - t0
-    r = float(np.median(times[1:] if len(times) > 1 else times)) / 1e6
+    r = _render_ms(times)
     return {
         "video_frames": frames,
         "video_render_ms_per_frame": r,
@@ -1024,17 +1137,29 @@ def evaluate_targets(results: dict) -> list[dict]:
             )
     rend = results.get("render")
     if rend:
-        for r in rend["results"]:
-            if r["quality"] == "fast" and (r["width"], r["height"]) == (640, 480):
-                add(
-                    "offscreen render fps, 640x480, 'fast' (arm video scene)",
-                    TARGETS["render_fps_640x480_fast"],
-                    r["video_render_fps"],
-                    r["video_render_fps"] >= TARGETS["render_fps_640x480_fast"],
-                    f"plain model {_fmt(r['render_fps'])} fps; with the video's trail and "
-                    f"targets {_fmt(r['video_render_fps'])} fps; whole video (render + encode) "
-                    f"{_fmt(r['video_wall_fps'])} fps",
-                )
+        short = next(
+            (
+                r
+                for r in rend["results"]
+                if r["quality"] == "fast" and (r["width"], r["height"]) == (640, 480)
+            ),
+            None,
+        )
+        arm = next((s for s in results["scenarios"] if s["system_type"] == "mujoco_arm"), None)
+        whole = arm["run_with_video"] if arm else None
+        if whole and whole["video_config"] == "640x480 fast" and whole["video_render_fps"]:
+            measured, where = whole["video_render_fps"], f"the arm's whole video ({arm['name']})"
+        else:
+            measured, where = short["video_render_fps"], "short arm video"
+        add(
+            "offscreen render fps, 640x480, 'fast' (arm video, as mjcbf renders it)",
+            TARGETS["render_fps_640x480_fast"],
+            measured,
+            measured >= TARGETS["render_fps_640x480_fast"],
+            f"Renderer.render in {where}; short video ({short['frames']} frames) "
+            f"{_fmt(short['video_render_fps'])} fps; the model alone "
+            f"{_fmt(short['render_fps'])} fps",
+        )
     return out
 
 
@@ -1102,12 +1227,34 @@ def to_markdown(results: dict) -> str:
             f"{'**yes**' if t['met'] else '**no**'} | {t['note']} |"
         )
     L.append("")
+    L.append(
+        "Contention: CPU used by other processes while each section ran, in cores (of "
+        f"{mach['logical_cores']}), from /proc/stat minus this process and its children; "
+        "above ~0.1 the section's timings are inflated by sharing the cores. Speed probe: "
+        "median of one 2x2 numpy matmul (the unit of the filter's cost), "
+        f"{_fmt(mach['speed_probe_us_start'])} us at the start."
+    )
+    L.append("")
+    L.append(
+        "| section | wall [s] | own CPU [s] | other processes [cores] | steal [cores] | "
+        "speed probe at end [us] |"
+    )
+    L.append("| --- | --- | --- | --- | --- | --- |")
+    for sec in results.get("sections", []):
+        L.append(
+            f"| {sec['section']} | {_fmt(sec['wall_s'])} | {_fmt(sec['cpu_s'])} | "
+            f"{sec['other_processes_cores']:.2f} | {sec['steal_cores']:.2f} | "
+            f"{_fmt(sec['speed_probe_us_end'])} |"
+        )
+    L.append("")
     for s in results["scenarios"]:
         fr, bd = s["filter_in_rollout"], s["filter_breakdown"]
         L.append(f"### Filter step: {s['name']}")
         L.append("")
+        per = ", ".join(_fmt(m) for m in fr.get("per_rollout_median_us", []))
         L.append(
-            f"{fr['steps']} control steps, {fr['solver_calls']} of them call the solver. Pieces "
+            f"{fr['steps']} control steps, {fr['solver_calls']} of them call the solver; the "
+            f"rollout rows pool {fr.get('rollouts', 1)} rollouts (medians {per} us). Pieces "
             f"timed one by one on {bd['states']} rollout states x {bd['passes']} passes "
             f"(perf_counter_ns)."
         )
@@ -1137,20 +1284,28 @@ def to_markdown(results: dict) -> str:
     L.append("### Whole runs")
     L.append("")
     L.append(
-        "| scenario | simulated [s] | simulation wall [s] | RTF without video | mean loop step "
-        "[us] | run with video wall [s] | RTF with video | video [s] (frames) | plots [s] | both "
-        "simulations [s] | `mjcbf run` new process [s] |"
+        "RTF = simulated time / wall time. Without video: `simulate_scenario` (the filtered run "
+        "alone). With video: `run_scenario` in this process (filtered and nominal runs, files, "
+        "plots, MP4), split into its phases; the arm's `mjcbf run` is also timed in a new "
+        "process (imports included)."
     )
-    L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    L.append("")
+    L.append(
+        "| scenario | simulated [s] | RTF without video | mean loop step [us] | with video: "
+        "wall [s] | RTF | both simulations [s] | plots [s] | video [s] | frames (config) | "
+        "render fps in the video | `mjcbf run`, new process [s] |"
+    )
+    L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for s in results["scenarios"]:
         sim, rv = s["simulation"], s["run_with_video"]
         cli = s.get("cli_run")
         L.append(
-            f"| {s['name']} | {_fmt(sim['simulated_s'])} | {_fmt(sim['wall_s'])} | "
-            f"{_fmt(sim['real_time_factor'])} | {_fmt(sim['mean_loop_step_us'])} | "
-            f"{_fmt(rv['wall_s'])} | {_fmt(rv['real_time_factor'])} | {_fmt(rv['video_s'])} "
-            f"({rv['video_frames']}) | {_fmt(rv['plots_s'])} | {_fmt(rv['simulate_both_runs_s'])} "
-            f"| {_fmt(cli['wall_s']) if cli else 'n/a'} |"
+            f"| {s['name']} | {_fmt(sim['simulated_s'])} | {_fmt(sim['real_time_factor'])} | "
+            f"{_fmt(sim['mean_loop_step_us'])} | {_fmt(rv['wall_s'])} | "
+            f"{_fmt(rv['real_time_factor'])} | {_fmt(rv['simulate_both_runs_s'])} | "
+            f"{_fmt(rv['plots_s'])} | {_fmt(rv['video_s'])} | {rv['video_frames']} "
+            f"({rv['video_config']}) | {_fmt(rv['video_render_fps'])} | "
+            f"{_fmt(cli['wall_s']) if cli else 'n/a'} |"
         )
     L.append("")
     for s in results["scenarios"]:
@@ -1249,16 +1404,17 @@ def benchmark(scenarios: list[Path], quick: bool = False, log=sys.stderr) -> dic
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     t0 = time.perf_counter()
-    results = {"meta": machine_info(), "quick": quick, "scenarios": []}
+    sections: list[dict] = []
+    results = {"meta": machine_info(), "quick": quick, "scenarios": [], "sections": sections}
     with tempfile.TemporaryDirectory(prefix="mjcbf-bench-") as tmp_s:
         tmp = Path(tmp_s)
         for path in scenarios:
-            results["scenarios"].append(bench_scenario(Path(path), quick, tmp, log))
+            results["scenarios"].append(bench_scenario(Path(path), quick, tmp, log, sections))
         arm = next(
             (Path(p) for p in scenarios if load_scenario(p).system_type == "mujoco_arm"),
             REPO / "scenarios" / SHIPPED[0],
         )
-        results["render"] = bench_render(arm, 3 if quick else 60, tmp / "render", log)
+        results["render"] = bench_render(arm, 2 if quick else 60, tmp / "render", log, sections)
     results["meta"]["machine"]["load_average_end"] = list(os.getloadavg())
     results["wall_s"] = time.perf_counter() - t0
     results["targets"] = evaluate_targets(results)

@@ -214,11 +214,33 @@ def check_setup(scn: Scenario, system: ControlAffineSystem, barriers: list[Barri
     x0 = system.state()
     h0 = np.concatenate([b.evaluate(system, x0).h for b in barriers]) if barriers else []
     sigma0 = float(np.linalg.svd(system.compute_phi(x0), compute_uv=False)[-1])
-    if sigma0 < 1e-9:
+    threshold = scn.barrier.map.threshold if scn.barrier.type == "singular_set" else None
+    if threshold is not None and sigma0 < threshold:
+        # The distance barrier measures the distance to the set's surface, unsigned: from
+        # inside, its gradient points deeper in, so the filter cannot drive the needle out.
+        warnings.append(
+            f"{scn.file}: system.initial_state: the initial state lies in the singular set "
+            f"(sigma_min = {sigma0:.2g} < barrier.map.threshold {threshold:g} m/s per A): the "
+            "distance barrier keeps the needle off the set's surface but cannot drive it out "
+            "from inside; start outside the set (metrics: min_sigma)"
+        )
+    elif sigma0 < 1e-9:
+        # Only a violated row with no input gradient (the eigenvalue barriers at their
+        # singularity) makes the QP infeasible; a distance barrier still has one.
+        stuck = False
+        for b in barriers:
+            bv = b.evaluate(system, x0)
+            lgh = np.linalg.norm(bv.grad @ system.input_matrix(x0), axis=1)
+            stuck |= bool(np.any((bv.h < 0) & (lgh < 1e-12)))
+        then = (
+            "no input can move the barrier there at first order; without filter.slack_penalty "
+            "the filtered run stops at the first QP"
+            if stuck
+            else "the filter drives it out (metrics: recovered_at_s)"
+        )
         warnings.append(
             f"{scn.file}: system.initial_state: the initial state is singular "
-            f"(sigma_min = {sigma0:.2g}): no input can move the barrier there at first order; "
-            "without filter.slack_penalty the filtered run stops at the first QP"
+            f"(sigma_min = {sigma0:.2g}): {then}"
         )
     elif len(h0) and np.min(h0) < 0:
         warnings.append(
@@ -229,7 +251,7 @@ def check_setup(scn: Scenario, system: ControlAffineSystem, barriers: list[Barri
         reach = sum(system.planar_link_lengths())
         anchor = system.first_joint_anchor()
         for k, w in enumerate(scn.controller.waypoints):
-            dist = float(np.linalg.norm(w.target - anchor))
+            dist = float(np.linalg.norm(w.target[system.position_index] - anchor))
             if dist > reach + 1e-9:
                 warnings.append(
                     f"{scn.file}: controller.waypoints[{k}].target: {dist:.3g} m from the first "

@@ -65,6 +65,14 @@ def make_parser() -> argparse.ArgumentParser:
     i.add_argument("--state", type=float, nargs="+", required=True, metavar="V")
     i.add_argument("--json", action="store_true", help="machine-readable output")
     i.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    from mjcbf.compare import add_parser as add_compare_parser  # light: heavy imports run later
+
+    add_compare_parser(sub)
+
+    from mjcbf.sweep import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 
@@ -81,17 +89,22 @@ def cmd_run(args) -> int:
     except VideoUnavailable as exc:
         print(f"mjcbf: error: {exc}", file=sys.stderr)
         print(
-            "mjcbf: the rollout and plots were written; rerun with --no-video to skip video",
+            "mjcbf: the rollout, metrics.json and plots were written; rerun with --no-video "
+            "to skip video",
             file=sys.stderr,
         )
         return EXIT_INTERNAL
     m = out.metrics
     if m.get("interrupted"):
-        print(
-            f"mjcbf: interrupted: {m['stop_reason'] or 'while rendering'}; the steps so far "
-            f"are saved in {out.out_dir}/ (metrics.json: complete false)",
-            file=sys.stderr,
-        )
+        if not m["complete"]:  # stop_reason: "interrupted at t = ... s"
+            what = f"{m['stop_reason'].removeprefix('interrupted ')}; the steps so far are saved"
+            what += f" in {out.out_dir}/"
+            flags = "complete false, interrupted true"
+        else:  # the filtered run finished; the nominal run, plots or video did not
+            during = m.get("interrupted_during", "running the nominal comparison")
+            what = f"while {during}; the filtered run is saved in {out.out_dir}/"
+            flags = "interrupted true"
+        print(f"mjcbf: interrupted {what} (metrics.json: {flags})", file=sys.stderr)
         return EXIT_INTERRUPTED
     print(f"wrote {out.out_dir}/ (rollout.npz, metrics.json, plots)")
     if out.video:
@@ -224,18 +237,48 @@ def cmd_inspect(args) -> int:
     return EXIT_OK
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt  # a kill (SIGTERM) saves what exists, like Ctrl-C
+def cmd_compare(args) -> int:
+    from mjcbf.compare import run_compare
+
+    return run_compare(args)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
-    previous = None
+    from mjcbf.io import interrupt, interrupt_handled
+
+    previous = {}
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminate)
+        # Ctrl-C and a kill (SIGTERM) save what exists: both raise KeyboardInterrupt, and one
+        # lost in a finalizer is raised again at the next checkpoint (mjcbf.io), not printed.
+        previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous_hook = sys.unraisablehook
+
+    def unraisable(info):
+        if not isinstance(info.exc_value, KeyboardInterrupt):
+            previous_hook(info)
+
+    sys.unraisablehook = unraisable
     try:
-        commands = {"run": cmd_run, "map": cmd_map, "inspect": cmd_inspect}
+        from mjcbf import import_mujoco
+        from mjcbf.io import interrupts_held
+
+        # Here, so a broken GL backend is handled below; signals are held meanwhile (a
+        # KeyboardInterrupt inside a C extension's initialization becomes an ImportError or
+        # aborts the interpreter).
+        with interrupts_held() as held:
+            import_mujoco()
+            if args.command == "run":  # the heavy imports too (matplotlib, imageio, scipy)
+                import scipy.optimize  # noqa: F401 - the filter's fallback imports it lazily
+
+                import mjcbf.runner  # noqa: F401
+        if held:
+            raise KeyboardInterrupt
+        commands = {"run": cmd_run, "map": cmd_map, "inspect": cmd_inspect, "compare": cmd_compare}
+        from mjcbf.sweep import run_sweep
+
+        commands["sweep"] = run_sweep
         return commands[args.command](args)
     except ScenarioError as exc:
         if args.debug:
@@ -243,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mjcbf: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
+        interrupt_handled()
         print("mjcbf: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
@@ -255,8 +299,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         return EXIT_INTERNAL
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        sys.unraisablehook = previous_hook
 
 
 if __name__ == "__main__":

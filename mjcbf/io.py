@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,3 +31,49 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 def write_json(path: str | Path, data: dict) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+#: Signals the CLI turned into KeyboardInterrupt. One raised while Python runs a finalizer or a
+#: weakref callback (matplotlib makes many) is printed as 'Exception ignored' and lost; the
+#: checkpoints in the long loops raise it again.
+_PENDING: list[int] = []
+
+
+def interrupt(signum, frame) -> None:
+    """SIGINT / SIGTERM handler (installed by the CLI): Ctrl-C and a kill save what exists."""
+    _PENDING.append(signum)
+    raise KeyboardInterrupt
+
+
+def checkpoint() -> None:
+    """Raise KeyboardInterrupt if a signal came whose exception may have been lost."""
+    if _PENDING:
+        _PENDING.clear()
+        raise KeyboardInterrupt
+
+
+def interrupt_handled() -> None:
+    """Where a KeyboardInterrupt is caught and handled: nothing is pending any more."""
+    _PENDING.clear()
+
+
+@contextmanager
+def interrupts_held() -> Iterator[list[int]]:
+    """Hold Ctrl-C (SIGINT) and SIGTERM while the block runs; yields the signals that arrived.
+
+    For the writes that must not be cut off (rollout.npz, metrics.json: milliseconds), so that an
+    interrupt saves what exists instead of losing it. Outside the main thread (where signal
+    handlers cannot be set) the block runs unprotected.
+    """
+    received: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received
+        return
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, lambda signum, frame: received.append(signum))
+    try:
+        yield received
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -71,5 +71,5 @@ def spike_ratio(nominal: dict, filtered: dict) -> list[float]:
     a, b = np.array(nominal["max_abs_u"]), np.array(filtered["max_abs_u"])
     if a.size == 0 or b.size == 0:  # a run that stopped before its first step
         return []
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # 0 / 0: an input unused by both
         return (a / b).tolist()

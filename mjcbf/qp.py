@@ -66,6 +66,10 @@ class ProxsuiteSolver(QpSolver):
 
     name = "proxsuite"
 
+    #: Iteration limit (ProxSuite's default is 10000, about 10 s on these problems when a solve
+    #: cannot converge). The shipped scenarios need at most ~20; 1000 leaves a wide margin.
+    max_iter = 1000
+
     def __init__(self, n: int, n_rows: int, box: bool, eps_abs: float = 1e-9) -> None:
         super().__init__(n, n_rows, box)
         import proxsuite
@@ -86,6 +90,7 @@ class ProxsuiteSolver(QpSolver):
         st.eps_duality_gap_abs = self.eps_abs
         st.eps_duality_gap_rel = 0.0
         st.eps_primal_inf = st.eps_dual_inf = 1e-10  # the default 1e-4 gives false verdicts
+        st.max_iter = self.max_iter  # a failing solve says so in ms, not tens of seconds
         st.verbose = False
         return qp
 

@@ -6,15 +6,17 @@ decorations (targets, trails, ghosts) come from a callback that adds geoms to th
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from mjcbf.io import atomic_path
+from mjcbf.io import atomic_path, checkpoint
 
 #: quality presets: (MSAA samples, shadows, reflections, x264 preset)
 QUALITY = {
@@ -116,13 +118,23 @@ def render_video(
     model.vis.quality.offsamples = samples
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-    try:
-        renderer = mujoco.Renderer(model, height=height, width=width, max_geom=2000)
-    except Exception as exc:  # GL context creation failures have several types
+    from mjcbf import GL_IMPORT_ERROR
+
+    with warnings.catch_warnings(record=True) as caught:  # GLFW warns before it fails
+        warnings.simplefilter("always")
+        try:
+            renderer = mujoco.Renderer(model, height=height, width=width, max_geom=2000)
+            failure = None
+        except Exception as exc:  # GL context creation failures have several types
+            cause = str(caught[0].message) if caught else f"{type(exc).__name__}: {exc}"
+            failure = GL_IMPORT_ERROR or f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}: {cause}"
+    if failure is not None:
         raise VideoUnavailable(
-            f"offscreen rendering is unavailable ({type(exc).__name__}: {exc}); "
-            "install EGL (e.g. libegl1 and Mesa) or set MUJOCO_GL=osmesa, or pass --no-video"
-        ) from None
+            f"offscreen rendering is unavailable ({failure}); install EGL (libegl1 and Mesa, "
+            "MUJOCO_GL=egl) or OSMesa (MUJOCO_GL=osmesa), or pass --no-video to skip video"
+        )
+    for w in caught:  # rendering works: pass any warnings on
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     cam = -1
     if camera is not None:
         cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
@@ -146,6 +158,7 @@ def render_video(
             )
             try:
                 for k, idx in enumerate(frames):
+                    checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
                     data.qpos[:] = qpos[idx]
                     if prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
                         prepare(int(idx), data)

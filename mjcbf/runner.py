@@ -11,10 +11,10 @@ import numpy as np
 
 from mjcbf import __version__
 from mjcbf.build import build
-from mjcbf.io import write_json
+from mjcbf.io import checkpoint, interrupt_handled, interrupts_held, write_json
 from mjcbf.metrics import compute_metrics, spike_ratio
 from mjcbf.plots import plot_barriers, plot_joints, plot_task_path
-from mjcbf.render import add_polyline, add_sphere, render_video, text_progress
+from mjcbf.render import VideoUnavailable, add_polyline, add_sphere, render_video, text_progress
 from mjcbf.rollout import Rollout
 from mjcbf.scenario import Scenario
 from mjcbf.simulate import simulate
@@ -111,20 +111,33 @@ def run_scenario(
     video: str | Path | None = None,
     make_video: bool = True,
     cbf: bool = True,
-    log=sys.stderr,
+    log=None,
 ) -> RunOutput:
     """Run a scenario and write ``out_root/<name>[-nocbf]/`` and the MP4.
 
     With the barrier, the nominal run is simulated too (written beside it as ``<name>-nocbf``)
     so the figures and the spike ratio compare the two.
     """
+    log = log or sys.stderr  # looked up now: the caller may have redirected sys.stderr
     out_root = Path(out_root)
     rollout, metrics, setup = simulate_scenario(scn, cbf)
     for warning in setup.warnings:
         print(f"mjcbf: warning: {warning}", file=log)
+
+    # From here on, Ctrl-C or SIGTERM saves what exists: rollouts and metrics.json are written
+    # with the signals held; an interrupt elsewhere skips the remaining plots and the video.
+    def interrupted(during: str) -> None:
+        metrics["interrupted"] = True
+        metrics.setdefault("interrupted_during", during)
+
     nominal = None
     if cbf and not rollout.interrupted:
-        nominal, nominal_metrics, _ = simulate_scenario(scn, cbf=False)
+        try:
+            nominal, nominal_metrics, _ = simulate_scenario(scn, cbf=False)
+        except KeyboardInterrupt:  # while building or summarizing it: the filtered run is kept
+            interrupt_handled()
+            interrupted("running the nominal comparison")
+    if nominal is not None:
         metrics["comparison"] = {
             "nominal_max_abs_u": nominal_metrics["max_abs_u"],
             "spike_ratio": spike_ratio(nominal_metrics, metrics),
@@ -132,21 +145,34 @@ def run_scenario(
             "nominal_min_barrier": nominal_metrics["min_barrier"],
         }
         nominal_dir = out_root / run_name(scn, False)
-        nominal.save(nominal_dir / "rollout.npz")
-        write_json(nominal_dir / "metrics.json", nominal_metrics)
-        metrics["interrupted"] |= nominal.interrupted
+        with interrupts_held() as held:
+            nominal.save(nominal_dir / "rollout.npz")
+            write_json(nominal_dir / "metrics.json", nominal_metrics)
+        if nominal.interrupted or held:
+            interrupted("running the nominal comparison")
 
     out_dir = out_root / run_name(scn, cbf)
     out = RunOutput(out_dir, rollout, metrics, nominal)
-    rollout.save(out_dir / "rollout.npz")
+    with interrupts_held() as held:
+        rollout.save(out_dir / "rollout.npz")
+    if held:
+        interrupted("writing rollout.npz")
     out.files.append(out_dir / "rollout.npz")
     filtered, base = (rollout, nominal) if cbf else (None, rollout)  # nominal: None if stopped
     runs = [r for r in (base, filtered) if r is not None]
-    if all(r.steps > 0 for r in runs):
-        if scn.system_type == "magnetic_needle":
-            out.files += write_needle_plots(scn, base, filtered, out_dir)
-        else:
-            out.files += write_arm_plots(scn, setup, base, filtered, out_dir)
+    if metrics["interrupted"] and not rollout.interrupted:
+        metrics["plots"] = "skipped: run interrupted"
+    elif all(r.steps > 0 for r in runs):
+        try:
+            if scn.system_type == "magnetic_needle":
+                out.files += write_needle_plots(scn, base, filtered, out_dir)
+            else:
+                out.files += write_arm_plots(scn, setup, base, filtered, out_dir)
+            checkpoint()  # an interrupt lost in matplotlib's finalizers is taken here
+        except KeyboardInterrupt:  # each figure is written atomically: the finished ones stay
+            interrupt_handled()
+            interrupted("writing the plots")
+            metrics["plots"] = "interrupted"
     else:
         metrics["plots"] = "skipped: a run has no steps"
 
@@ -160,11 +186,18 @@ def run_scenario(
             frames = render(scn, setup, rollout, path, log)
         except KeyboardInterrupt:
             # The MP4 was being written under a temporary name, now removed: save the rest.
-            metrics["interrupted"] = True
+            interrupt_handled()
+            interrupted("writing the video")
             metrics["video"] = {"path": str(path), "interrupted": True}
-            write_json(out_dir / "metrics.json", metrics)
+            with interrupts_held():
+                write_json(out_dir / "metrics.json", metrics)
             out.files.append(out_dir / "metrics.json")
             return out
+        except VideoUnavailable as exc:
+            # No OpenGL: the data is complete; say so in metrics.json, then report it.
+            metrics["video"] = {"path": str(path), "unavailable": str(exc)}
+            write_json(out_dir / "metrics.json", metrics)
+            raise
         metrics["video"] = {
             "path": str(path),
             "frames": frames,
@@ -174,7 +207,11 @@ def run_scenario(
             "quality": scn.video.quality,
         }
         out.video = path
-    write_json(out_dir / "metrics.json", metrics)  # last: its presence marks a finished run
+    with interrupts_held() as held:
+        write_json(out_dir / "metrics.json", metrics)  # last: its presence marks a finished run
+    if held:  # it was written whole; a second write says the run was interrupted at the end
+        interrupted("writing metrics.json")
+        write_json(out_dir / "metrics.json", metrics)
     out.files.append(out_dir / "metrics.json")
     return out
 
@@ -227,7 +264,8 @@ def render_rollout_video(
     site = system.site_id
     targets = [w.target for w in scn.controller.waypoints]
     ends = np.array([w.until for w in scn.controller.waypoints])
-    rows = [("xyz".index(c)) for c in system.components]
+    pos_idx = list(getattr(system, "position_index", range(len(system.components))))
+    rows = [("xyz".index(system.components[i])) for i in pos_idx]  # position rows only
     trail: list[np.ndarray] = []
 
     def decorate(scene, idx, data):
@@ -237,7 +275,7 @@ def render_rollout_video(
         active = min(int(np.searchsorted(ends, rollout.t[idx], side="right")), len(targets) - 1)
         for k, target in enumerate(targets):
             pos = p.copy()
-            pos[rows] = target
+            pos[rows] = np.asarray(target)[pos_idx]
             rgba = (0.1, 0.75, 0.2, 0.95) if k == active else (0.1, 0.75, 0.2, 0.3)
             add_sphere(scene, pos, 0.05, rgba)
 

@@ -9,18 +9,24 @@ Numerics, all exact reformulations unless stated:
   its input gradient, so solver tolerances mean the same thing on every system;
 - ``regularization`` (default 1e-9, relative to that normalized cost) is added to the diagonal so
   the problem stays strictly convex where Q degenerates, i.e. at the singularity the barrier
-  keeps away (a state that starts there still gets a well-posed QP);
+  keeps away (a state that starts there still gets a well-posed QP); where Q = 0 altogether
+  (phi = 0: no input moves the task) the cost is |u - v|^2;
+- when |v| or a row's bound exceeds SCALE_ABOVE, the QP is solved in the scaled variable
+  u / sigma, where the solver's absolute tolerance is meaningful in double precision; a
+  solution is clipped into the input bounds (the solver meets them only to its tolerance);
 - when v already satisfies every row and bound, u = v is optimal (zero cost) and the solver is not
   called;
 - with ``slack_penalty`` set, one slack s >= 0 relaxes every row (C u + s >= l) at the exact
   penalty cost penalty * s + s^2 / 2 (normalized units): s stays 0 whenever the rows can be met,
   so input bounds can never make the QP infeasible (Remark 2) and each relaxed step is a real
-  violation, counted and reported. Without it, a failed solve raises NoSolutionFound.
+  violation, counted and reported. Without it, a QP without a solution raises NoSolutionFound;
+- a solve that fails (iteration limit, a backend that raises, an answer failing a row by more
+  than ACCURACY) is never applied: the fallback is an LP for the least violation within the
+  bounds, then the QP without the slack at that violation (``fallback_steps`` counts them).
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,7 +35,7 @@ import numpy as np
 
 from mjcbf.barriers import Barrier
 from mjcbf.class_k import ClassK, LinearClassK
-from mjcbf.qp import INF, QpSolution, make_solver
+from mjcbf.qp import INF, QpError, QpSolution, make_solver
 from mjcbf.systems.base import ControlAffineSystem
 
 
@@ -61,12 +67,24 @@ class FilterResult:
     time_s: float  # the whole filter call [s]
 
 
+#: Above this magnitude of the nominal input or of a (normalized) row bound the QP is solved in
+#: scaled variables (see SafetyFilter._solve); below it, exactly as built.
+SCALE_ABOVE = 1e2
+#: A returned input meets every (normalized) row to ACCURACY * max(1, |v|, the largest row
+#: demand), beyond the slack; a solver answer that does not is treated as a failed solve.
+ACCURACY = 1e-6
+
+
 class NoSolutionFound(RuntimeError):
     """The QP had no solution (and no slack was allowed). Carries the problem for inspection."""
 
     def __init__(self, problem: CbfProblem, solution: QpSolution) -> None:
+        hint = ""
+        if problem.C.shape[1] == len(problem.v):  # no slack variable in this problem
+            hint = "; no input is applied (set filter.slack_penalty to relax the rows instead)"
         super().__init__(
-            f"CBF-QP not solved (status {solution.status}); barrier values {problem.h.tolist()}"
+            f"CBF-QP not solved (status {solution.status}); barrier values "
+            f"{problem.h.tolist()}{hint}"
         )
         self.problem, self.solution = problem, solution
 
@@ -114,6 +132,10 @@ class SafetyFilter:
         box = self.has_bounds or slack_penalty is not None
         self.solver = make_solver(solver, self._nvar, self.n_rows, box)
         self.solver_name = solver
+        self._hard_solver = None  # the QP without the slack, made on first use (fallback)
+        self._least = None  # the fallback's least violation (for the failure message)
+        #: steps answered by the fallback after a failed solve (see ``_fallback``)
+        self.fallback_steps = 0
         # Buffers for the solver-form problem, reused every step.
         self._H = np.zeros((self._nvar, self._nvar))
         self._g = np.zeros(self._nvar)
@@ -169,6 +191,8 @@ class SafetyFilter:
         q_scale = Q.trace() / m
         if q_scale > 0:
             Q /= q_scale
+        else:  # Q = 0 (phi = 0): every input is as close to v; take the Euclidean closest
+            Q = np.eye(m)
         Q += self._reg_eye
         self._H[:m, :m] = Q
         np.matmul(Q, -v, out=self._g[:m])
@@ -206,28 +230,64 @@ class SafetyFilter:
         m = self._m
         scale = self._fill(x, v, A, b)
         Cu = self._C[:, :m]
-        if (
+        reason = None
+        if not (np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()):
+            reason = "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
+        elif (
             self.slack_penalty is None
             and self._unreachable.any()
             and (self._unreachable & (self._l > 1e-9)).any()
         ):
             # A violated row that no input can change (e.g. h < 0 where dh/dx g = 0): infeasible.
             # Say so now: ProxSuite cannot certify it and ran to its iteration limit (~10 s).
+            reason = "row_without_input_gradient"
+        elif self.slack_penalty is None and self.has_bounds:
+            # A row that no input within the bounds can meet (its best value over the box is
+            # exact): infeasible. ProxSuite would run to its iteration limit (~10 s) to say so.
+            best = np.where(Cu > 0.0, Cu * self.upper, Cu * self.lower).sum(axis=1)
+            if (best < self._l - 1e-9).any():
+                reason = "row_unattainable_within_input_bounds"
+        if reason is not None:
             nan = np.full(self._nvar, np.nan)
             problem = CbfProblem(
                 self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
             )
-            raise NoSolutionFound(
-                problem, QpSolution(nan, False, "row_without_input_gradient", 0, 0.0)
-            )
-        sol = self.solver.solve(self._H, self._g, self._C, self._l, self._lb, self._ub)
-        if not sol.solved or not math.isfinite(sol.x.sum()):
-            problem = CbfProblem(
-                self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
-            )
-            raise NoSolutionFound(problem, sol)
-        u = sol.x[:m]
-        slack = float(sol.x[m]) if self.slack_penalty is not None else 0.0
+            raise NoSolutionFound(problem, QpSolution(nan, False, reason, 0, 0.0))
+        # The size of the answer: v, or a row's demand (a negative bound demands nothing).
+        sigma = max(float(np.abs(v).max()), float(self._l.max(initial=0.0)))
+        l_qp, lb_qp = self._l, self._lb
+        if self._unreachable.any():
+            # A row no input changes holds or not whatever u is (violated ones were refused
+            # above, without the slack); as a row it only burdens the solver, and with the slack
+            # it is parallel to the slack's bound, where ProxSuite stalls halfway. Exactly: with
+            # the slack it becomes the slack's lower bound, s >= l_i.
+            l_qp = np.where(self._unreachable, -INF, self._l)
+            if self.slack_penalty is not None:
+                lb_qp = self._lb.copy()
+                lb_qp[m] = max(0.0, float(self._l[self._unreachable].max()))
+        sol = self._solve(self.solver, self._H, self._g, self._C, l_qp, lb_qp, self._ub, sigma)
+        slack = max(float(sol.x[m]), 0.0) if self.slack_penalty is not None else 0.0
+        x = sol.x
+        if not (sol.solved and self._meets_rows(sol.x, slack, Cu, sigma)):
+            # The solver failed, or its answer fails a row: never applied. The fallback
+            # (counted): the least violation any input within the bounds can reach, by an LP,
+            # then the input closest to v at that violation.
+            found = self._fallback(Cu, sigma)
+            if found is None:
+                problem = CbfProblem(
+                    self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
+                )
+                status = sol.status if not sol.solved else "inaccurate_solution"
+                if self._least is not None and self._least > 1e-9:
+                    status += f"; infeasible: the least violation of a row is {self._least:.3g}"
+                raise NoSolutionFound(
+                    problem, QpSolution(sol.x, False, status, sol.iterations, sol.solve_time_s)
+                )
+            x, slack = found
+            self.fallback_steps += 1
+        u = x[:m].copy()
+        if self.has_bounds:  # the solver meets the bounds to its tolerance; make them exact
+            np.clip(u, self.lower, self.upper, out=u)
         margin = Cu @ u
         margin -= self._l
         worst = float(margin.min())
@@ -244,6 +304,85 @@ class SafetyFilter:
             time_s=time.perf_counter() - t0,
         )
 
+    def _meets_rows(self, x: np.ndarray, slack: float, Cu: np.ndarray, sigma: float) -> bool:
+        """x finite and (clipped into the bounds) no row failing by more than the slack plus
+        ACCURACY * max(1, sigma)."""
+        u = x[: self._m]
+        if not np.isfinite(u).all():
+            return False
+        if self.has_bounds:
+            u = np.clip(u, self.lower, self.upper)
+        worst = float((self._l - Cu @ u).max(initial=-np.inf))
+        return worst <= slack + ACCURACY * max(1.0, sigma)
+
+    @staticmethod
+    def _solve(solver, H, g, C, l, lb, ub, sigma: float) -> QpSolution:
+        """Solve, in w = x / sigma when the data are large (|v| or a row's demand above
+        SCALE_ABOVE): an exact reformulation (cost / sigma^2, rows and bounds / sigma, the
+        slack's penalty / sigma) where the solver's absolute tolerance would be below what
+        double precision resolves. A backend that raises gives a failed solve."""
+        try:
+            if sigma <= SCALE_ABOVE:
+                return solver.solve(H, g, C, l, lb, ub)
+            l = np.where(l <= -INF, -INF, l / sigma)
+            if lb is not None:
+                lb = np.where(lb <= -INF, -INF, lb / sigma)
+                ub = np.where(ub >= INF, INF, ub / sigma)
+            sol = solver.solve(H, g / sigma, C, l, lb, ub)
+            sol.x = sol.x * sigma
+            return sol
+        except (QpError, ValueError, RuntimeError, ArithmeticError) as exc:  # backend faults
+            status = f"solver_error ({type(exc).__name__}: {exc})"
+            return QpSolution(np.full(len(g), np.nan), False, status, 0, 0.0)
+
+    def _fallback(self, Cu: np.ndarray, sigma: float) -> tuple[np.ndarray, float] | None:
+        """After a failed solve: the least violation s* any input within the bounds reaches (an
+        LP, HiGHS through scipy), then the QP without the slack with every row relaxed by s*
+        (feasible by construction), else the LP's input itself. Without filter.slack_penalty only
+        s* = 0 is acceptable. Returns (x, slack), or None (s* > 0 without the slack, or no
+        answer meets the rows)."""
+        from scipy.optimize import linprog
+
+        m = self._m
+        self._least = None
+        rows = self._l > -INF
+        bounds = [
+            (None if lo <= -INF else lo, None if hi >= INF else hi)
+            for lo, hi in zip(self.lower, self.upper, strict=True)
+        ]
+        cost = np.zeros(m + 1)
+        cost[m] = 1.0
+        try:
+            lp = linprog(
+                cost,
+                A_ub=-np.hstack([Cu[rows], np.ones((int(rows.sum()), 1))]),
+                b_ub=-self._l[rows],
+                bounds=[*bounds, (0.0, None)],
+                method="highs",
+            )
+        except ValueError:  # data HiGHS refuses
+            return None
+        if lp.status != 0:
+            return None
+        least = self._least = max(float(lp.x[m]), 0.0)
+        tol = ACCURACY * max(1.0, sigma)
+        if self.slack_penalty is None:
+            if least > 1e-9:
+                return None  # no input meets every row: infeasible, certified by the LP
+            least = 0.0
+        if self._hard_solver is None:
+            self._hard_solver = make_solver(self.solver_name, m, self.n_rows, self.has_bounds)
+        l = np.where(self._unreachable | ~rows, -INF, self._l - least)
+        lb, ub = (self.lower, self.upper) if self.has_bounds else (None, None)
+        sol = self._solve(
+            self._hard_solver, self._H[:m, :m], self._g[:m], self._C[:, :m], l, lb, ub, sigma
+        )
+        if sol.solved and self._meets_rows(sol.x, least, Cu, sigma):
+            return sol.x, least
+        if self._meets_rows(lp.x, least + tol, Cu, sigma):  # HiGHS meets rows to ~1e-7
+            return lp.x[:m], least
+        return None
+
     def describe(self) -> dict:
         """Everything that decides the filter's answer, for metrics and logs."""
         return {
@@ -253,4 +392,5 @@ class SafetyFilter:
             "regularization": self.regularization,
             "slack_penalty": self.slack_penalty,
             "input_bounds": bool(self.has_bounds),
+            "fallback_steps": self.fallback_steps,
         }

@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mjcbf.baselines import BaselineSettings, parse_baseline_settings
+from mjcbf.orientation import waypoint_target
 from mjcbf.schema import ScenarioError, Section
 
 SYSTEM_TYPES = ("mujoco_arm", "magnetic_needle")
@@ -17,6 +19,8 @@ BARRIER_TYPES = ("two_link_analytic", "eigenvalue", "singular_set")
 DYNAMICS = ("mujoco", "first_order")
 CLASS_K_TYPES = ("linear", "odd_quadratic")
 QUALITY_PRESETS = ("fast", "high")
+MAX_STEPS = 10_000_000  # control steps of one run (duration / control_dt)
+MAX_SUBSTEPS = 100_000  # needle physics steps per control step (control_dt / physics_dt)
 
 
 @dataclass
@@ -124,6 +128,7 @@ class Scenario:
     filter: FilterConfig
     video: VideoConfig
     raw: dict = field(repr=False, default_factory=dict)
+    baselines: BaselineSettings = field(default_factory=BaselineSettings)  # mjcbf compare
 
     @property
     def steps(self) -> int:
@@ -133,7 +138,35 @@ class Scenario:
 class _SafeLoader(yaml.SafeLoader):
     """SafeLoader (tags that would construct Python objects are refused) that also reads
     1e6 and 1.0e-3 as numbers: YAML 1.1, which PyYAML follows, wants a dot and a signed
-    exponent and would silently give the string '1.0e6'."""
+    exponent and would silently give the string '1.0e6'. A key given twice is an error (PyYAML
+    would silently keep the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[str, int] = {}
+            for key_node, _ in node.value:
+                if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.endswith(":merge"):
+                    continue
+                if key_node.value in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None,
+                        None,
+                        f"duplicate key '{key_node.value}' (first given on line "
+                        f"{seen[key_node.value]})",
+                        key_node.start_mark,
+                    )
+                seen[key_node.value] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+    def refuse_tag(self, node):
+        tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+        raise yaml.constructor.ConstructorError(
+            None,
+            None,
+            f"tag '{tag}' is refused: scenario files hold plain YAML values only (tags that "
+            "construct Python objects are never run)",
+            node.start_mark,
+        )
 
 
 _FLOAT = re.compile(
@@ -149,10 +182,18 @@ _SafeLoader.yaml_implicit_resolvers = {
     for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
 }
 _SafeLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+_SafeLoader.add_constructor(None, _SafeLoader.refuse_tag)  # any tag SafeLoader does not know
 
 
 def parse_yaml_value(text: str):
-    return yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+    try:
+        return yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError:
+        raise
+    except (ValueError, TypeError, AttributeError, OverflowError, RecursionError) as exc:
+        # PyYAML's constructors raise these for e.g. '!!int abc', '!!timestamp x', a
+        # 5000-digit integer or a nesting too deep: report them as the YAML errors they are.
+        raise yaml.YAMLError(f"cannot read a value ({type(exc).__name__}: {exc})") from None
 
 
 def read_yaml(path: Path) -> dict:
@@ -160,17 +201,23 @@ def read_yaml(path: Path) -> dict:
         text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: file not found") from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[: exc.start].count(b"\n") + 1
+        raise ScenarioError(
+            f"{path}: not a text file (line {line} is not UTF-8); a scenario is YAML text"
+        ) from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
     try:
-        data = yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+        data = parse_yaml_value(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(f"{path}: invalid YAML{where}: {problem}") from None
     if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: must contain a mapping of scenario keys")
+        got = "an empty file" if data is None else f"a {type(data).__name__}"
+        raise ScenarioError(f"{path}: <top level>: must be a mapping of scenario keys, got {got}")
     return data
 
 
@@ -227,10 +274,22 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
     duration = sim.number("duration", min=0, strict_min=True, unit="s")
     control_dt = sim.number("control_dt", min=0, strict_min=True, unit="s")
     ratio = duration / control_dt
+    if not ratio <= MAX_STEPS:  # also inf: the arrays of a run are allocated up front
+        sim.fail(
+            "duration",
+            f"gives {ratio:,.0f} control steps of control_dt ({control_dt:g} s); at most "
+            f"{MAX_STEPS:,} are allowed",
+        )
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         sim.fail("duration", f"must be an integer multiple of control_dt ({control_dt:g} s)")
     if system_type == "magnetic_needle":
         sub = control_dt / system.physics_dt
+        if not sub <= MAX_SUBSTEPS:
+            sys_sec.fail(
+                "physics_dt",
+                f"gives {sub:.3g} physics steps per control step (control_dt {control_dt:g} s); "
+                f"at most {MAX_SUBSTEPS:,} are allowed",
+            )
         if abs(sub - round(sub)) > 1e-9 * max(1.0, sub) or round(sub) < 1:
             sim.fail(
                 "control_dt",
@@ -244,11 +303,16 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
     if system_type == "mujoco_arm":
         waypoints = []
         for wp in ctl.sections("waypoints"):
-            waypoints.append(WaypointConfig(wp.vector("target", d), wp.number("until", unit="s")))
+            target = waypoint_target(wp, system.components)  # quat / rpy for rotation rows
+            waypoints.append(WaypointConfig(target, wp.number("until", unit="s")))
             wp.finish()
-        for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
-            if b.until <= a.until:
-                ctl.fail("waypoints", "'until' times must increase")
+        for k in range(1, len(waypoints)):
+            if waypoints[k].until <= waypoints[k - 1].until:
+                ctl.fail(
+                    f"waypoints[{k}].until",
+                    f"must be later than waypoints[{k - 1}].until "
+                    f"({waypoints[k - 1].until:g} s): 'until' times must increase",
+                )
     else:
         ps = ctl.section("path")
         pts = ps.data.get("points")
@@ -336,6 +400,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
         duration=vid.number("duration", None, min=0, strict_min=True, unit="s"),
     )
     vid.finish()
+    baselines = parse_baseline_settings(top.section("baselines", None))
     top.finish()
 
     return Scenario(
@@ -351,6 +416,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
         filter=filt,
         video=video,
         raw=data,
+        baselines=baselines,
     )
 
 

@@ -54,7 +54,10 @@ class Section:
             return None
         if isinstance(value, bool) or not isinstance(value, int | float):
             self.fail(name, f"must be a number{_unit(unit)}, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range
+            self.fail(name, f"must be finite, got an integer of {len(str(value))} digits")
         if not math.isfinite(value):
             self.fail(name, f"must be finite, got {value!r}")
         if min is not None and (value <= min if strict_min else value < min):
@@ -85,8 +88,8 @@ class Section:
 
     def string(self, name, default=_REQUIRED) -> str:
         value = self._raw(name, default)
-        if value is None:
-            return None
+        if self.data.get(name) is None:
+            return value  # absent: the default (a required key failed in _raw)
         if not isinstance(value, str) or not value:
             self.fail(name, f"must be a non-empty string, got {value!r}")
         return value
@@ -120,7 +123,10 @@ class Section:
             self.fail(name, f"must be a list of numbers{_unit(unit)}, got {value!r}")
         if length is not None and len(value) != length:
             self.fail(name, f"must have {length} entries{_unit(unit)}, got {len(value)}")
-        arr = np.array(value, dtype=float)
+        try:
+            arr = np.array(value, dtype=float)
+        except OverflowError:  # an integer beyond the float range
+            self.fail(name, "must be finite, got an integer too large for a float")
         if not np.all(np.isfinite(arr)):
             self.fail(name, f"must be finite, got {value!r}")
         if min is not None and np.any(arr <= min if strict_min else arr < min):
@@ -149,8 +155,13 @@ class Section:
         value = self.string(name, default)
         if value is None:
             return None
-        p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
-        if not p.is_file():
+        try:
+            p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
+            found = p.is_file()
+        except (OSError, ValueError) as exc:  # e.g. a name too long, a NUL byte
+            reason = getattr(exc, "strerror", None) or str(exc)
+            self.fail(name, f"cannot access {value[:80]!r}: {reason}")
+        if not found:
             self.fail(name, f"file not found: {p}")
         return p
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from mjcbf.barriers import Barrier
 from mjcbf.controllers import TaskSpaceController
+from mjcbf.io import checkpoint, interrupt_handled
 from mjcbf.rollout import STATUS_CODES, Rollout
 from mjcbf.safety_filter import NoSolutionFound, SafetyFilter
 from mjcbf.systems.base import ControlAffineSystem
@@ -60,6 +61,7 @@ def simulate(
     i = 0
     try:
         for i in range(steps):
+            checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
             t = i * dt
             x = system.state()
             r.x[i] = x
@@ -100,6 +102,7 @@ def simulate(
                 progress((i + 1) / steps)
     except KeyboardInterrupt:
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
+        interrupt_handled()
         done, r.stop_reason, r.interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
     if done < steps:
         r.complete = False

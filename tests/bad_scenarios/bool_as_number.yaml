@@ -1,0 +1,23 @@
+# a boolean where a number is expected
+# expect: {file}: simulation.control_dt: must be a number [s], got True
+name: bad
+system:
+  type: mujoco_arm
+  model: ../../assets/two_link.xml
+  site: end_effector
+  joints: [shoulder, elbow]
+  initial_state: [0.285, 1.0]
+simulation:
+  duration: 0.1
+  control_dt: true
+controller:
+  kp: 2.0
+  waypoints:
+    - target: [1.0, 1.0]
+      until: 0.05
+    - target: [0.6, 1.2]
+      until: 0.1
+barrier:
+  type: two_link_analytic
+  eps: 0.05
+

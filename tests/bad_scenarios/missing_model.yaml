@@ -1,0 +1,23 @@
+# model file that does not exist
+# expect: {file}: system.model: file not found: {root}/assets/no_such_arm.xml
+name: bad
+system:
+  type: mujoco_arm
+  model: ../../assets/no_such_arm.xml
+  site: end_effector
+  joints: [shoulder, elbow]
+  initial_state: [0.285, 1.0]
+simulation:
+  duration: 0.1
+  control_dt: 0.01
+controller:
+  kp: 2.0
+  waypoints:
+    - target: [1.0, 1.0]
+      until: 0.05
+    - target: [0.6, 1.2]
+      until: 0.1
+barrier:
+  type: two_link_analytic
+  eps: 0.05
+

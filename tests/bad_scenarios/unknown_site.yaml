@@ -1,0 +1,23 @@
+# site that is not in the model
+# expect: {file}: system.site: site 'tool_tip' does not exist. Available sites: ['end_effector']
+name: bad
+system:
+  type: mujoco_arm
+  model: ../../assets/two_link.xml
+  site: tool_tip
+  joints: [shoulder, elbow]
+  initial_state: [0.285, 1.0]
+simulation:
+  duration: 0.1
+  control_dt: 0.01
+controller:
+  kp: 2.0
+  waypoints:
+    - target: [1.0, 1.0]
+      until: 0.05
+    - target: [0.6, 1.2]
+      until: 0.1
+barrier:
+  type: two_link_analytic
+  eps: 0.05
+

@@ -1,0 +1,127 @@
+"""``mjcbf bench --quick``: every section is produced, with finite numbers (no timing limits)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjcbf import bench
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    parser = argparse.ArgumentParser()
+    bench.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(
+        ["bench", "--quick", "--json", str(out / "b.json"), "--markdown", str(out / "b.md")]
+    )
+    assert bench.run_bench(args) == 0
+    return json.loads((out / "b.json").read_text()), (out / "b.md").read_text()
+
+
+def _finite(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def test_meta(quick) -> None:
+    results, _ = quick
+    meta = results["meta"]
+    assert meta["date"] and meta["machine"]["cpu"] and meta["machine"]["logical_cores"] >= 1
+    for name in ("mjcbf", "mujoco", "proxsuite", "numpy"):
+        assert meta["versions"][name] not in ("", "unavailable")
+    assert isinstance(meta["machine"]["openblas_coretype_set"], bool)
+    assert results["quick"] is True
+
+
+def test_every_scenario_section(quick) -> None:
+    results, _ = quick
+    names = [s["name"] for s in results["scenarios"]]
+    assert names == ["two_link_singularity", "needle_suture"]
+    for s in results["scenarios"]:
+        fr = s["filter_in_rollout"]
+        assert fr["solver_calls"] > 0
+        for key in ("all", "solving", "qp_solve"):
+            assert _finite(fr[key]["median_us"]) and _finite(fr[key]["p99_us"])
+        pieces = s["filter_breakdown"]["pieces"]
+        for key in ("phi_jacobian", "barrier", "qp_assembly", "physics_step", "filter_call_replay"):
+            assert _finite(pieces[key]["median_us"]) and _finite(pieces[key]["p99_us"])
+            assert pieces[key]["n"] > 0
+        if s["system_type"] == "magnetic_needle":
+            assert _finite(pieces["closest_points"]["median_us"])
+        else:
+            assert pieces["closest_points"] is None
+        for key in ("simulation", "run_with_video"):
+            assert _finite(s[key]["real_time_factor"]) and s[key]["real_time_factor"] > 0
+        assert s["run_with_video"]["video_frames"] > 0
+
+
+def test_every_solver_answer_is_checked(quick) -> None:
+    results, _ = quick
+    for s in results["scenarios"]:
+        sv = s["solvers"]
+        assert sv["problems"] > 0
+        assert sv["reference"]["max_kkt_residual"] < 1e-9
+        rows = {r["key"]: r for r in sv["solvers"]}
+        for key in ("proxsuite", "qpsolvers:proxqp", "qpsolvers:daqp", "qpsolvers:quadprog"):
+            assert rows[key]["available"]
+        assert rows["proxsuite"]["ratio_to_default"] == pytest.approx(1.0)
+        for r in sv["solvers"]:
+            if not (r["available"] and r["applicable"]):
+                assert r["median_us"] is None and r["note"]
+                continue
+            assert _finite(r["median_us"]) and _finite(r["p99_us"])
+            assert isinstance(r["within_tol"], bool)
+            if r["failures"] < r["problems"]:
+                assert _finite(r["max_abs_error"])  # the error is computed where it answered
+            if r["within_tol"]:
+                assert r["failures"] == 0 and r["max_abs_error"] <= bench.EXACT_TOL
+        closed = rows["closed_form"]
+        assert closed["applicable"] == (s["system_type"] == "mujoco_arm")
+
+
+def test_render_and_targets(quick) -> None:
+    results, md = quick
+    rend = results["render"]["results"]
+    combos = {(r["quality"], r["width"], r["height"]) for r in rend}
+    assert combos == {(q, w, h) for q in ("fast", "high") for w, h in bench.RESOLUTIONS}
+    for r in rend:
+        for key in ("render_fps", "video_render_fps", "encode_fps", "encode_ms_per_frame"):
+            assert _finite(r[key]) and r[key] > 0
+    assert {t["target"].split(":")[0] for t in results["targets"]} >= {
+        "two_link_singularity",
+        "needle_suture",
+    }
+    assert all(isinstance(t["met"], bool) for t in results["targets"])
+    for title in ("### Targets", "### Filter step", "### Solvers", "### Rendering"):
+        assert title in md
+
+
+def test_closed_form_matches_an_exact_solver() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        M = rng.normal(size=(2, 2))
+        H = M @ M.T + 0.1 * np.eye(2)
+        g, C, l = rng.normal(size=2), rng.normal(size=(1, 2)), rng.normal(size=1)
+        x_num = bench.closed_form_numpy(H, g, C, l)
+        x_flt = bench.closed_form_floats(H, g, C, l)
+        (x_ref,), _ = bench.exact_reference([(H, g, C, l, None, None)])
+        np.testing.assert_allclose(x_num, x_ref, atol=1e-10)
+        np.testing.assert_allclose(x_flt, x_ref, atol=1e-10)
+
+
+def test_markdown_keeps_text_outside_the_markers(tmp_path: Path) -> None:
+    path = tmp_path / "b.md"
+    bench.write_markdown(path, "first\n")
+    text = path.read_text().replace(bench.END, bench.END + "\n\n## Analysis\n\nkept")
+    path.write_text(text)
+    bench.write_markdown(path, "second\n")
+    out = path.read_text()
+    assert "second" in out and "first" not in out and "## Analysis\n\nkept" in out
