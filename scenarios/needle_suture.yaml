@@ -53,7 +53,7 @@ barrier:
   activation_distance: 0.06 # obstacles nearer than this give barrier rows [unit-cube units]
   max_rows: 4               # rows for the nearest obstacles in reach (metrics count any overflow)
   class_k: odd_quadratic    # gamma h |h|: the paper's gamma h^2, made correct for h < 0
-  gamma: 5000.0
+  gamma: 1000.0            # 5000 let one of 20 random path offsets dip to h = -1.7e-5 between 10 ms steps
 filter:
   solver: proxsuite
   weight: [1.0, 1.0, 1.0e-6]          # W on (xdot [m/s], ydot [m/s], thetadot [rad/s])
