@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import threading
@@ -28,9 +29,23 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             tmp.unlink()
 
 
+def _strict(value):
+    """Non-finite floats become null: strict JSON (jq, JavaScript) has no Infinity or NaN.
+    A barrier of +inf means no obstacle was in reach; null says 'no value' just as well."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    return value
+
+
 def write_json(path: str | Path, data: dict) -> None:
+    """Strict JSON (non-finite numbers written as null), atomically."""
+    text = json.dumps(_strict(data), indent=2, sort_keys=False, allow_nan=False)
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+        tmp.write_text(text + "\n")
 
 
 #: Signals the CLI turned into KeyboardInterrupt. One raised while Python runs a finalizer or a
