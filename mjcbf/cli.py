@@ -73,6 +73,9 @@ def make_parser() -> argparse.ArgumentParser:
     from mjcbf.sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
+    from mjcbf.bench import add_parser as add_bench_parser
+
+    add_bench_parser(sub)
     return p
 
 
@@ -279,6 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         from mjcbf.sweep import run_sweep
 
         commands["sweep"] = run_sweep
+        from mjcbf.bench import run_bench
+
+        commands["bench"] = run_bench
         return commands[args.command](args)
     except ScenarioError as exc:
         if args.debug:
