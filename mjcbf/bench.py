@@ -267,11 +267,18 @@ def record_qps(scn) -> tuple[list[tuple], list[int], object]:
     """Simulate with the default filter, recording every QP sent to its solver.
 
     Returns (problems (H, g, C, l, lb, ub) copies, in-rollout solve times [ns], rollout).
-    The solver instance's ``solve`` is wrapped; the answers are unchanged.
+    The solver instance's ``solve`` is wrapped; the answers are unchanged. The single-row
+    closed form is switched off here, so every QP of the rollout reaches the solver and the
+    comparison replays the whole sequence (the closed form is one of the compared methods).
     """
+    import dataclasses
+
     from mjcbf.build import build
     from mjcbf.simulate import simulate
 
+    scn = dataclasses.replace(
+        scn, filter=dataclasses.replace(scn.filter, single_row_closed_form=False)
+    )
     setup = build(scn, cbf=True)
     solver = setup.safety_filter.solver
     original = solver.solve

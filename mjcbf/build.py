@@ -191,6 +191,7 @@ def build_filter(
             solver=f.solver,
             slack_penalty=f.slack_penalty,
             regularization=f.regularization,
+            single_row_closed_form=f.single_row_closed_form,
         )
     except QpError as exc:
         raise ScenarioError(f"{scn.file}: filter.solver: {exc}") from None

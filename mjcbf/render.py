@@ -116,6 +116,8 @@ def render_video(
 
     samples, shadows, reflections, preset = QUALITY[quality]
     model.vis.quality.offsamples = samples
+    if quality == "fast":  # coarser spheres and capsules: software rasterization is the cost
+        model.vis.quality.numslices, model.vis.quality.numstacks = 12, 6
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
     from mjcbf import GL_IMPORT_ERROR

@@ -271,7 +271,7 @@ def render_rollout_video(
     def decorate(scene, idx, data):
         p = data.site_xpos[site].copy()
         trail.append(p)
-        add_polyline(scene, np.array(trail), 0.012, (0.9, 0.35, 0.1, 1.0), max_segments=150)
+        add_polyline(scene, np.array(trail), 0.012, (0.9, 0.35, 0.1, 1.0), max_segments=40)
         active = min(int(np.searchsorted(ends, rollout.t[idx], side="right")), len(targets) - 1)
         for k, target in enumerate(targets):
             pos = p.copy()

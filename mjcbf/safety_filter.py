@@ -27,6 +27,7 @@ Numerics, all exact reformulations unless stated:
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -104,6 +105,7 @@ class SafetyFilter:
         solver: str = "proxsuite",
         slack_penalty: float | None = None,
         regularization: float = 1e-9,
+        single_row_closed_form: bool = True,
         active_tolerance: float = 1e-7,
     ) -> None:
         m, d = system.n_input, system.n_task
@@ -125,6 +127,14 @@ class SafetyFilter:
         self._reg_eye = regularization * np.eye(m)
         self._no_rows = np.zeros(sum(b.n_rows for b in self.barriers), dtype=bool)
         self._no_rows.flags.writeable = False
+        # One row, no bounds, no slack (the 2-link arm): the QP's exact solution is a projection
+        # in the cost's metric; the solver is needed only where that does not apply.
+        n_rows = sum(b.n_rows for b in self.barriers)
+        self._one_row = (
+            single_row_closed_form and n_rows == 1 and not self.has_bounds and slack_penalty is None
+        )
+        self._active_row = np.ones(1, dtype=bool)
+        self._active_row.flags.writeable = False
         self.n_rows = sum(b.n_rows for b in self.barriers)
         self.labels = [label for b in self.barriers for label in b.labels]
 
@@ -227,6 +237,20 @@ class SafetyFilter:
                 iterations=0,
                 time_s=time.perf_counter() - t0,
             )
+        if self._one_row:
+            u = self._project_one_row(x, v, A[0], float(b[0]))
+            if u is not None:
+                return FilterResult(
+                    u=u,
+                    h=h,
+                    active=self._active_row,
+                    status="solved",
+                    solver_called=False,
+                    slack=0.0,
+                    max_violation=0.0,
+                    iterations=0,
+                    time_s=time.perf_counter() - t0,
+                )
         m = self._m
         scale = self._fill(x, v, A, b)
         Cu = self._C[:, :m]
@@ -303,6 +327,29 @@ class SafetyFilter:
             iterations=sol.iterations,
             time_s=time.perf_counter() - t0,
         )
+
+    def _project_one_row(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
+        """Exact minimizer of (u - v)^T H (u - v) s.t. a.u >= b, for a violated row:
+        u = v + (b - a.v) / (a.H^-1 a) H^-1 a, with H the same normalized, regularized cost the
+        solver would get. None where it does not apply (non-finite data, a row no input
+        changes): the general path then reports it."""
+        if not (
+            math.isfinite(b) and math.isfinite(float(a.sum())) and math.isfinite(float(v.sum()))
+        ):
+            return None
+        if float(a @ a) < 1e-24:
+            return None
+        Q = self.compute_cost_matrix(x)
+        q_scale = Q.trace() / self._m
+        if q_scale > 0:
+            Q /= q_scale
+        Q += self._reg_eye
+        w = np.linalg.solve(Q, a)
+        aw = float(a @ w)
+        if not (aw > 0.0 and math.isfinite(aw)):
+            return None
+        u = v + ((b - float(a @ v)) / aw) * w
+        return u if math.isfinite(float(u.sum())) else None
 
     def _meets_rows(self, x: np.ndarray, slack: float, Cu: np.ndarray, sigma: float) -> bool:
         """x finite and (clipped into the bounds) no row failing by more than the slack plus
@@ -389,6 +436,7 @@ class SafetyFilter:
             "barriers": self.labels,
             "class_k": self.class_k.describe(),
             "solver": self.solver.settings_summary(),
+            "single_row_closed_form": self._one_row,
             "regularization": self.regularization,
             "slack_penalty": self.slack_penalty,
             "input_bounds": bool(self.has_bounds),

@@ -102,6 +102,7 @@ class FilterConfig:
     input_upper: np.ndarray | None
     slack_penalty: float | None
     regularization: float
+    single_row_closed_form: bool  # exact projection instead of the solver for one row
 
 
 @dataclass
@@ -384,6 +385,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
         input_upper=flt.vector("input_upper", m, None),
         slack_penalty=flt.number("slack_penalty", None, min=0, strict_min=True),
         regularization=flt.number("regularization", 1e-9, min=0),
+        single_row_closed_form=flt.boolean("single_row_closed_form", True),
     )
     if filt.input_lower is not None and filt.input_upper is not None:
         if np.any(filt.input_lower > filt.input_upper):

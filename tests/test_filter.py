@@ -166,7 +166,7 @@ def test_filter_matches_exact_solver_and_kkt(d, m, k, bounds, class_k, slack) ->
             n_inactive += 1
             np.testing.assert_array_equal(res.u, v)
         else:
-            assert res.status == "solved" and res.solver_called
+            assert res.status == "solved"  # by the solver, or exactly in closed form (one row)
             assert res.slack <= 1e-7
             n_solved += 1
             # Tight rows are flagged active; rows with margin are not.

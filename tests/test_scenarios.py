@@ -121,7 +121,9 @@ def test_arm_builds_with_generic_eigenvalue_barrier() -> None:
     np.testing.assert_allclose(r.h[:, 0], two_link_eigenvalues(r.x[:, 1])[0] - eps, atol=1e-9)
     # While only lambda_1 can be active (first task), the two barriers steer identically.
     first = r.t < 5.0
-    np.testing.assert_allclose(r.x[first], r0.x[first], rtol=0, atol=1e-8)
+    # The analytic run solves its one row exactly (closed form), the generic run through
+    # ProxSuite (eps_abs 1e-9): they agree to the solver's accuracy.
+    np.testing.assert_allclose(r.x[first], r0.x[first], rtol=0, atol=1e-7)
     np.testing.assert_allclose(r.u[first], r0.u[first], rtol=0, atol=1e-7)
 
 
