@@ -7,48 +7,15 @@ import numpy as np
 import pytest
 import qpsolvers
 from scipy.optimize import nnls
+from stubs import StubSystem  # noqa: E402 - shared with test_properties
 
 from mjcbf.barriers import Barrier, BarrierValues
 from mjcbf.class_k import CLASS_K_TYPES, LinearClassK, OddQuadraticClassK
 from mjcbf.qp import QpError, make_solver, solver_names
 from mjcbf.safety_filter import NoSolutionFound, SafetyFilter
-from mjcbf.systems.base import ControlAffineSystem
 
 ROW_TOL = 1e-7  # rows, relative to their gradient norm
 U_TOL = 1e-6
-
-
-class StubSystem(ControlAffineSystem):
-    """xdot = u (g = I, f = 0) with a settable phi (d, m)."""
-
-    driftless = True
-    identity_input = True
-
-    def __init__(self, d: int, m: int) -> None:
-        self.n_state = self.n_input = m
-        self.n_task = d
-        self.phi = np.eye(d, m)
-
-    def state(self):
-        return np.zeros(self.n_state)
-
-    def set_state(self, x):
-        pass
-
-    def drift(self, x):
-        return np.zeros(self.n_state)
-
-    def input_matrix(self, x):
-        return np.eye(self.n_state)
-
-    def task(self, x):
-        return np.zeros(self.n_task)
-
-    def task_jacobian(self, x):
-        return self.phi
-
-    def step(self, u, dt):
-        pass
 
 
 class StubBarrier(Barrier):

@@ -31,7 +31,6 @@ from mjcbf.safety_filter import ACCURACY, NoSolutionFound, SafetyFilter
 from mjcbf.scenario import load_scenario
 from mjcbf.schema import ScenarioError
 from mjcbf.simulate import simulate
-from mjcbf.systems.base import ControlAffineSystem
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"
@@ -196,37 +195,7 @@ def test_needle_physics_substeps_are_bounded() -> None:
 
 
 # --- 2. filter inputs ------------------------------------------------------------------------
-class StubSystem(ControlAffineSystem):
-    """xdot = u with a settable phi (d, m)."""
-
-    driftless = True
-    identity_input = True
-
-    def __init__(self, d: int, m: int) -> None:
-        self.n_state = self.n_input = m
-        self.n_task = d
-        self.phi = np.eye(d, m)
-
-    def state(self):
-        return np.zeros(self.n_state)
-
-    def set_state(self, x):
-        pass
-
-    def drift(self, x):
-        return np.zeros(self.n_state)
-
-    def input_matrix(self, x):
-        return np.eye(self.n_state)
-
-    def task(self, x):
-        return np.zeros(self.n_task)
-
-    def task_jacobian(self, x):
-        return self.phi
-
-    def step(self, u, dt):
-        pass
+from stubs import StubSystem  # noqa: E402 - shared with test_filter
 
 
 class StubBarrier(Barrier):
