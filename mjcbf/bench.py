@@ -993,21 +993,12 @@ def _gl_renderer_name(renderer) -> str | None:
 
 def time_encode(images: list, fps: float, preset: str, path: Path) -> dict:
     """Encode frames with libx264 as render_video does: wall and ffmpeg CPU per frame."""
-    import imageio.v2 as imageio
+    from mjcbf.render import open_mp4_writer
 
     path.parent.mkdir(parents=True, exist_ok=True)
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    writer = imageio.get_writer(
-        str(path),
-        fps=fps,
-        codec="libx264",
-        quality=None,
-        macro_block_size=1,
-        pixelformat="yuv420p",
-        ffmpeg_params=["-preset", preset, "-crf", "20"],
-        ffmpeg_log_level="error",
-    )
+    writer = open_mp4_writer(path, fps, preset)
     for img in images:
         writer.append_data(img)
     writer.close()

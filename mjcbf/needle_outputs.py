@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjcbf.io import atomic_path  # noqa: E402
-from mjcbf.render import add_polyline, render_video, text_progress  # noqa: E402
+from mjcbf.render import add_polyline, render_video, text_progress, video_options  # noqa: E402
 from mjcbf.rollout import Rollout  # noqa: E402
 from mjcbf.systems.magnetic_needle import wrap_angle  # noqa: E402
 
@@ -138,21 +138,15 @@ def render_needle_video(
             hot = np.array([0.9, 0.15, 0.1]) if level > 0 else np.array([0.1, 0.3, 0.9])
             model.geom_rgba[g, :3] = (1 - abs(level)) * grey + abs(level) * hot
 
-    v = scn.video
     try:
         return render_video(
             model,
             rollout.qpos,
             rollout.dt,
             path,
-            fps=v.fps,
-            width=v.width,
-            height=v.height,
-            quality=v.quality,
-            camera=v.camera,
             decorate=decorate,
             prepare=prepare,
-            duration=v.duration,
+            **video_options(scn.video),
             progress=text_progress(f"video {path.name}", log),
         )
     finally:

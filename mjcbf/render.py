@@ -81,6 +81,34 @@ def add_polyline(scene, points: np.ndarray, width: float, rgba, max_segments: in
             add_segment(scene, a, b, width, rgba)
 
 
+def open_mp4_writer(path: str | Path, fps: float, preset: str):
+    """The libx264 writer every mjcbf video uses (yuv420p, CRF 20, x264 ``preset``)."""
+    import imageio.v2 as imageio
+
+    return imageio.get_writer(
+        str(path),
+        fps=fps,
+        codec="libx264",
+        quality=None,
+        macro_block_size=1,
+        pixelformat="yuv420p",
+        ffmpeg_params=["-preset", preset, "-crf", "20"],
+        ffmpeg_log_level="error",
+    )
+
+
+def video_options(video) -> dict:
+    """render_video keywords from a scenario's ``video`` section (fps, size, preset, camera)."""
+    return {
+        "fps": video.fps,
+        "width": video.width,
+        "height": video.height,
+        "quality": video.quality,
+        "camera": video.camera,
+        "duration": video.duration,
+    }
+
+
 def frame_indices(
     n_samples: int, dt: float, fps: float, duration: float | None = None
 ) -> np.ndarray:
@@ -112,8 +140,6 @@ def render_video(
     ``decorate(scene, sample, data)`` after the scene update (add geoms). The file appears under
     ``path`` only when complete (written to a temporary name first).
     """
-    import imageio.v2 as imageio
-
     samples, shadows, reflections, preset = QUALITY[quality]
     model.vis.quality.offsamples = samples
     if quality == "fast":  # coarser spheres and capsules: software rasterization is the cost
@@ -148,16 +174,7 @@ def render_video(
     frames = frame_indices(len(qpos), dt, fps, duration)
     try:
         with atomic_path(path) as tmp:
-            writer = imageio.get_writer(
-                str(tmp),
-                fps=fps,
-                codec="libx264",
-                quality=None,
-                macro_block_size=1,
-                pixelformat="yuv420p",
-                ffmpeg_params=["-preset", preset, "-crf", "20"],
-                ffmpeg_log_level="error",
-            )
+            writer = open_mp4_writer(tmp, fps, preset)
             try:
                 for k, idx in enumerate(frames):
                     checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer

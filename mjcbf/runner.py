@@ -14,7 +14,14 @@ from mjcbf.build import build
 from mjcbf.io import checkpoint, interrupt_handled, interrupts_held, write_json
 from mjcbf.metrics import compute_metrics, spike_ratio
 from mjcbf.plots import plot_barriers, plot_joints, plot_task_path
-from mjcbf.render import VideoUnavailable, add_polyline, add_sphere, render_video, text_progress
+from mjcbf.render import (
+    VideoUnavailable,
+    add_polyline,
+    add_sphere,
+    render_video,
+    text_progress,
+    video_options,
+)
 from mjcbf.rollout import Rollout
 from mjcbf.scenario import Scenario
 from mjcbf.simulate import simulate
@@ -279,18 +286,12 @@ def render_rollout_video(
             rgba = (0.1, 0.75, 0.2, 0.95) if k == active else (0.1, 0.75, 0.2, 0.3)
             add_sphere(scene, pos, 0.05, rgba)
 
-    v = scn.video
     return render_video(
         model,
         rollout.qpos,
         rollout.dt,
         path,
-        fps=v.fps,
-        width=v.width,
-        height=v.height,
-        quality=v.quality,
-        camera=v.camera,
         decorate=decorate,
-        duration=v.duration,
+        **video_options(scn.video),
         progress=text_progress(f"video {path.name}", log),
     )

@@ -76,6 +76,21 @@ SCALE_ABOVE = 1e2
 ACCURACY = 1e-6
 
 
+def _exact(u: np.ndarray, h: np.ndarray, active: np.ndarray, status: str, t0: float):
+    """A result found without the solver (u = v, or the one-row projection): rows met exactly."""
+    return FilterResult(
+        u=u,
+        h=h,
+        active=active,
+        status=status,
+        solver_called=False,
+        slack=0.0,
+        max_violation=0.0,
+        iterations=0,
+        time_s=time.perf_counter() - t0,
+    )
+
+
 class NoSolutionFound(RuntimeError):
     """The QP had no solution (and no slack was allowed). Carries the problem for inspection."""
 
@@ -226,31 +241,11 @@ class SafetyFilter:
         if (A @ v - b).min() >= 0.0 and (
             not self.has_bounds or ((v >= self.lower).all() and (v <= self.upper).all())
         ):
-            return FilterResult(
-                u=v.copy(),
-                h=h,
-                active=self._no_rows,
-                status="inactive",
-                solver_called=False,
-                slack=0.0,
-                max_violation=0.0,
-                iterations=0,
-                time_s=time.perf_counter() - t0,
-            )
+            return _exact(v.copy(), h, self._no_rows, "inactive", t0)
         if self._one_row:
             u = self._project_one_row(x, v, A[0], float(b[0]))
             if u is not None:
-                return FilterResult(
-                    u=u,
-                    h=h,
-                    active=self._active_row,
-                    status="solved",
-                    solver_called=False,
-                    slack=0.0,
-                    max_violation=0.0,
-                    iterations=0,
-                    time_s=time.perf_counter() - t0,
-                )
+                return _exact(u, h, self._active_row, "solved", t0)
         m = self._m
         scale = self._fill(x, v, A, b)
         Cu = self._C[:, :m]
