@@ -192,6 +192,7 @@ def build_filter(
             slack_penalty=f.slack_penalty,
             regularization=f.regularization,
             single_row_closed_form=f.single_row_closed_form,
+            active_set_guess=f.active_set_guess,
         )
     except QpError as exc:
         raise ScenarioError(f"{scn.file}: filter.solver: {exc}") from None

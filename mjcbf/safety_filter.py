@@ -16,6 +16,9 @@ Numerics, all exact reformulations unless stated:
   solution is clipped into the input bounds (the solver meets them only to its tolerance);
 - when v already satisfies every row and bound, u = v is optimal (zero cost) and the solver is not
   called;
+- with ``active_set_guess`` (default), the solver is asked only when the last step's active set
+  (or a few active-set updates from it) fails the KKT conditions: a certified answer is the exact
+  optimum (``mjcbf.active_set``);
 - with ``slack_penalty`` set, one slack s >= 0 relaxes every row (C u + s >= l) at the exact
   penalty cost penalty * s + s^2 / 2 (normalized units): s stays 0 whenever the rows can be met,
   so input bounds can never make the QP infeasible (Remark 2) and each relaxed step is a real
@@ -34,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjcbf.active_set import GuessThenSolve, project_onto_row
 from mjcbf.barriers import Barrier
 from mjcbf.class_k import ClassK, LinearClassK
 from mjcbf.qp import INF, QpError, QpSolution, make_solver
@@ -121,6 +125,7 @@ class SafetyFilter:
         slack_penalty: float | None = None,
         regularization: float = 1e-9,
         single_row_closed_form: bool = True,
+        active_set_guess: bool = True,
         active_tolerance: float = 1e-7,
     ) -> None:
         m, d = system.n_input, system.n_task
@@ -156,6 +161,10 @@ class SafetyFilter:
         self._nvar = m + (1 if slack_penalty is not None else 0)
         box = self.has_bounds or slack_penalty is not None
         self.solver = make_solver(solver, self._nvar, self.n_rows, box)
+        if active_set_guess:
+            # Most steps' QPs are answered exactly by the last step's active set, certified by
+            # the KKT conditions; the configured solver gets the rest (mjcbf.active_set).
+            self.solver = GuessThenSolve(self.solver)
         self.solver_name = solver
         self._hard_solver = None  # the QP without the slack, made on first use (fallback)
         self._least = None  # the fallback's least violation (for the failure message)
@@ -339,12 +348,7 @@ class SafetyFilter:
         if q_scale > 0:
             Q /= q_scale
         Q += self._reg_eye
-        w = np.linalg.solve(Q, a)
-        aw = float(a @ w)
-        if not (aw > 0.0 and math.isfinite(aw)):
-            return None
-        u = v + ((b - float(a @ v)) / aw) * w
-        return u if math.isfinite(float(u.sum())) else None
+        return project_onto_row(Q, v, a, b)
 
     def _meets_rows(self, x: np.ndarray, slack: float, Cu: np.ndarray, sigma: float) -> bool:
         """x finite and (clipped into the bounds) no row failing by more than the slack plus

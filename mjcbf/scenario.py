@@ -103,6 +103,7 @@ class FilterConfig:
     slack_penalty: float | None
     regularization: float
     single_row_closed_form: bool  # exact projection instead of the solver for one row
+    active_set_guess: bool  # certified active-set guess before the solver
 
 
 @dataclass
@@ -386,6 +387,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
         slack_penalty=flt.number("slack_penalty", None, min=0, strict_min=True),
         regularization=flt.number("regularization", 1e-9, min=0),
         single_row_closed_form=flt.boolean("single_row_closed_form", True),
+        active_set_guess=flt.boolean("active_set_guess", True),
     )
     if filt.input_lower is not None and filt.input_upper is not None:
         if np.any(filt.input_lower > filt.input_upper):

@@ -224,3 +224,16 @@ def test_short_run_is_deterministic(scenario):
 def test_build_gives_fresh_systems(scenario):
     a, b = build(scenario), build(scenario)
     assert a.system is not b.system and a.system.model is not b.system.model
+
+
+def test_active_set_guess_gives_proxsuites_trajectory(runs, scenario):
+    # The default filter answers most solver-calling steps from a certified active-set guess;
+    # the run must be the one ProxSuite alone gives (its answers are within ~2e-9 of exact).
+    (r, m, _), _ = runs
+    guess = m["filter"]["solver"]["active_set_guess"]
+    assert guess["certified_solves"] > max(100, 10 * guess["fallback_solves"])
+    alone = load_scenario(SCENARIO, ["filter.active_set_guess=false"])
+    ra, ma, _ = simulate_scenario(alone, cbf=True)
+    assert "active_set_guess" not in ma["filter"]["solver"]
+    np.testing.assert_allclose(r.u, ra.u, rtol=0, atol=1e-6)  # currents [A]
+    np.testing.assert_allclose(r.x, ra.x, rtol=0, atol=1e-8)  # pose [m, rad]

@@ -281,7 +281,12 @@ def test_solver_failure_falls_back_and_counts(monkeypatch, slack) -> None:
     # One solve fails (ProxSuite's iteration limit): the fallback (least violation by an LP,
     # then the QP without the slack) answers that step; the rows hold; the step is counted.
     _fail_fifth_solve(monkeypatch, 3 if slack else 2)
-    sets = [OUTSIDE, "simulation.duration=1.0", "filter.single_row_closed_form=false"]
+    sets = [
+        OUTSIDE,
+        "simulation.duration=1.0",
+        "filter.single_row_closed_form=false",
+        "filter.active_set_guess=false",
+    ]
     sets += ["filter.slack_penalty=1000"] if slack else []
     r, m, _ = simulate_scenario(load_scenario(ARM, sets), cbf=True)
     assert r.complete and m["filter"]["fallback_steps"] == 1
@@ -297,7 +302,13 @@ def test_solver_that_raises_falls_back(monkeypatch) -> None:
 
     monkeypatch.setattr(qpsolvers, "solve_problem", broken)
     scn = load_scenario(
-        ARM, [OUTSIDE, "filter.solver=qpsolvers:quadprog", "filter.single_row_closed_form=false"]
+        ARM,
+        [
+            OUTSIDE,
+            "filter.solver=qpsolvers:quadprog",
+            "filter.single_row_closed_form=false",
+            "filter.active_set_guess=false",
+        ],
     )
     r, m, _ = simulate_scenario(scn, cbf=True)
     # Every solve raises: the LP's least-violation input answers each step, within the rows.
@@ -319,7 +330,10 @@ def test_solver_and_fallback_failing_stop_the_run(monkeypatch) -> None:
     monkeypatch.setattr(ProxsuiteSolver, "solve", failing)
     monkeypatch.setattr(scipy.optimize, "linprog", lambda *a, **k: NoLp())
     r, m, _ = simulate_scenario(
-        load_scenario(ARM, [OUTSIDE, "filter.single_row_closed_form=false"]), cbf=True
+        load_scenario(
+            ARM, [OUTSIDE, "filter.single_row_closed_form=false", "filter.active_set_guess=false"]
+        ),
+        cbf=True,
     )
     assert not r.complete and r.steps == 0 and m["qp"]["failed"] == 1
     assert r.stop_reason.startswith(

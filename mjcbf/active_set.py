@@ -1,0 +1,241 @@
+"""Exact answers to the filter's small QPs from a certified guess of the active set.
+
+Problem form (as in ``mjcbf.qp``):  min 1/2 x^T H x + g^T x  s.t.  C x >= l,  lb <= x <= ub,
+with H positive definite. Bounds are rows too here: A = [C; I; -I], b = [l; lb; -ub] (finite
+bounds only). For a guess W of the rows that hold with equality at the optimum, the candidate is
+the solution of one linear KKT system,
+
+    [ H    -A_W^T ] [ x   ]   [ -g  ]
+    [ A_W   0     ] [ lam ] = [ b_W ],
+
+and it *is* the optimum exactly when every row holds (A x >= b) and every multiplier is
+non-negative (lam >= 0): the KKT conditions, necessary and sufficient for a strictly convex QP.
+Both are checked on every candidate, so an answer is never a guess, only the way to it is.
+
+The guesses: the previous answer's active set first (it rarely changes between control steps),
+then up to ``max_guesses - 1`` primal-dual active-set updates (keep the rows with lam > 0, add
+the rows the candidate violates). A QP none of them certifies goes to the fallback solver
+(ProxSuite by default), whose answer seeds the next step's guess. On the shipped needle scenario
+all 514 solver-calling steps are certified at the first guess; each costs one 8x8 LU solve
+(LAPACK dgesv) and a few array operations (~13 us) instead of ProxSuite's iterations (~25 us).
+One row without bounds (the 2-link arm) needs no guess: the answer is a projection, in closed
+form (``project_onto_row``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.linalg import lapack
+
+from mjcbf.qp import INF, QpSolution, QpSolver
+
+
+def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
+    """argmin_u (u - v)^T H (u - v)  s.t.  a.u >= b, for H positive definite:
+
+        u = v + max(0, b - a.v) / (a.H^-1 a) H^-1 a.
+
+    Plain float arithmetic for two inputs (the planar arm: ~2 us, against ~10 us through
+    numpy's small-array calls), LAPACK otherwise. None where H is not positive definite along a
+    or the answer is not finite.
+    """
+    if v.shape[0] == 2:
+        (h00, h01), (h10, h11) = H.tolist()
+        a0, a1 = a.tolist()
+        v0, v1 = v.tolist()
+        gap = b - (a0 * v0 + a1 * v1)
+        if not gap > 0.0:
+            return v.copy() if gap <= 0.0 else None  # NaN gap: None
+        det = h00 * h11 - h01 * h10
+        if not (det > 0.0 and h00 > 0.0):  # not positive definite (or NaN)
+            return None
+        w0, w1 = (h11 * a0 - h01 * a1) / det, (h00 * a1 - h10 * a0) / det  # H^-1 a
+        aw = a0 * w0 + a1 * w1
+        if not (aw > 0.0 and math.isfinite(aw)):
+            return None
+        k = gap / aw
+        u0, u1 = v0 + k * w0, v1 + k * w1
+        return np.array((u0, u1)) if math.isfinite(u0 + u1) else None
+    gap = b - float(a @ v)
+    if not gap > 0.0:
+        return v.copy() if gap <= 0.0 else None
+    w, info = lapack.dposv(H, a)[1:]
+    aw = float(a @ w)
+    if info != 0 or not (aw > 0.0 and math.isfinite(aw)):
+        return None
+    u = v + (gap / aw) * w
+    return u if math.isfinite(float(u.sum())) else None
+
+
+def minimize_one_row(H: np.ndarray, g: np.ndarray, c: np.ndarray, l: float):
+    """argmin_x 1/2 x^T H x + g^T x  s.t.  c.x >= l (the QP form of ``project_onto_row``)."""
+    if g.shape[0] == 2:
+        (h00, h01), (h10, h11) = H.tolist()
+        g0, g1 = g.tolist()
+        det = h00 * h11 - h01 * h10
+        if not (det > 0.0 and h00 > 0.0):  # not positive definite (or NaN)
+            return None
+        v = np.array(((h01 * g1 - h11 * g0) / det, (h10 * g0 - h00 * g1) / det))  # -H^-1 g
+    else:
+        v, info = lapack.dposv(H, -g)[1:]
+        if info != 0:
+            return None
+    return project_onto_row(H, v, c, l)
+
+
+class ActiveSetGuess:
+    """Certified active-set guesses for QPs of one fixed shape (n variables, n_rows rows).
+
+    ``tolerance`` is relative to max(1, |g|, the largest row demand) (the normalized filter QPs
+    are O(1)): a row holds if A x >= b - tol, a multiplier counts as non-negative if
+    lam >= -tol.
+
+    Layout, chosen so that a guess costs a handful of array operations (each ~1 us here):
+    the constraints are kept as A_aug = [A | -b], so the margins of all of them are one product
+    A_aug @ [x; 1]; the KKT system carries that 1 as an extra unknown t (equation t = 1), which
+    makes its right-hand side a constant:
+
+        [ H     g   -A_W^T ] [ x   ]   [ 0 ]
+        [ 0     1    0     ] [ t   ] = [ 1 ]
+        [ A_W  -b_W  0     ] [ lam ]   [ 0 ]
+    """
+
+    def __init__(self, n: int, n_rows: int, max_guesses: int = 3, tolerance: float = 1e-11) -> None:
+        self.n, self.n_rows = n, n_rows
+        self.max_guesses = max_guesses
+        self.tolerance = tolerance
+        self._bounds_key = None  # the bounds the constraint rows below were written for
+        self._rows: np.ndarray | None = None  # last certified active set (indices), or None
+        # One KKT matrix per guess size w, and its constant right-hand side e_n.
+        self._kkt = []
+        for w in range(n + 1):
+            K = np.zeros((n + 1 + w, n + 1 + w))
+            K[n, n] = 1.0
+            rhs = np.zeros(n + 1 + w)
+            rhs[n] = 1.0
+            self._kkt.append((K, rhs))
+        self.certified = 0  # QPs answered here
+        self.guesses_tried = 0  # KKT systems solved, certified or not
+
+    def _set_bounds(self, lb: np.ndarray | None, ub: np.ndarray | None) -> None:
+        """Constraint rows [C; I_lb; -I_ub] with their bounds, rewritten when the bounds change."""
+        key = "none" if lb is None else (lb.tobytes(), ub.tobytes())
+        if key == self._bounds_key:
+            return
+        n, k = self.n, self.n_rows
+        lo = np.zeros(n, dtype=bool) if lb is None else lb > -INF
+        hi = np.zeros(n, dtype=bool) if lb is None else ub < INF
+        ilo, ihi = np.flatnonzero(lo), np.flatnonzero(hi)
+        p = k + ilo.size + ihi.size
+        A = np.zeros((p, n + 1))
+        A[k + np.arange(ilo.size), ilo] = 1.0
+        A[k + ilo.size + np.arange(ihi.size), ihi] = -1.0
+        if lb is not None:
+            A[k : k + ilo.size, n] = -lb[ilo]
+            A[k + ilo.size :, n] = ub[ihi]
+        if self._bounds_key is None or A.shape != self._A.shape:
+            self._rows = None  # constraint numbering changed
+        self._A = A
+        self._bounds_key = key
+
+    def _load(self, C, l, lb, ub) -> None:
+        self._set_bounds(lb, ub)
+        k, A = self.n_rows, self._A
+        A[:k, : self.n] = C
+        np.negative(l, out=A[:k, self.n])
+
+    def forget(self) -> None:
+        """Drop the remembered active set (the next QP starts its guesses from scratch)."""
+        self._rows = None
+
+    def remember(self, x: np.ndarray, C, l, lb, ub) -> None:
+        """Seed the next guess with the constraints tight at x (another solver's answer)."""
+        self._load(C, l, lb, ub)
+        margin = self._A @ np.append(x[: self.n], 1.0)
+        rows = np.flatnonzero(margin <= 1e-7 * max(1.0, float(l.max(initial=0.0))))
+        self._rows = rows if rows.size <= self.n else None
+
+    def solve(self, H, g, C, l, lb=None, ub=None) -> np.ndarray | None:
+        """The exact minimizer, or None where no guess was certified."""
+        self._load(C, l, lb, ub)
+        A, n = self._A, self.n
+        # Scale: the gradient and the largest row demand (unused rows carry l = -INF).
+        gl = g.tolist()
+        tol = self.tolerance * max(1.0, max(gl), -min(gl), float(l.max(initial=0.0)))
+        rows = self._rows
+        if rows is None:
+            # No history: start from the constraints the unconstrained minimizer violates.
+            x0 = np.append(lapack.dposv(H, -g)[1], 1.0)
+            rows = np.flatnonzero(A @ x0 < -tol)
+        for _ in range(self.max_guesses):
+            w = rows.size
+            if w > n:  # more tight constraints than variables: not a regular guess
+                break
+            K, rhs = self._kkt[w]
+            K[:n, :n] = H
+            K[:n, n] = g
+            AW = K[n + 1 :, : n + 1]
+            np.take(A, rows, axis=0, out=AW)
+            np.negative(AW[:, :n].T, out=K[:n, n + 1 :])
+            sol, info = lapack.dgesv(K, rhs)[2:]
+            self.guesses_tried += 1
+            if info != 0:  # singular: dependent constraints in the guess
+                break
+            margin = A @ sol[: n + 1]
+            lam = sol[n + 1 :]
+            # NaN fails both comparisons, so a non-finite candidate is never certified.
+            if margin.min() >= -tol and (w == 0 or lam.min() >= -tol):
+                self._rows = rows
+                self.certified += 1
+                return sol[:n]
+            # Primal-dual active-set update: keep rows with positive multipliers, add violated.
+            active = margin < -tol
+            active[rows[lam > tol]] = True
+            rows = np.flatnonzero(active)
+        return None
+
+
+class GuessThenSolve(QpSolver):
+    """A certified active-set guess first; the wrapped solver for the QPs it does not certify."""
+
+    def __init__(self, fallback: QpSolver, max_guesses: int = 3) -> None:
+        super().__init__(fallback.n, fallback.n_rows, fallback.box)
+        self.fallback = fallback
+        self.name = fallback.name
+        self.guess = ActiveSetGuess(fallback.n, fallback.n_rows, max_guesses)
+        # One row and no bounds: the answer is a projection, in closed form.
+        self._one_row = fallback.n_rows == 1 and not fallback.box
+        self.fallback_solves = 0
+
+    def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        t0 = time.perf_counter()
+        if self._one_row:
+            x = minimize_one_row(H, g, C[0], float(l[0]))
+            if x is not None:
+                self.guess.certified += 1
+        else:
+            x = self.guess.solve(H, g, C, l, lb, ub)
+        if x is not None:
+            return QpSolution(x, True, "solved", 0, time.perf_counter() - t0)
+        self.fallback_solves += 1
+        sol = self.fallback.solve(H, g, C, l, lb, ub)
+        if sol.solved and np.isfinite(sol.x).all():
+            self.guess.remember(sol.x, C, l, lb, ub)
+        else:
+            self.guess.forget()
+        sol.solve_time_s = time.perf_counter() - t0
+        return sol
+
+    def settings_summary(self) -> dict:
+        return {
+            **self.fallback.settings_summary(),
+            "active_set_guess": {
+                "max_guesses": self.guess.max_guesses,
+                "tolerance": self.guess.tolerance,
+                "certified_solves": self.guess.certified,
+                "fallback_solves": self.fallback_solves,
+            },
+        }
