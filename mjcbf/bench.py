@@ -509,6 +509,20 @@ def _mjcbf_solver(name: str, n: int, rows: int, box: bool):
     return solve
 
 
+def _mjcbf_default(n: int, rows: int, box: bool):
+    """The solver the default filter uses: the certified guess, then ProxSuite."""
+    from mjcbf.active_set import GuessThenSolve
+    from mjcbf.qp import ProxsuiteSolver
+
+    solver = GuessThenSolve(ProxsuiteSolver(n, rows, box))
+
+    def solve(H, g, C, l, lb, ub):
+        sol = solver.solve(H, g, C, l, lb, ub)
+        return sol.x if sol.solved else None
+
+    return solve
+
+
 def _cvxpy_rebuilt(info: dict):
     import cvxpy as cp
 
@@ -560,15 +574,11 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
 
     have = set(qpsolvers.available_solvers)
     single = rows == 1 and not box
-    prox_tight = {
-        "eps_abs": 1e-9,
-        "eps_rel": 0.0,
-        "check_duality_gap": True,
-        "eps_duality_gap_abs": 1e-9,
-        "eps_duality_gap_rel": 0.0,
-    }
-    osqp_tight = {"eps_abs": 1e-10, "eps_rel": 0.0, "polishing": True, "max_iter": 100000}
-    clarabel_tight = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
+    from mjcbf.qp import BACKEND_SETTINGS
+
+    prox_tight = BACKEND_SETTINGS["proxqp"]
+    osqp_tight = BACKEND_SETTINGS["osqp"]
+    clarabel_tight = BACKEND_SETTINGS["clarabel"]
 
     def fmt(d):
         return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in d.items())
@@ -583,22 +593,29 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
 
     table = [
         dict(
+            key="mjcbf_default",
+            label="mjcbf default: certified active-set guess, ProxSuite for the rest",
+            settings="mjcbf.active_set.GuessThenSolve(ProxsuiteSolver); one row without box: "
+            "closed-form projection",
+            make=lambda: _mjcbf_default(n, rows, box),
+        ),
+        dict(
             key="proxsuite",
-            label="ProxSuite, reused + warm start (mjcbf default)",
+            label="ProxSuite alone, reused + warm start (filter.active_set_guess: false)",
             settings="mjcbf.qp.ProxsuiteSolver: eps_abs=1e-9, eps_rel=0, duality-gap check 1e-9",
             make=mj("proxsuite"),
         ),
         dict(
             key="qpsolvers:proxqp",
-            label="ProxSuite via qpsolvers (proxqp), tight",
-            settings=fmt(prox_tight) + "; rebuilt each step",
-            make=qps("proxqp", **prox_tight),
+            label="ProxSuite via qpsolvers (filter.solver: qpsolvers:proxqp)",
+            settings=fmt(prox_tight) + " (mjcbf.qp.BACKEND_SETTINGS); rebuilt each step",
+            make=mj("qpsolvers:proxqp", "proxqp"),
         ),
         dict(
             key="qpsolvers:proxqp-defaults",
-            label="ProxSuite via qpsolvers, defaults (filter.solver: qpsolvers:proxqp)",
+            label="ProxSuite via qpsolvers, backend defaults",
             settings="backend defaults",
-            make=mj("qpsolvers:proxqp", "proxqp"),
+            make=qps("proxqp"),
         ),
         dict(
             key="qpsolvers:daqp",
@@ -626,27 +643,27 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
         ),
         dict(
             key="qpsolvers:osqp",
-            label="OSQP via qpsolvers, tight",
-            settings=fmt(osqp_tight),
-            make=qps("osqp", **osqp_tight),
-        ),
-        dict(
-            key="qpsolvers:osqp-defaults",
-            label="OSQP via qpsolvers, defaults (filter.solver: qpsolvers:osqp)",
-            settings="backend defaults",
+            label="OSQP via qpsolvers (filter.solver: qpsolvers:osqp)",
+            settings=fmt(osqp_tight) + " (mjcbf.qp.BACKEND_SETTINGS)",
             make=mj("qpsolvers:osqp", "osqp"),
         ),
         dict(
+            key="qpsolvers:osqp-defaults",
+            label="OSQP via qpsolvers, backend defaults",
+            settings="backend defaults",
+            make=qps("osqp"),
+        ),
+        dict(
             key="qpsolvers:clarabel",
-            label="Clarabel via qpsolvers, tight",
-            settings=fmt(clarabel_tight),
-            make=qps("clarabel", **clarabel_tight),
+            label="Clarabel via qpsolvers (filter.solver: qpsolvers:clarabel)",
+            settings=fmt(clarabel_tight) + " (mjcbf.qp.BACKEND_SETTINGS)",
+            make=mj("qpsolvers:clarabel", "clarabel"),
         ),
         dict(
             key="qpsolvers:clarabel-defaults",
-            label="Clarabel via qpsolvers, defaults (filter.solver: qpsolvers:clarabel)",
+            label="Clarabel via qpsolvers, backend defaults",
             settings="backend defaults",
-            make=mj("qpsolvers:clarabel", "clarabel"),
+            make=qps("clarabel"),
         ),
         dict(
             key="cvxpy",
@@ -738,7 +755,7 @@ def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) 
         )
         if row["key"] == "cvxpy" and cvxpy_info.get("solver"):
             entry["settings"] += f": {cvxpy_info['solver']}"
-    default = next(r for r in results if r["key"] == "proxsuite")
+    default = next(r for r in results if r["key"] == "mjcbf_default")
     for r in results:
         base = default.get("median_us")
         r["ratio_to_default"] = r["median_us"] / base if r.get("median_us") and base else None
@@ -1084,25 +1101,35 @@ def evaluate_targets(results: dict) -> list[dict]:
         )
         sv = s["solvers"]
         rows = [r for r in sv["solvers"] if r.get("median_us") is not None]
-        default = next((r for r in rows if r["key"] == "proxsuite"), None)
-        exact = [r for r in rows if r["within_tol"] and r["key"] != "proxsuite"]
+        default = next((r for r in rows if r["key"] == "mjcbf_default"), None)
+        alone = next((r for r in rows if r["key"] == "proxsuite"), None)
+        exact = [r for r in rows if r["within_tol"] and r["key"] != "mjcbf_default"]
         if default and exact:
             best = min(exact, key=lambda r: r["median_us"])
-            general = [r for r in exact if not r["key"].startswith("closed_form")]
             ratio = default["median_us"] / best["median_us"]
-            note = f"fastest exact: {best['label']} ({_fmt(best['median_us'])} us)"
-            if general and general[0] is not best:
+            note = (
+                f"default path {_fmt(default['median_us'])} us, "
+                f"{'exact' if default['within_tol'] else 'NOT within tolerance'}; fastest "
+                f"exact: {best['label']} ({_fmt(best['median_us'])} us)"
+            )
+            general = [r for r in exact if not r["key"].startswith("closed_form")]
+            if general:
                 gbest = min(general, key=lambda r: r["median_us"])
+                if gbest is not best:
+                    note += (
+                        f"; fastest general QP solver: {gbest['label']} "
+                        f"({_fmt(gbest['median_us'])} us)"
+                    )
+            if alone:
                 note += (
-                    f"; fastest general QP solver: {gbest['label']} "
-                    f"({_fmt(gbest['median_us'])} us, default is "
-                    f"{default['median_us'] / gbest['median_us']:.1f}x)"
+                    f"; ProxSuite alone {_fmt(alone['median_us'])} us = "
+                    f"{alone['median_us'] / best['median_us']:.1f}x the fastest"
                 )
             add(
-                f"{s['name']}: default ProxSuite median / fastest exact solver",
+                f"{s['name']}: default solver path median / fastest exact solver",
                 TARGETS["default_vs_fastest_exact"],
                 ratio,
-                ratio <= TARGETS["default_vs_fastest_exact"],
+                bool(default["within_tol"]) and ratio <= TARGETS["default_vs_fastest_exact"],
                 note,
             )
         failing = [r["label"] for r in sv["solvers"] if r.get("within_tol") is False]
@@ -1267,7 +1294,7 @@ def to_markdown(results: dict) -> str:
             if key == "filter_call_replay":
                 qs = fr["qp_solve"]
                 L.append(
-                    f"| QP solve (ProxSuite, in the rollout) | {_fmt(qs['median_us'])} | "
+                    f"| QP solve (default path, in the rollout) | {_fmt(qs['median_us'])} | "
                     f"{_fmt(qs['p99_us'])} | {qs['n']} |"
                 )
             L.append(f"| {label} | {_fmt(st['median_us'])} | {_fmt(st['p99_us'])} | {st['n']} |")

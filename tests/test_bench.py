@@ -70,9 +70,12 @@ def test_every_solver_answer_is_checked(quick) -> None:
         assert sv["problems"] > 0
         assert sv["reference"]["max_kkt_residual"] < 1e-9
         rows = {r["key"]: r for r in sv["solvers"]}
-        for key in ("proxsuite", "qpsolvers:proxqp", "qpsolvers:daqp", "qpsolvers:quadprog"):
+        for key in ("mjcbf_default", "proxsuite", "qpsolvers:proxqp", "qpsolvers:daqp"):
             assert rows[key]["available"]
-        assert rows["proxsuite"]["ratio_to_default"] == pytest.approx(1.0)
+        assert rows["mjcbf_default"]["ratio_to_default"] == pytest.approx(1.0)
+        # The default path and filter.solver: qpsolvers:<exact or tightened backend> are exact.
+        for key in ("mjcbf_default", "proxsuite", "qpsolvers:proxqp", "qpsolvers:quadprog"):
+            assert rows[key]["within_tol"], rows[key]
         for r in sv["solvers"]:
             if not (r["available"] and r["applicable"]):
                 assert r["median_us"] is None and r["note"]

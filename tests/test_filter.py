@@ -265,8 +265,18 @@ def test_slack_relaxes_infeasible_rows_and_respects_bounds() -> None:
     np.testing.assert_allclose(res2.u, [0.0, 0.0], atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", ["qpsolvers:daqp", "qpsolvers:quadprog"])
+@pytest.mark.parametrize(
+    "backend",
+    [
+        "qpsolvers:daqp",
+        "qpsolvers:quadprog",
+        "qpsolvers:proxqp",
+        "qpsolvers:osqp",
+        "qpsolvers:clarabel",
+    ],
+)
 def test_qpsolvers_backend_agrees_with_default(backend: str) -> None:
+    # The backend alone (no active-set guess in front), with mjcbf's settings for it.
     rng = np.random.default_rng(42)
     d = m = 3
     k = 2
@@ -274,7 +284,14 @@ def test_qpsolvers_backend_agrees_with_default(backend: str) -> None:
     barriers = [StubBarrier(k, m), StubBarrier(k, m)]
     lb, ub = -np.full(m, 1.5), np.full(m, 1.5)
     default = SafetyFilter(systems[0], [barriers[0]], input_lower=lb, input_upper=ub)
-    other = SafetyFilter(systems[1], [barriers[1]], input_lower=lb, input_upper=ub, solver=backend)
+    other = SafetyFilter(
+        systems[1],
+        [barriers[1]],
+        input_lower=lb,
+        input_upper=ub,
+        solver=backend,
+        active_set_guess=False,
+    )
     assert default.solver.name == "proxsuite" and other.solver.name == backend
     n_solved = 0
     for _ in range(100):
