@@ -334,7 +334,17 @@ def time_pieces(scn, rollout, passes: int, max_states: int | None) -> dict:
             generic = EigenvalueBarrier(system.n_task, system.n_input, eps)
 
     t: dict[str, list[int]] = {
-        k: [] for k in ("phi", "barrier", "closest", "generic", "assembly", "controller", "step")
+        k: []
+        for k in (
+            "phi",
+            "barrier",
+            "closest",
+            "closest_uncached",
+            "generic",
+            "assembly",
+            "controller",
+            "step",
+        )
     }
     gc.collect()
     for _ in range(passes):
@@ -344,14 +354,20 @@ def time_pieces(scn, rollout, passes: int, max_states: int | None) -> dict:
             system.compute_phi(x)
             t["phi"].append(ns() - t0)
 
+            for b in geometry:
+                # The barrier's own query (its neighbor list, refreshed as the rollout moves;
+                # timed before the barrier so the refreshes are counted here), and the plain
+                # ObstacleSet query (a KD-tree query every time) for comparison.
+                s = b.geometry.to_unit(x)
+                t0 = ns()
+                b.neighbors.closest_points(s)
+                t["closest"].append(ns() - t0)
+                t0 = ns()
+                b.geometry.obstacles.closest_points(s, b.activation_distance)
+                t["closest_uncached"].append(ns() - t0)
             t0 = ns()
             values = [b.evaluate(system, x) for b in barriers]
             t["barrier"].append(ns() - t0)
-            for b in geometry:
-                s = b.geometry.to_unit(x)
-                t0 = ns()
-                b.geometry.obstacles.closest_points(s, b.activation_distance)
-                t["closest"].append(ns() - t0)
             if generic is not None:
                 t0 = ns()
                 generic.evaluate(system, x)
@@ -397,6 +413,7 @@ def time_pieces(scn, rollout, passes: int, max_states: int | None) -> dict:
         "phi_jacobian": _stats(t["phi"]),
         "barrier": _stats(t["barrier"]),
         "closest_points": _stats(t["closest"]) if geometry else None,
+        "closest_points_uncached": _stats(t["closest_uncached"]) if geometry else None,
         "generic_eigenvalue_barrier": _stats(t["generic"]) if generic is not None else None,
         "qp_assembly": _stats(t["assembly"]),
         "nominal_controller": _stats(t["controller"]),
@@ -1206,7 +1223,8 @@ def _fmt(x, digits: int = 3) -> str:
 PIECE_LABELS = {
     "phi_jacobian": "phi / Jacobian (uncached state)",
     "barrier": "barrier evaluation (configured barrier)",
-    "closest_points": "closest-point query (part of the barrier)",
+    "closest_points": "closest-point query (part of the barrier; its neighbor list)",
+    "closest_points_uncached": "closest-point query, a KD-tree query each time (for comparison)",
     "generic_eigenvalue_barrier": "generic EigenvalueBarrier (eigh + dphi), for comparison",
     "qp_assembly": "QP assembly (build_problem, barrier values given)",
     "nominal_controller": "nominal controller (pinv)",

@@ -649,6 +649,69 @@ class ObstacleSet:
         )
 
 
+class NeighborList:
+    """``ObstacleSet.closest_points`` for a query point that moves a little at a time.
+
+    The KD-tree ball query is made with radius reach + ``skin`` and its sites' packed data are
+    gathered once; both are reused while the query point stays within ``skin`` of where the
+    query was made: every site within reach of the new point is then among them (triangle
+    inequality), so the answers are exactly ``closest_points``'. A Verlet list, as in molecular
+    dynamics. Near the singular tubes this halves the query's time: the tree query, the
+    conversion of its answer and the gathers were half of it. Units: unit-cube coordinates.
+    """
+
+    def __init__(self, obstacles: ObstacleSet, radius: float, skin: float) -> None:
+        if not (radius >= 0.0 and skin > 0.0):
+            raise ValueError(f"need radius >= 0 and skin > 0, got {radius}, {skin}")
+        self.obstacles, self.radius, self.skin = obstacles, float(radius), float(skin)
+        self._reach = (self.radius + obstacles.max_bounding_radius) * (1.0 + 1e-12) + self.skin
+        self._center = np.full(3, np.inf)
+        self._pk: _Packed | None = None  # the stored sites' packed data, None: no site
+        self.refreshes = 0  # KD-tree queries made
+
+    def _refresh(self, q: NDArray[np.float64]) -> None:
+        obs = self.obstacles
+        self._center = q.copy()
+        self.refreshes += 1
+        sites = np.array(obs._tree.query_ball_point(q, self._reach), dtype=np.intp)
+        if sites.shape[0] == 0:
+            self._pk = None
+            return
+        sites.sort()
+        pk = obs._pk
+        self._pk = _Packed(
+            pk.origin,
+            np.ascontiguousarray(pk.lin.take(sites, axis=1)),
+            np.ascontiguousarray(pk.geom.take(sites, axis=1)),
+            pk.centroid.take(sites, axis=0),
+            pk.radius.take(sites),
+        )
+        self._ids = obs._site_obstacle.take(sites)
+        # Sites are numbered obstacle by obstacle: one obstacle if the first and last agree.
+        self._single = int(self._ids[0]) if self._ids[0] == self._ids[-1] else None
+
+    def closest_points(self, q: ArrayLike) -> ClosestPoints:
+        """Every obstacle within ``radius`` of q (3,), as ``ObstacleSet.closest_points``."""
+        q = self.obstacles._as_query(q)
+        d = q - self._center
+        if not float(d @ d) <= self.skin * self.skin:
+            self._refresh(q)
+        if self._pk is None:
+            return _EMPTY
+        pts, dist = _project_packed(self._pk, None, q)
+        if self._single is not None:
+            j = dist.argmin()
+            if dist[j] > self.radius:
+                return _EMPTY
+            return ClosestPoints(
+                np.array([self._single], dtype=np.intp), pts[j : j + 1], dist[j : j + 1]
+            )
+        hit = dist <= self.radius
+        if not hit.any():
+            return _EMPTY
+        return _best_per_obstacle(self._ids[hit], pts[hit], dist[hit])
+
+
 def _best_per_obstacle(
     ids: NDArray[np.intp], pts: NDArray[np.float64], dist: NDArray[np.float64]
 ) -> ClosestPoints:

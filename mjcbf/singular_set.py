@@ -30,11 +30,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjcbf.barriers import Barrier, BarrierValues
-from mjcbf.obstacles import ObstacleSet, UnitCubeScaling, alpha_shape
+from mjcbf.obstacles import NeighborList, ObstacleSet, UnitCubeScaling, alpha_shape
 from mjcbf.singular_map import SingularMap
 from mjcbf.systems.base import ControlAffineSystem
 
 THETA_PERIOD = math.pi
+#: Skin of the barrier's neighbor list [unit-cube units]: the KD-tree query is redone after the
+#: scaled state moved this far (every ~15 control steps near the shipped needle's singular tubes).
+NEIGHBOR_SKIN = 0.01
 
 
 def workspace_scaling(workspace_radius: float) -> UnitCubeScaling:
@@ -115,12 +118,15 @@ class SingularSetBarrier(Barrier):
         self.labels = [f"obstacle_{i + 1}" for i in range(self.n_rows)]
         self._inv_extent = 1.0 / (geometry.scaling.upper - geometry.scaling.lower)
         self.last_obstacle_ids = np.zeros(0, dtype=int)
+        #: the closest-point queries, reusing their candidate sites while the state moves less
+        #: than NEIGHBOR_SKIN (exact answers; see NeighborList)
+        self.neighbors = NeighborList(geometry.obstacles, self.activation_distance, NEIGHBOR_SKIN)
         #: evaluations that found more obstacles in reach than rows (the farthest were left out)
         self.truncations = 0
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         s = self.geometry.to_unit(x)
-        near = self.geometry.obstacles.closest_points(s, self.activation_distance)
+        near = self.neighbors.closest_points(s)
         k = min(len(near.obstacle_ids), self.n_rows)
         if len(near.obstacle_ids) > self.n_rows:
             self.truncations += 1

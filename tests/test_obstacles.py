@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mjcbf.obstacles import (
+    NeighborList,
     Obstacle,
     ObstacleSet,
     UnitCubeScaling,
@@ -185,6 +186,28 @@ def test_closest_points_equals_bruteforce(blob_cloud, alpha):
             assert np.all(fast.distances <= radius)
             n_multi += len(fast.obstacle_ids) > 1
     assert n_multi > 0  # the multi-obstacle path was exercised
+
+
+@pytest.mark.parametrize("radius", [0.02, 0.1])
+def test_neighbor_list_answers_exactly_as_closest_points(blob_cloud, radius):
+    # A walk that mostly creeps (reusing the stored sites) and sometimes jumps (refreshing them).
+    s = ObstacleSet.from_point_cloud(blob_cloud, 0.03)
+    nl = NeighborList(s, radius, skin=0.01)
+    rng = np.random.default_rng(8)
+    q = np.array([0.52, 0.47, 0.52])  # between the two blobs
+    n_multi = 0
+    for i in range(600):
+        q = q + rng.normal(0, 0.002, 3) if i % 50 else rng.uniform(0.35, 0.65, 3)
+        got, want = nl.closest_points(q), s.closest_points(q, radius)
+        np.testing.assert_array_equal(got.obstacle_ids, want.obstacle_ids)
+        np.testing.assert_allclose(got.points, want.points, atol=1e-15, rtol=0)
+        np.testing.assert_allclose(got.distances, want.distances, atol=1e-15, rtol=0)
+        n_multi += len(got.obstacle_ids) > 1
+    assert 12 <= nl.refreshes < 300  # the stored sites were reused, and refreshed on the jumps
+    assert n_multi > 0 or radius < 0.05  # with the larger radius, both blobs were in reach
+    with pytest.raises(ValueError):
+        NeighborList(s, radius, skin=0.0)
+    assert len(NeighborList(ObstacleSet([]), 0.1, 0.01).closest_points(q).obstacle_ids) == 0
 
 
 def test_nearest_equals_bruteforce(blob_cloud):
