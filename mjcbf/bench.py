@@ -527,10 +527,14 @@ def _mjcbf_solver(name: str, n: int, rows: int, box: bool):
 
 
 def _mjcbf_default(n: int, rows: int, box: bool):
-    """The solver the default filter uses: the certified guess, then ProxSuite."""
-    from mjcbf.active_set import GuessThenSolve
+    """What the default SafetyFilter runs on a QP it has built: one row without bounds, the
+    closed-form projection (filter.single_row_closed_form; the filter calls it with v known,
+    here in QP form); otherwise the certified guess, then ProxSuite."""
+    from mjcbf.active_set import GuessThenSolve, minimize_one_row
     from mjcbf.qp import ProxsuiteSolver
 
+    if rows == 1 and not box:
+        return lambda H, g, C, l, lb, ub: minimize_one_row(H, g, C[0], float(l[0]))
     solver = GuessThenSolve(ProxsuiteSolver(n, rows, box))
 
     def solve(H, g, C, l, lb, ub):
@@ -611,9 +615,9 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
     table = [
         dict(
             key="mjcbf_default",
-            label="mjcbf default: certified active-set guess, ProxSuite for the rest",
-            settings="mjcbf.active_set.GuessThenSolve(ProxsuiteSolver); one row without box: "
-            "closed-form projection",
+            label="mjcbf default: closed form for one row, else certified active-set guess + ProxSuite",
+            settings="one row without box (the arm): mjcbf.active_set.minimize_one_row, the "
+            "filter's closed form; otherwise GuessThenSolve(ProxsuiteSolver)",
             make=lambda: _mjcbf_default(n, rows, box),
         ),
         dict(
