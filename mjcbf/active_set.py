@@ -33,6 +33,25 @@ from scipy.linalg import lapack
 from mjcbf.qp import INF, QpSolution, QpSolver
 
 
+def _project_2(H: np.ndarray, v0: float, v1: float, a: np.ndarray, b: float):
+    """project_onto_row for two inputs, in plain floats; v = (v0, v1)."""
+    (h00, h01), (h10, h11) = H.tolist()
+    a0, a1 = a.tolist()
+    gap = b - (a0 * v0 + a1 * v1)
+    if not gap > 0.0:
+        return np.array((v0, v1)) if gap <= 0.0 else None  # NaN gap: None
+    det = h00 * h11 - h01 * h10
+    if not (det > 0.0 and h00 > 0.0):  # not positive definite (or NaN)
+        return None
+    w0, w1 = (h11 * a0 - h01 * a1) / det, (h00 * a1 - h10 * a0) / det  # H^-1 a
+    aw = a0 * w0 + a1 * w1
+    if not (aw > 0.0 and math.isfinite(aw)):
+        return None
+    k = gap / aw
+    u0, u1 = v0 + k * w0, v1 + k * w1
+    return np.array((u0, u1)) if math.isfinite(u0 + u1) else None
+
+
 def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
     """argmin_u (u - v)^T H (u - v)  s.t.  a.u >= b, for H positive definite:
 
@@ -43,22 +62,8 @@ def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
     or the answer is not finite.
     """
     if v.shape[0] == 2:
-        (h00, h01), (h10, h11) = H.tolist()
-        a0, a1 = a.tolist()
         v0, v1 = v.tolist()
-        gap = b - (a0 * v0 + a1 * v1)
-        if not gap > 0.0:
-            return v.copy() if gap <= 0.0 else None  # NaN gap: None
-        det = h00 * h11 - h01 * h10
-        if not (det > 0.0 and h00 > 0.0):  # not positive definite (or NaN)
-            return None
-        w0, w1 = (h11 * a0 - h01 * a1) / det, (h00 * a1 - h10 * a0) / det  # H^-1 a
-        aw = a0 * w0 + a1 * w1
-        if not (aw > 0.0 and math.isfinite(aw)):
-            return None
-        k = gap / aw
-        u0, u1 = v0 + k * w0, v1 + k * w1
-        return np.array((u0, u1)) if math.isfinite(u0 + u1) else None
+        return _project_2(H, v0, v1, a, b)
     gap = b - float(a @ v)
     if not gap > 0.0:
         return v.copy() if gap <= 0.0 else None
@@ -78,11 +83,11 @@ def minimize_one_row(H: np.ndarray, g: np.ndarray, c: np.ndarray, l: float):
         det = h00 * h11 - h01 * h10
         if not (det > 0.0 and h00 > 0.0):  # not positive definite (or NaN)
             return None
-        v = np.array(((h01 * g1 - h11 * g0) / det, (h10 * g0 - h00 * g1) / det))  # -H^-1 g
-    else:
-        v, info = lapack.dposv(H, -g)[1:]
-        if info != 0:
-            return None
+        # v = -H^-1 g
+        return _project_2(H, (h01 * g1 - h11 * g0) / det, (h10 * g0 - h00 * g1) / det, c, l)
+    v, info = lapack.dposv(H, -g)[1:]
+    if info != 0:
+        return None
     return project_onto_row(H, v, c, l)
 
 

@@ -615,7 +615,7 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
     table = [
         dict(
             key="mjcbf_default",
-            label="mjcbf default: closed form for one row, else certified active-set guess + ProxSuite",
+            label="mjcbf default: one-row closed form, else certified active-set guess + ProxSuite",
             settings="one row without box (the arm): mjcbf.active_set.minimize_one_row, the "
             "filter's closed form; otherwise GuessThenSolve(ProxsuiteSolver)",
             make=lambda: _mjcbf_default(n, rows, box),
