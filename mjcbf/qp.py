@@ -163,6 +163,9 @@ BACKEND_SETTINGS: dict[str, dict] = {
         "polishing": True,
         "polish_refine_iter": 20,
         "max_iter": 100000,
+        # A failure is a status, as with the other backends; said explicitly because osqp 1.x
+        # warns on every call that its default will change.
+        "raise_error": False,
     },
     "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
 }
@@ -186,10 +189,18 @@ class QpsolversSolver(QpSolver):
         self.backend = backend
         self.name = f"qpsolvers:{backend}"
         self.settings = dict(BACKEND_SETTINGS.get(backend, {}))
+        # Sparse-only backends (OSQP, Clarabel, ...) get CSC matrices, as qpsolvers would convert
+        # them anyway, with a SparseConversionWarning on every call.
+        self._sparse = backend not in qpsolvers.dense_solvers
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
         t0 = time.perf_counter()
-        problem = self._qpsolvers.Problem(H, g, -C, -l, lb=lb, ub=ub)
+        G = -C
+        if self._sparse:
+            from scipy.sparse import csc_matrix
+
+            H, G = csc_matrix(H), csc_matrix(G)
+        problem = self._qpsolvers.Problem(H, g, G, -l, lb=lb, ub=ub)
         try:
             sol = self._qpsolvers.solve_problem(problem, solver=self.backend, **self.settings)
         except Exception as exc:  # re-raise backend faults as ours
