@@ -94,6 +94,9 @@ def minimize_one_row(H: np.ndarray, g: np.ndarray, c: np.ndarray, l: float):
 class ActiveSetGuess:
     """Certified active-set guesses for QPs of one fixed shape (n variables, n_rows rows).
 
+    H must be positive definite (the filter's QPs are, by their regularization): only then are
+    the KKT conditions sufficient.
+
     ``tolerance`` is relative to max(1, |g|, the largest row demand) (the normalized filter QPs
     are O(1)): a row holds if A x >= b - tol, a multiplier counts as non-negative if
     lam >= -tol.
@@ -173,8 +176,10 @@ class ActiveSetGuess:
         rows = self._rows
         if rows is None:
             # No history: start from the constraints the unconstrained minimizer violates.
-            x0 = np.append(lapack.dposv(H, -g)[1], 1.0)
-            rows = np.flatnonzero(A @ x0 < -tol)
+            x0, info = lapack.dposv(H, -g)[1:]
+            if info != 0:  # H not positive definite: the KKT conditions would not certify
+                return None
+            rows = np.flatnonzero(A @ np.append(x0, 1.0) < -tol)
         for _ in range(self.max_guesses):
             w = rows.size
             if w > n:  # more tight constraints than variables: not a regular guess
