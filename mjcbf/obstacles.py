@@ -599,14 +599,8 @@ class ObstacleSet:
         # and last candidate share an obstacle only if all do: the usual case near the set.
         first = self._site_obstacle_list[int(sites[0])]
         if first == self._site_obstacle_list[int(sites[-1])]:
-            j = dist.argmin()
-            if dist[j] > radius:
-                return _EMPTY
-            return ClosestPoints(np.array([first], dtype=np.intp), pts[j : j + 1], dist[j : j + 1])
-        hit = dist <= radius
-        if not hit.any():
-            return _EMPTY
-        return _best_per_obstacle(self._site_obstacle.take(sites[hit]), pts[hit], dist[hit])
+            return _within(radius, pts, dist, first, None)
+        return _within(radius, pts, dist, None, self._site_obstacle.take(sites))
 
     def nearest(self, q: ArrayLike) -> NearestPoint:
         """The closest obstacle point to q (3,), exact.
@@ -699,17 +693,28 @@ class NeighborList:
         if self._pk is None:
             return _EMPTY
         pts, dist = _project_packed(self._pk, None, q)
-        if self._single is not None:
-            j = dist.argmin()
-            if dist[j] > self.radius:
-                return _EMPTY
-            return ClosestPoints(
-                np.array([self._single], dtype=np.intp), pts[j : j + 1], dist[j : j + 1]
-            )
-        hit = dist <= self.radius
-        if not hit.any():
+        return _within(self.radius, pts, dist, self._single, self._ids)
+
+
+def _within(
+    radius: float,
+    pts: NDArray[np.float64],
+    dist: NDArray[np.float64],
+    single: int | None,
+    site_ids: NDArray[np.intp] | None,
+) -> ClosestPoints:
+    """The answer of a closest-point query from the projections (pts, dist) on its candidate
+    sites: the nearest site if all belong to obstacle ``single``, else the best per obstacle
+    (``site_ids``: each candidate's obstacle), those within ``radius`` only."""
+    if single is not None:
+        j = dist.argmin()
+        if dist[j] > radius:
             return _EMPTY
-        return _best_per_obstacle(self._ids[hit], pts[hit], dist[hit])
+        return ClosestPoints(np.array([single], dtype=np.intp), pts[j : j + 1], dist[j : j + 1])
+    hit = dist <= radius
+    if not hit.any():
+        return _EMPTY
+    return _best_per_obstacle(site_ids[hit], pts[hit], dist[hit])
 
 
 def _best_per_obstacle(
