@@ -18,8 +18,8 @@ the rows the candidate violates). A QP none of them certifies goes to the fallba
 (ProxSuite by default), whose answer seeds the next step's guess. On the shipped needle scenario
 all 514 solver-calling steps are certified at the first guess; each costs one 8x8 LU solve
 (LAPACK dgesv) and a few array operations (~13 us) instead of ProxSuite's iterations (~25 us).
-One row without bounds (the 2-link arm) needs no guess: the answer is a projection, in closed
-form (``project_onto_row``).
+One row without bounds (the 2-link arm) needs no guess: the filter projects in closed form
+(``project_onto_row``) before it builds a QP at all.
 """
 
 from __future__ import annotations
@@ -216,18 +216,11 @@ class GuessThenSolve(QpSolver):
         self.fallback = fallback
         self.name = fallback.name
         self.guess = ActiveSetGuess(fallback.n, fallback.n_rows, max_guesses)
-        # One row and no bounds: the answer is a projection, in closed form.
-        self._one_row = fallback.n_rows == 1 and not fallback.box
         self.fallback_solves = 0
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
         t0 = time.perf_counter()
-        if self._one_row:
-            x = minimize_one_row(H, g, C[0], float(l[0]))
-            if x is not None:
-                self.guess.certified += 1
-        else:
-            x = self.guess.solve(H, g, C, l, lb, ub)
+        x = self.guess.solve(H, g, C, l, lb, ub)
         if x is not None:
             return QpSolution(x, True, "solved", 0, time.perf_counter() - t0)
         self.fallback_solves += 1
