@@ -503,12 +503,13 @@ def _quadprog_native():
     return solve
 
 
-def _qpsolvers(backend: str, **settings):
+def _qpsolvers_defaults(backend: str):
+    """A qpsolvers backend with its own default settings (mjcbf passes tight ones)."""
     import qpsolvers
 
     def solve(H, g, C, l, lb, ub):
         problem = qpsolvers.Problem(H, g, -C, -l, lb=lb, ub=ub)
-        sol = qpsolvers.solve_problem(problem, solver=backend, **settings)
+        sol = qpsolvers.solve_problem(problem, solver=backend)
         return np.array(sol.x) if sol.found and sol.x is not None else None
 
     return solve
@@ -604,8 +605,8 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
     def fmt(d):
         return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in d.items())
 
-    def qps(backend, **kw):
-        return (lambda: _qpsolvers(backend, **kw)) if backend in have else None
+    def qps(backend):
+        return (lambda: _qpsolvers_defaults(backend)) if backend in have else None
 
     def mj(name, backend=None):
         if backend is not None and backend not in have:

@@ -191,15 +191,17 @@ class QpsolversSolver(QpSolver):
         self.settings = dict(BACKEND_SETTINGS.get(backend, {}))
         # Sparse-only backends (OSQP, Clarabel, ...) get CSC matrices, as qpsolvers would convert
         # them anyway, with a SparseConversionWarning on every call.
-        self._sparse = backend not in qpsolvers.dense_solvers
+        self._csc = None
+        if backend not in qpsolvers.dense_solvers:
+            from scipy.sparse import csc_matrix
+
+            self._csc = csc_matrix
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
         t0 = time.perf_counter()
         G = -C
-        if self._sparse:
-            from scipy.sparse import csc_matrix
-
-            H, G = csc_matrix(H), csc_matrix(G)
+        if self._csc is not None:
+            H, G = self._csc(H), self._csc(G)
         problem = self._qpsolvers.Problem(H, g, G, -l, lb=lb, ub=ub)
         try:
             sol = self._qpsolvers.solve_problem(problem, solver=self.backend, **self.settings)
