@@ -504,6 +504,16 @@ class _Evaluator:
 
 
 # --- one run (the same function on every backend) --------------------------------------------
+#: metrics.json keys only needle runs have (scalars, one column each in results.csv)
+NEEDLE_KEYS = (
+    "rms_position_error_mm",
+    "max_position_error_mm",
+    "rms_orientation_error_rad",
+    "max_current_A",
+    "min_obstacle_distance",
+    "min_distance_barrier",
+    "barrier_rows_truncated",
+)
 FILTERED_KEYS = (
     "complete",
     "stop_reason",
@@ -516,13 +526,7 @@ FILTERED_KEYS = (
     "rms_task_error",
     "final_task_error",
     "task_end_errors",
-    "rms_position_error_mm",
-    "max_position_error_mm",
-    "rms_orientation_error_rad",
-    "max_current_A",
-    "min_obstacle_distance",
-    "min_distance_barrier",
-    "barrier_rows_truncated",
+    *NEEDLE_KEYS,
     "warnings",
 )
 QP_KEYS = ("solved", "inactive", "relaxed", "failed", "largest_constraint_violation")
@@ -756,15 +760,7 @@ def _flat_metrics(prefix: str, m: dict | None, tol: float) -> dict:
     row[f"{prefix}max_abs_u"] = max(u) if u else None
     for j, v in enumerate(u):
         row[f"{prefix}max_abs_u[{j}]"] = v
-    for k in (
-        "rms_position_error_mm",
-        "max_position_error_mm",
-        "rms_orientation_error_rad",
-        "max_current_A",
-        "min_obstacle_distance",
-        "min_distance_barrier",
-        "barrier_rows_truncated",
-    ):
+    for k in NEEDLE_KEYS:
         if k in m:
             row[f"{prefix}{k}"] = m[k]
     if "qp" in m:
