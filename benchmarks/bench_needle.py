@@ -11,11 +11,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjcbf.build import build, coils_of
-from mjcbf.runner import simulate_scenario
+from mjcbf.app.build import build
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.cases.needle.singular_map import MapGrid, build_singular_map
+from mjcbf.cases.needle.singular_set import SingularObstacles
 from mjcbf.scenario import load_scenario
-from mjcbf.singular_map import MapGrid, build_singular_map
-from mjcbf.singular_set import SingularObstacles
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "needle_suture.yaml"
 
@@ -28,7 +28,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         t0 = time.perf_counter()
         smap = build_singular_map(
-            coils_of(scn), cfg.needle_moment, cfg.c_t, cfg.c_r, grid, mc.threshold, cache_dir=cache
+            cfg.coils, cfg.needle_moment, cfg.c_t, cfg.c_r, grid, mc.threshold, cache_dir=cache
         )
         t_map = time.perf_counter() - t0
     print(f"singular map: {grid.size} poses, {len(smap.points)} singular, {t_map:.2f} s")

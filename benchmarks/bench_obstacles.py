@@ -11,11 +11,16 @@ the surface and for a smooth path, as a control loop would ask.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from mjcbf.obstacles import ObstacleSet, alpha_shape
+from mjcbf.geometry import ObstacleSet, alpha_shape
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from geometry_reference import closest_points_bruteforce  # noqa: E402 - the tests' reference
 
 
 def synthetic_cloud(h: float, seed: int = 0) -> np.ndarray:
@@ -96,7 +101,7 @@ def bench(h: float, alpha_factor: float, n_queries: int, with_trimesh: bool) -> 
 
     # Spot check against brute force, so the timing is of right answers.
     for q in queries[:50]:
-        a, b = oset.closest_points(q, 4 * h), oset.closest_points_bruteforce(q, 4 * h)
+        a, b = oset.closest_points(q, 4 * h), closest_points_bruteforce(oset, q, 4 * h)
         assert np.array_equal(a.obstacle_ids, b.obstacle_ids)
         assert np.allclose(a.points, b.points, atol=1e-12, rtol=0)
 

@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 
-from mjcbf.magnetics import CoilArray
-from mjcbf.singular_map import MapGrid, build_singular_map, compute_sigma_min
+from mjcbf.cases.needle.magnetics import CoilArray
+from mjcbf.cases.needle.singular_map import MapGrid, build_singular_map, compute_sigma_min
 
 NEEDLE_MOMENT = 0.0383  # [A m^2]
 C_T = 0.151  # [N s / m]

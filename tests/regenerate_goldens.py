@@ -26,7 +26,7 @@ GOLDENS = {
 
 def compute_golden(name: str, extra_overrides: list[str] | None = None) -> dict[str, np.ndarray]:
     """The arrays stored for golden ``name``: t, x, u, h of the filtered run, subsampled."""
-    from mjcbf.runner import simulate_scenario
+    from mjcbf.app.runner import simulate_scenario
     from mjcbf.scenario import load_scenario
 
     path, overrides = GOLDENS[name]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import quadprog
 
-from mjcbf.active_set import (
+from mjcbf.filter.active_set import (
     ActiveSetGuess,
     GuessThenSolve,
     minimize_one_row,

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjcbf.barriers import two_link_eigenvalues
-from mjcbf.metrics import spike_ratio
-from mjcbf.rollout import STATUS_CODES
-from mjcbf.runner import simulate_scenario
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.cases.arm.two_link import two_link_eigenvalues
 from mjcbf.scenario import load_scenario
+from mjcbf.sim.metrics import spike_ratio
+from mjcbf.sim.rollout import STATUS_CODES
 
 ARM = Path(__file__).resolve().parents[1] / "scenarios" / "two_link_singularity.yaml"
 

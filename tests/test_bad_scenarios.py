@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from mjcbf.cli import EXIT_USAGE, main
+from mjcbf.app.cli import EXIT_USAGE, main
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = sorted((ROOT / "tests" / "bad_scenarios").glob("*.yaml"))
@@ -53,7 +53,7 @@ def test_bad_scenario_is_a_user_error(path: Path, tmp_path: Path, monkeypatch) -
 
 def test_debug_flag_shows_the_traceback(tmp_path: Path) -> None:
     path = ROOT / "tests" / "bad_scenarios" / "unknown_nested_key.yaml"
-    from mjcbf.schema import ScenarioError
+    from mjcbf.scenario.schema import ScenarioError
 
     with pytest.raises(ScenarioError, match="barrier.gama"):
         main(["--debug", "run", str(path), "--no-video", "--out", str(tmp_path / "out")])

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjcbf import bench
+from mjcbf.app import bench
+from mjcbf.app.bench import qp_replay, report, runs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -85,7 +86,7 @@ def test_every_solver_answer_is_checked(quick) -> None:
             if r["failures"] < r["problems"]:
                 assert _finite(r["max_abs_error"])  # the error is computed where it answered
             if r["within_tol"]:
-                assert r["failures"] == 0 and r["max_abs_error"] <= bench.EXACT_TOL
+                assert r["failures"] == 0 and r["max_abs_error"] <= qp_replay.EXACT_TOL
         closed = rows["closed_form"]
         assert closed["applicable"] == (s["system_type"] == "mujoco_arm")
 
@@ -94,7 +95,7 @@ def test_render_and_targets(quick) -> None:
     results, md = quick
     rend = results["render"]["results"]
     combos = {(r["quality"], r["width"], r["height"]) for r in rend}
-    assert combos == {(q, w, h) for q in ("fast", "high") for w, h in bench.RESOLUTIONS}
+    assert combos == {(q, w, h) for q in ("fast", "high") for w, h in runs.RESOLUTIONS}
     for r in rend:
         for key in ("render_fps", "video_render_fps", "encode_fps", "encode_ms_per_frame"):
             assert _finite(r[key]) and r[key] > 0
@@ -113,18 +114,18 @@ def test_closed_form_matches_an_exact_solver() -> None:
         M = rng.normal(size=(2, 2))
         H = M @ M.T + 0.1 * np.eye(2)
         g, C, l = rng.normal(size=2), rng.normal(size=(1, 2)), rng.normal(size=1)
-        x_num = bench.closed_form_numpy(H, g, C, l)
-        x_flt = bench.closed_form_floats(H, g, C, l)
-        (x_ref,), _ = bench.exact_reference([(H, g, C, l, None, None)])
+        x_num = qp_replay.closed_form_numpy(H, g, C, l)
+        x_flt = qp_replay.closed_form_floats(H, g, C, l)
+        (x_ref,), _ = qp_replay.exact_reference([(H, g, C, l, None, None)])
         np.testing.assert_allclose(x_num, x_ref, atol=1e-10)
         np.testing.assert_allclose(x_flt, x_ref, atol=1e-10)
 
 
 def test_markdown_keeps_text_outside_the_markers(tmp_path: Path) -> None:
     path = tmp_path / "b.md"
-    bench.write_markdown(path, "first\n")
-    text = path.read_text().replace(bench.END, bench.END + "\n\n## Analysis\n\nkept")
+    report.write_markdown(path, "first\n")
+    text = path.read_text().replace(report.END, report.END + "\n\n## Analysis\n\nkept")
     path.write_text(text)
-    bench.write_markdown(path, "second\n")
+    report.write_markdown(path, "second\n")
     out = path.read_text()
     assert "second" in out and "first" not in out and "## Analysis\n\nkept" in out

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mjcbf.cli import EXIT_INTERNAL, EXIT_OK, EXIT_USAGE, main
+from mjcbf.app.cli import EXIT_INTERNAL, EXIT_OK, EXIT_USAGE, main
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"

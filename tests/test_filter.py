@@ -10,9 +10,10 @@ from scipy.optimize import nnls
 from stubs import StubSystem  # noqa: E402 - shared with test_properties
 
 from mjcbf.barriers import Barrier, BarrierValues
-from mjcbf.class_k import CLASS_K_TYPES, LinearClassK, OddQuadraticClassK
+from mjcbf.barriers.class_k import CLASS_K_TYPES, LinearClassK, OddQuadraticClassK
+from mjcbf.exceptions import NoSolutionFound
+from mjcbf.filter.safety_filter import SafetyFilter
 from mjcbf.qp import QpError, make_solver, solver_names
-from mjcbf.safety_filter import NoSolutionFound, SafetyFilter
 
 ROW_TOL = 1e-7  # rows, relative to their gradient norm
 U_TOL = 1e-6

@@ -13,8 +13,19 @@ import numpy as np
 import pytest
 import yaml
 
+from mjcbf.app.cli import main
+from mjcbf.app.compare import TASK_ERROR_BOUND, compare_scenario
+from mjcbf.app.runner import simulate_scenario
 from mjcbf.barriers import EigenvalueBarrier
-from mjcbf.baselines import (
+from mjcbf.cases.arm.orientation import (
+    mat_to_quat,
+    orientation_error,
+    quat_to_rotvec,
+    rotvec_to_quat,
+    rpy_to_quat,
+)
+from mjcbf.cases.arm.system import MujocoArm
+from mjcbf.control.baselines import (
     METHODS,
     AdaptiveDampedLeastSquaresController,
     BaselineSettings,
@@ -25,19 +36,9 @@ from mjcbf.baselines import (
     resolve_settings,
     sigma_min_gradient,
 )
-from mjcbf.cli import main
-from mjcbf.compare import TASK_ERROR_BOUND, compare_scenario
-from mjcbf.orientation import (
-    mat_to_quat,
-    orientation_error,
-    quat_to_rotvec,
-    rotvec_to_quat,
-    rpy_to_quat,
-)
-from mjcbf.runner import simulate_scenario
+from mjcbf.exceptions import ModelError
 from mjcbf.scenario import load_scenario
-from mjcbf.schema import ScenarioError
-from mjcbf.systems.mujoco_arm import ModelError, MujocoArm
+from mjcbf.scenario.schema import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSETS = ROOT / "assets"
@@ -110,7 +111,7 @@ def test_orientation_error_is_the_geodesic() -> None:
         e = orientation_error(r_ref, r)
         # exp(e) R = R_ref
         q = rotvec_to_quat(e)
-        from mjcbf.orientation import quat_multiply
+        from mjcbf.cases.arm.orientation import quat_multiply
 
         back = quat_multiply(q, rotvec_to_quat(r))
         np.testing.assert_allclose(np.abs(back @ rotvec_to_quat(r_ref)), 1.0, atol=1e-12)
@@ -285,7 +286,7 @@ def test_arbitrary_mjcf_with_orientation_rows(tmp_path: Path) -> None:
 
 def test_arbitrary_mjcf_errors_list_the_models_names(tmp_path: Path) -> None:
     scn = load_scenario(_chain_scenario(tmp_path, **{"system.site": "tool"}))
-    from mjcbf.build import build
+    from mjcbf.app.build import build
 
     with pytest.raises(ScenarioError, match=r"system\.site: .*'tool'.*\['gripper'\]"):
         build(scn)
@@ -464,8 +465,13 @@ def test_compare_command_writes_the_table_with_all_methods(tmp_path: Path, capsy
 def test_compare_errors(tmp_path: Path, capsys) -> None:
     rc = main(["compare", str(THREE_LINK), "--out", str(tmp_path), "--methods", "pinv,magic"])
     assert rc == 2 and "magic" in capsys.readouterr().err
-    rc = main(["compare", str(SCENARIOS / "needle_suture.yaml"), "--out", str(tmp_path)])
-    assert rc == 2 and "mujoco_arm" in capsys.readouterr().err
+    needle = SCENARIOS / "needle_suture.yaml"
+    rc = main(["compare", str(needle), "--out", str(tmp_path)])
+    assert rc == 2
+    assert capsys.readouterr().err == (
+        f"mjcbf: error: {needle}: barrier.type: 'mjcbf compare' needs an eigenvalue barrier "
+        "(lambda_i >= barrier.eps), got 'singular_set' (system type 'magnetic_needle')\n"
+    )
     assert not any(tmp_path.iterdir())
 
 

@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjcbf.systems.mujoco_arm import ModelError, MujocoArm
+from mjcbf.cases.arm.system import MujocoArm
+from mjcbf.exceptions import ModelError
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "assets" / "two_link.xml"

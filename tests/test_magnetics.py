@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjcbf.magnetics import (
+from mjcbf.cases.needle.magnetics import (
     MU0,
     CoilArray,
     coil_moment_from_winding,

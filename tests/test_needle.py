@@ -7,13 +7,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjcbf.build import build, build_singular_obstacles
-from mjcbf.cli import main
-from mjcbf.magnetics import CoilArray, compute_actuation_matrix
-from mjcbf.runner import simulate_scenario
+from mjcbf.app.build import build
+from mjcbf.app.cli import main
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix
+from mjcbf.cases.needle.maps import scenario_obstacles as build_singular_obstacles
+from mjcbf.cases.needle.singular_set import THETA_PERIOD, SingularSetBarrier, tile_periods
+from mjcbf.cases.needle.system import MagneticNeedle, wrap_angle
 from mjcbf.scenario import load_scenario
-from mjcbf.singular_set import THETA_PERIOD, SingularSetBarrier, tile_periods
-from mjcbf.systems.magnetic_needle import MagneticNeedle, wrap_angle
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "needle_suture.yaml"

@@ -6,15 +6,15 @@ import dataclasses
 
 import numpy as np
 import pytest
+from geometry_reference import closest_point_on_triangles_reference, closest_points_bruteforce
 
-from mjcbf.obstacles import (
+from mjcbf.geometry import (
     NeighborList,
     Obstacle,
     ObstacleSet,
     UnitCubeScaling,
     alpha_shape,
     closest_point_on_triangles,
-    closest_point_on_triangles_reference,
 )
 
 # --------------------------------------------------------------------------- helpers
@@ -178,7 +178,7 @@ def test_closest_points_equals_bruteforce(blob_cloud, alpha):
     for radius in (0.005, 0.03, 0.15, 2.0):
         for q in queries:
             fast = s.closest_points(q, radius)
-            slow = s.closest_points_bruteforce(q, radius)
+            slow = closest_points_bruteforce(s, q, radius)
             np.testing.assert_array_equal(fast.obstacle_ids, slow.obstacle_ids)
             np.testing.assert_allclose(fast.points, slow.points, atol=1e-12, rtol=0)
             np.testing.assert_allclose(fast.distances, slow.distances, atol=1e-12, rtol=0)
@@ -215,7 +215,7 @@ def test_nearest_equals_bruteforce(blob_cloud):
     rng = np.random.default_rng(6)
     for q in np.vstack([rng.uniform(-0.2, 1.2, (150, 3)), blob_cloud[:20]]):
         got = s.nearest(q)
-        want = s.closest_points_bruteforce(q, np.inf)
+        want = closest_points_bruteforce(s, q, np.inf)
         assert got.obstacle_id == want.obstacle_ids[0]
         np.testing.assert_allclose(got.point, want.points[0], atol=1e-12, rtol=0)
         assert got.distance == pytest.approx(want.distances[0], abs=1e-12)
@@ -235,7 +235,7 @@ def test_nearest_when_nearest_centroid_is_not_on_nearest_triangle():
         centroids = np.array([o.vertices.mean(0) for o in s.obstacles])
         assert np.argmin(np.linalg.norm(centroids - q, axis=1)) != 0  # premise of the test
         got = s.nearest(q)
-        want = s.closest_points_bruteforce(q, np.inf)
+        want = closest_points_bruteforce(s, q, np.inf)
         assert got.obstacle_id == 0 == want.obstacle_ids[0]
         np.testing.assert_allclose(got.point, [q[0], q[1], 0.0], atol=1e-12)
         assert got.distance == pytest.approx(q[2], abs=1e-12)

@@ -23,14 +23,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
+from mjcbf.app.build import build
 from mjcbf.barriers import Barrier, BarrierValues
-from mjcbf.build import build
-from mjcbf.class_k import LinearClassK, OddQuadraticClassK
+from mjcbf.barriers.class_k import LinearClassK, OddQuadraticClassK
+from mjcbf.exceptions import NoSolutionFound
+from mjcbf.filter.safety_filter import ACCURACY, SafetyFilter
 from mjcbf.qp import INF
-from mjcbf.safety_filter import ACCURACY, NoSolutionFound, SafetyFilter
 from mjcbf.scenario import load_scenario
-from mjcbf.schema import ScenarioError
-from mjcbf.simulate import simulate
+from mjcbf.scenario.schema import ScenarioError
+from mjcbf.sim.loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"

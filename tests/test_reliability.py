@@ -29,15 +29,15 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
-from mjcbf.cli import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, main
-from mjcbf.controllers import TaskSpaceController
+from mjcbf.app.cli import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, main
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.cases.arm.system import MujocoArm
+from mjcbf.cases.needle.system import MagneticNeedle
+from mjcbf.control.controllers import TaskSpaceController
+from mjcbf.control.references import PathReference, WaypointReference
 from mjcbf.io import atomic_path, write_json
-from mjcbf.references import PathReference, WaypointReference
-from mjcbf.rollout import STATUS_CODES, Rollout
-from mjcbf.runner import simulate_scenario
 from mjcbf.scenario import load_scenario
-from mjcbf.systems.magnetic_needle import MagneticNeedle
-from mjcbf.systems.mujoco_arm import MujocoArm
+from mjcbf.sim.rollout import STATUS_CODES, Rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"
@@ -499,7 +499,7 @@ def test_no_opengl_writes_the_data_and_says_how_to_skip_video(tmp_path, backend)
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["MUJOCO_GL"] = backend
     video = tmp_path / "v.mp4"
-    cmd = [sys.executable, "-m", "mjcbf.cli", "run", str(ARM), "--out", str(tmp_path / "runs")]
+    cmd = [sys.executable, "-m", "mjcbf", "run", str(ARM), "--out", str(tmp_path / "runs")]
     cmd += ["--video", str(video), "--set", "simulation.duration=0.2"]
     p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert p.returncode == EXIT_INTERNAL, p.stderr
@@ -528,7 +528,7 @@ def test_no_opengl_writes_the_data_and_says_how_to_skip_video(tmp_path, backend)
 
 # --- interrupts and atomic outputs -----------------------------------------------------------
 def _start_run(tmp_path: Path, own_group: bool) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "mjcbf.cli", "run", str(ARM), "--out", str(tmp_path / "runs")]
+    cmd = [sys.executable, "-m", "mjcbf", "run", str(ARM), "--out", str(tmp_path / "runs")]
     cmd += ["--video", str(tmp_path / "v.mp4"), "--set", "video.width=320"]
     cmd += ["--set", "video.height=240"]
     return subprocess.Popen(

@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjcbf.barriers import EigenvalueBarrier, two_link_eigenvalues
-from mjcbf.build import build
-from mjcbf.metrics import spike_ratio
-from mjcbf.rollout import STATUS_CODES, Rollout
-from mjcbf.runner import simulate_scenario
+from mjcbf.app.build import build
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.barriers import EigenvalueBarrier
+from mjcbf.cases.arm.two_link import two_link_eigenvalues
 from mjcbf.scenario import load_scenario
+from mjcbf.sim.metrics import spike_ratio
+from mjcbf.sim.rollout import STATUS_CODES, Rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))

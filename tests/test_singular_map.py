@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import mjcbf.singular_map as sm
-from mjcbf.magnetics import CoilArray, compute_actuation_matrix, compute_velocity_map
-from mjcbf.singular_map import (
+import mjcbf.cases.needle.singular_map as sm
+from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix, compute_velocity_map
+from mjcbf.cases.needle.singular_map import (
     MapGrid,
     SingularMap,
     build_singular_map,

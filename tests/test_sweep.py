@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mjcbf.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, main
-from mjcbf.runner import simulate_scenario
+from mjcbf.app.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, main
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.app.sweep import execute_run, load_sweep
 from mjcbf.scenario import load_scenario
-from mjcbf.sweep import execute_run, load_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"
@@ -213,7 +213,7 @@ def test_killed_sweep_restarts_with_missing_runs(tmp_path, sig) -> None:
     data["random"] = dict(TINY["random"], samples=4)  # 8 runs of ~0.3 s each, one worker
     sweep_file = _write(tmp_path / "killed.yaml", data)
     runs = tmp_path / "killed" / "runs"
-    cmd = [sys.executable, "-m", "mjcbf.cli", "sweep", str(sweep_file), "--out", str(tmp_path)]
+    cmd = [sys.executable, "-m", "mjcbf", "sweep", str(sweep_file), "--out", str(tmp_path)]
     proc = subprocess.Popen(
         [*cmd, "--workers", "1"],
         stdout=subprocess.DEVNULL,

@@ -1,6 +1,6 @@
-"""Control-affine systems built on MuJoCo models."""
+"""The control-affine system interface. The systems of the case studies live in their cases
+(``mjcbf.cases.arm``, ``mjcbf.cases.needle``); ``mjcbf.MujocoArm`` is exported at the top."""
 
 from mjcbf.systems.base import ControlAffineSystem
-from mjcbf.systems.mujoco_arm import MujocoArm
 
-__all__ = ["ControlAffineSystem", "MujocoArm"]
+__all__ = ["ControlAffineSystem"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +25,10 @@ class ControlAffineSystem(ABC):
     driftless: bool = False
     #: g(x) = I everywhere (lets the filter skip a product)
     identity_input: bool = False
+    #: the MuJoCo model and data a system simulates (None for a system without MuJoCo); a
+    #: rollout records ``data.qpos`` for rendering
+    model: Any = None
+    data: Any = None
 
     @abstractmethod
     def state(self) -> np.ndarray:
@@ -48,6 +53,15 @@ class ControlAffineSystem(ABC):
     @abstractmethod
     def task_jacobian(self, x: np.ndarray) -> np.ndarray:
         """J(x) = d gamma / dx (d, n)."""
+
+    def state_names(self) -> list[str] | None:
+        """Names of the state's entries, for figures (None: numbered)."""
+        return None
+
+    def task_split(self) -> tuple[list[int], list[int]]:
+        """Task rows that are positions and rows that are orientations, for systems whose
+        errors are reported separately ([], [] when the task has no such split)."""
+        return [], []
 
     def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
         """z_ref - z (d,); systems with angular task components wrap them here."""

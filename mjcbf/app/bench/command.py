@@ -1,0 +1,118 @@
+"""``mjcbf bench``: where the time of a run goes, measured in one process.
+
+For each scenario (default: the shipped case studies): the filter step broken into its pieces,
+timed one by one on the states of a real rollout, and the whole ``SafetyFilter.filter`` call as
+the rollout recorded it; the real-time factor of the simulation alone and of the whole
+``run_scenario`` with video; a solver comparison on the QPs the default filter sent to its
+solver, each answer compared with an exact reference. Then offscreen rendering and encoding.
+Results go to stdout as Markdown, and to ``--json`` / ``--markdown`` files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from mjcbf.app.bench.report import evaluate_targets, to_markdown, write_markdown
+from mjcbf.app.bench.runs import bench_render, bench_scenario
+from mjcbf.app.bench.timing import machine_info
+
+REPO = Path(__file__).resolve().parents[3]
+SHIPPED = ("two_link_singularity.yaml", "needle_suture.yaml")
+
+
+def default_scenarios() -> list[Path]:
+    """The shipped case studies (repository's scenarios/, else ./scenarios/)."""
+    for root in (REPO / "scenarios", Path("scenarios")):
+        if all((root / n).is_file() for n in SHIPPED):
+            return [root / n for n in SHIPPED]
+    return [Path("scenarios") / n for n in SHIPPED]
+
+
+def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stderr) -> dict:
+    """Run every measurement; returns the JSON-ready results."""
+    from mjcbf.scenario import load_scenario
+
+    t0 = time.perf_counter()
+    sections: list[dict] = []
+    results: dict[str, Any] = {
+        "meta": machine_info(),
+        "quick": quick,
+        "scenarios": [],
+        "sections": sections,
+    }
+    with tempfile.TemporaryDirectory(prefix="mjcbf-bench-") as tmp_s:
+        tmp = Path(tmp_s)
+        for path in scenarios:
+            results["scenarios"].append(bench_scenario(Path(path), quick, tmp, log, sections))
+        shown = next(
+            (Path(p) for p in scenarios if load_scenario(p).case.bench.render_benchmark),
+            REPO / "scenarios" / SHIPPED[0],
+        )
+        results["render"] = bench_render(shown, 2 if quick else 60, tmp / "render", log, sections)
+    results["meta"]["machine"]["load_average_end"] = list(os.getloadavg())
+    results["wall_s"] = time.perf_counter() - t0
+    results["targets"] = evaluate_targets(results)
+    return results
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``bench`` subcommand to the CLI's subparsers."""
+    b = subparsers.add_parser(
+        "bench", help="time the filter pieces, QP solvers, rendering and whole runs"
+    )
+    b.add_argument("--json", type=Path, default=None, metavar="PATH", help="write results as JSON")
+    b.add_argument(
+        "--markdown", type=Path, default=None, metavar="PATH", help="write the Markdown tables"
+    )
+    b.add_argument(
+        "--quick", action="store_true", help="smoke mode: shortened runs, few samples (~30 s)"
+    )
+    b.add_argument(
+        "--scenarios",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="YAML",
+        help="scenario files (default: the shipped two_link_singularity and needle_suture)",
+    )
+    return b
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """``mjcbf bench``: measure, print the Markdown, write the files; returns the exit code."""
+    scenarios = args.scenarios or default_scenarios()
+    results = benchmark(scenarios, quick=args.quick)
+    cmd = "mjcbf bench" + (" --quick" if args.quick else "")
+    if args.scenarios:
+        cmd += " --scenarios " + " ".join(str(p) for p in args.scenarios)
+    results["command"] = cmd
+    body = to_markdown(results)
+    print(body)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(_jsonable(results), indent=2) + "\n")
+    if args.markdown:
+        write_markdown(args.markdown, body)
+    return 0

@@ -1,0 +1,211 @@
+"""The command line: ``mjcbf run``, ``inspect``, ``compare``, ``sweep``, ``bench`` and the cases'
+own commands (``map``). Names and flags are a stable interface.
+
+Exit codes: 0 success, 2 user error (bad scenario, flag or file), 1 internal error or a run
+that stopped early, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from mjcbf.exceptions import ScenarioError, VideoUnavailable
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+Command = Callable[[argparse.Namespace], int]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # argparse exits with 2 too; keep its style
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
+    """The parser, and the handler of each subcommand."""
+    from mjcbf import registry
+    from mjcbf.app.bench.command import add_parser as add_bench_parser
+    from mjcbf.app.bench.command import run_bench
+    from mjcbf.app.compare import add_parser as add_compare_parser
+    from mjcbf.app.compare import run_compare
+    from mjcbf.app.inspect import cmd_inspect
+    from mjcbf.app.sweep.command import add_parser as add_sweep_parser
+    from mjcbf.app.sweep.command import run_sweep
+
+    p = _Parser(prog="mjcbf", description="Singularity avoidance with control barrier functions")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_run_parser(sub)
+    commands: dict[str, Command] = {"run": cmd_run}
+    for case in registry.cases():
+        commands.update(case.add_commands(sub))
+    _add_inspect_parser(sub)
+    commands["inspect"] = cmd_inspect
+    add_compare_parser(sub)
+    commands["compare"] = run_compare
+    add_sweep_parser(sub)
+    commands["sweep"] = run_sweep
+    add_bench_parser(sub)
+    commands["bench"] = run_bench
+    return p, commands
+
+
+def _add_run_parser(sub: Any) -> None:
+    r = sub.add_parser("run", help="simulate a scenario; write rollout, metrics, plots and video")
+    r.add_argument("scenario", type=Path)
+    r.add_argument("--out", type=Path, default=Path("runs"), help="output root (default runs/)")
+    r.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        help="MP4 path (default videos/<scenario name>[-nocbf].mp4)",
+    )
+    r.add_argument("--no-video", action="store_true", help="skip rendering")
+    r.add_argument("--no-cbf", action="store_true", help="run the nominal controller only")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)",
+    )
+
+
+def _add_inspect_parser(sub: Any) -> None:
+    i = sub.add_parser("inspect", help="phi, singular values, eigenvalues and barriers at a state")
+    i.add_argument("scenario", type=Path)
+    i.add_argument("--state", type=float, nargs="+", required=True, metavar="V")
+    i.add_argument("--json", action="store_true", help="machine-readable output")
+    i.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mjcbf.app.runner import run_scenario
+    from mjcbf.scenario import load_scenario
+
+    scn = load_scenario(args.scenario, args.overrides)
+    try:
+        out = run_scenario(
+            scn, args.out, args.video, make_video=not args.no_video, cbf=not args.no_cbf
+        )
+    except VideoUnavailable as exc:
+        print(f"mjcbf: error: {exc}", file=sys.stderr)
+        print(
+            "mjcbf: the rollout, metrics.json and plots were written; rerun with --no-video "
+            "to skip video",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    m = out.metrics
+    if m.get("interrupted"):
+        return _report_interrupt(m, out.out_dir)
+    print(f"wrote {out.out_dir}/ (rollout.npz, metrics.json, plots)")
+    if out.video:
+        print(f"wrote {out.video}")
+    _print_summary(m, scn.case.summary_keys)
+    if not m["complete"]:
+        print(f"mjcbf: run stopped early: {m['stop_reason']}", file=sys.stderr)
+        return EXIT_INTERNAL
+    return EXIT_OK
+
+
+def _report_interrupt(m: dict, out_dir: Path) -> int:
+    if not m["complete"]:  # stop_reason: "interrupted at t = ... s"
+        what = f"{m['stop_reason'].removeprefix('interrupted ')}; the steps so far are saved"
+        what += f" in {out_dir}/"
+        flags = "complete false, interrupted true"
+    else:  # the filtered run finished; the nominal run, plots or video did not
+        during = m.get("interrupted_during", "running the nominal comparison")
+        what = f"while {during}; the filtered run is saved in {out_dir}/"
+        flags = "interrupted true"
+    print(f"mjcbf: interrupted {what} (metrics.json: {flags})", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _print_summary(m: dict, case_keys: tuple[tuple[str, str], ...]) -> None:
+    def num(v: Any, fmt: str = ".4g") -> str:
+        return "n/a" if v is None else format(v, fmt)
+
+    print(
+        f"  steps {m['steps']}, max |u| {np.round(m['max_abs_u'], 4).tolist()}, "
+        f"min sigma {num(m['min_sigma'])}, min barrier {num(m['min_barrier'])}, "
+        f"final task error {num(m['final_task_error'], '.3g')}"
+    )
+    for key, label in case_keys:
+        if key in m:
+            print(f"  {label} {num(m[key])}")
+    if "comparison" in m:
+        print(
+            "  spike ratio (without / with CBF) "
+            f"{np.round(m['comparison']['spike_ratio'], 1).tolist()}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser, commands = make_parser()
+    args = parser.parse_args(argv)
+    from mjcbf.io import interrupt, interrupt_handled, interrupts_held
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C and a kill (SIGTERM) save what exists: both raise KeyboardInterrupt, and one
+        # lost in a finalizer is raised again at the next checkpoint (mjcbf.io), not printed.
+        previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous_hook = sys.unraisablehook
+
+    def unraisable(info: Any) -> None:
+        if not isinstance(info.exc_value, KeyboardInterrupt):
+            previous_hook(info)
+
+    sys.unraisablehook = unraisable
+    try:
+        from mjcbf.app.gl import import_mujoco
+
+        # Here, so a broken GL backend is handled below; signals are held meanwhile (a
+        # KeyboardInterrupt inside a C extension's initialization becomes an ImportError or
+        # aborts the interpreter).
+        with interrupts_held() as held:
+            import_mujoco()
+            if args.command == "run":  # the heavy imports too (matplotlib, imageio, scipy)
+                import scipy.optimize  # noqa: F401 - the filter's fallback imports it lazily
+
+                import mjcbf.app.runner  # noqa: F401
+        if held:
+            raise KeyboardInterrupt
+        return commands[args.command](args)
+    except ScenarioError as exc:
+        if args.debug:
+            raise
+        print(f"mjcbf: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        interrupt_handled()
+        print("mjcbf: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(
+            f"mjcbf: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
+            "traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        sys.unraisablehook = previous_hook
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""``mjcbf compare SCENARIO``: every baseline and the CBF filter on one arm scenario.
+
+Each method (mjcbf.baselines) gets freshly built objects (mjcbf.build) and runs through the same
+loop (mjcbf.simulate.simulate): baselines as the controller with no filter, the CBF as the
+pseudo-inverse nominal with the scenario's safety filter. Writes ``DIR/<name>-compare/``:
+
+- ``comparison.md``: the table (max |u| per joint, RMS and final task error, min sigma_min, time
+  with sigma_min below the singular threshold sqrt(eps), controller + filter time per step);
+- ``comparison.json``: the same numbers, every method's metrics (mjcbf.metrics keys) and the
+  settings used;
+- ``comparison.png``: sigma_min and task error over time per method, and max |u| per joint.
+
+Exit codes: 0 when every run completed, 1 when one stopped early (the table says which), 2 for a
+user error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from mjcbf.scenario.model import Scenario
+
+#: The stated acceptance bound: the CBF run's RMS task error is at most this factor times the
+#: smallest RMS task error among the baselines (docs/comparison.md).
+TASK_ERROR_BOUND = 1.5
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``compare`` on the CLI's subparsers."""
+    c = subparsers.add_parser(
+        "compare", help="run every baseline and the CBF on an arm scenario; write one table"
+    )
+    c.add_argument("scenario", type=Path)
+    c.add_argument("--out", type=Path, default=Path("runs"), help="output root (default runs/)")
+    c.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set baselines.dls_damping=0.1 (repeatable)",
+    )
+    c.add_argument(
+        "--methods",
+        default=None,
+        metavar="M1,M2,...",
+        help="subset of pinv,dls,dls_adaptive,nullspace,scaling,cbf (default: all)",
+    )
+    return c
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from mjcbf.control.baselines import METHODS
+    from mjcbf.exceptions import ScenarioError
+    from mjcbf.scenario import load_scenario
+
+    scn = load_scenario(args.scenario, args.overrides)
+    methods = list(METHODS)
+    if getattr(args, "methods", None):
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        unknown = [m for m in methods if m not in METHODS]
+        if unknown or not methods:
+            raise ScenarioError(
+                f"--methods: unknown method(s) {unknown}; choose from {list(METHODS)}"
+            )
+    result = compare_scenario(scn, methods, log=sys.stderr)
+    out_dir = Path(args.out) / f"{scn.name}-compare"
+    write_comparison(result, out_dir)
+    print(result["markdown"])
+    print(f"wrote {out_dir}/ (comparison.md, comparison.json, comparison.png)")
+    stopped = [m for m, r in result["methods"].items() if not r["metrics"]["complete"]]
+    if stopped:
+        for m in stopped:
+            reason = result["methods"][m]["metrics"]["stop_reason"]
+            print(f"mjcbf: {m} stopped early: {reason}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def compare_scenario(
+    scn: Scenario, methods: list[str] | None = None, log: TextIO | None = None
+) -> dict:
+    """Run ``methods`` on the scenario; the results as plain data (plus the rollouts)."""
+    from mjcbf.app.build import build
+    from mjcbf.control.baselines import (
+        METHOD_LABELS,
+        METHODS,
+        TimedController,
+        make_controller,
+        resolve_settings,
+    )
+    from mjcbf.exceptions import ScenarioError
+    from mjcbf.sim.loop import simulate
+    from mjcbf.sim.metrics import compute_metrics
+
+    if scn.barrier.eps is None:
+        raise ScenarioError(
+            f"{scn.file}: barrier.type: 'mjcbf compare' needs an eigenvalue barrier "
+            f"(lambda_i >= barrier.eps), got '{scn.barrier.type}' (system type "
+            f"'{scn.system_type}')"
+        )
+    methods = list(methods or METHODS)
+    eps = float(scn.barrier.eps)
+    threshold = math.sqrt(eps)
+    ends = scn.controller.reference.segment_ends
+    settings = None
+    out: dict = {
+        "scenario": scn.name,
+        "scenario_file": str(scn.file),
+        "eps": eps,
+        "threshold_sigma": threshold,
+        "duration": scn.duration,
+        "control_dt": scn.control_dt,
+        "methods": {},
+    }
+    rollouts = {}
+    for method in methods:
+        setup = build(scn, cbf=method == "cbf")
+        system = setup.system
+        if settings is None:
+            settings = resolve_settings(scn.baselines, eps, system, scn.system.initial_state)
+            out["settings"] = settings
+            out["components"] = list(scn.system.components)
+            out["joints"] = list(system.state_names() or [])
+        reference = scn.controller.reference.build()
+        controller = TimedController(
+            make_controller(method, system, reference, scn.controller.kp, settings)
+        )
+        if log is not None:
+            print(f"compare: {method} ({METHOD_LABELS[method]})", file=log)
+        r = simulate(
+            system,
+            controller,
+            scn.duration,
+            scn.control_dt,
+            safety_filter=setup.safety_filter,
+            monitor_barriers=setup.barriers,
+        )
+        err = np.array(
+            [system.task_error(zr, z) for zr, z in zip(r.z_ref, r.z, strict=True)]
+        ).reshape(r.z.shape)
+        metrics = compute_metrics(r, scn.name, method == "cbf", ends, task_error=err)
+        step_us = np.array(controller.times[: r.steps]) * 1e6
+        if method == "cbf":
+            step_us = step_us + np.nan_to_num(r.filter_time_us[: len(step_us)])
+        entry = {
+            "label": METHOD_LABELS[method],
+            "max_abs_u": metrics["max_abs_u"],
+            "rms_task_error": metrics["rms_task_error"],
+            "final_task_error": metrics["final_task_error"],
+            "min_sigma": metrics["min_sigma"],
+            "time_below_threshold_s": float(np.sum(r.sigma_min < threshold) * r.dt),
+            "step_time_us_median": float(np.median(step_us)) if step_us.size else None,
+            "complete": bool(r.complete),
+        }
+        pos, rot = system.task_split()
+        if pos and rot and r.steps:
+            entry["rms_position_error"] = float(np.sqrt(np.mean(np.sum(err[:, pos] ** 2, axis=1))))
+            entry["rms_orientation_error"] = float(
+                np.sqrt(np.mean(np.sum(err[:, rot] ** 2, axis=1)))
+            )
+        entry["metrics"] = metrics
+        out["methods"][method] = entry
+        rollouts[method] = (r, np.linalg.norm(err, axis=1) if r.steps else np.zeros(0))
+    out["summary"] = summarize(out)
+    out["markdown"] = markdown_table(out)
+    out["_rollouts"] = rollouts
+    return out
+
+
+def summarize(result: dict) -> dict[str, Any]:
+    """The acceptance numbers: does the CBF stay above the threshold, and how far is its task
+    error from the best baseline's."""
+    methods = result["methods"]
+    th = result["threshold_sigma"]
+    s: dict[str, Any] = {"task_error_bound": TASK_ERROR_BOUND}
+    if "pinv" in methods:
+        s["pinv_min_sigma"] = methods["pinv"]["min_sigma"]
+        s["pinv_goes_singular"] = bool(
+            methods["pinv"]["min_sigma"] is not None and methods["pinv"]["min_sigma"] < th
+        )
+    if "cbf" in methods:
+        cbf = methods["cbf"]
+        s["cbf_min_sigma"] = cbf["min_sigma"]
+        s["cbf_above_threshold"] = bool(
+            cbf["complete"] and cbf["min_sigma"] is not None and cbf["min_sigma"] >= th
+        )
+        base = {
+            m: e["rms_task_error"]
+            for m, e in methods.items()
+            if m != "cbf" and e["rms_task_error"] is not None
+        }
+        if base and cbf["rms_task_error"] is not None:
+            best = min(base, key=lambda m: base[m])
+            ratio = cbf["rms_task_error"] / base[best] if base[best] > 0 else math.inf
+            s.update(
+                best_baseline=best,
+                best_baseline_rms_task_error=base[best],
+                cbf_rms_task_error=cbf["rms_task_error"],
+                cbf_to_best_ratio=ratio,
+                within_bound=bool(ratio <= TASK_ERROR_BOUND),
+            )
+            safe = {
+                m: v
+                for m, v in base.items()
+                if methods[m]["complete"]
+                and methods[m]["min_sigma"] is not None
+                and methods[m]["min_sigma"] >= th
+            }
+            if safe:
+                best_safe = min(safe, key=lambda m: safe[m])
+                s.update(
+                    best_safe_baseline=best_safe,
+                    best_safe_baseline_rms_task_error=safe[best_safe],
+                    cbf_to_best_safe_ratio=cbf["rms_task_error"] / safe[best_safe]
+                    if safe[best_safe] > 0
+                    else math.inf,
+                )
+    return s
+
+
+def _fmt(v: Any, spec: str = ".3g") -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return format(v, spec)
+
+
+def markdown_table(result: dict) -> str:
+    """The comparison table (and the acceptance line) as Markdown."""
+    methods = result["methods"]
+    th = result["threshold_sigma"]
+    joints = result.get("joints") or []
+    split = any("rms_position_error" in e for e in methods.values())
+    head = [
+        "method",
+        "max \\|u\\| per joint" + (f" ({', '.join(joints)})" if joints else ""),
+        "RMS task error",
+    ]
+    if split:
+        head += ["RMS position error [m]", "RMS orientation error [rad]"]
+    head += [
+        "final task error",
+        "min sigma",
+        f"time with sigma < {th:.3g} [s]",
+        "time per step, median [us]",
+    ]
+    lines = [
+        f"**{result['scenario']}**: {result['duration']:g} s at {result['control_dt']:g} s "
+        f"steps; singular threshold sigma_s = sqrt(eps) = {th:.4g} (eps = {result['eps']:g}); "
+        f"task components {', '.join(result.get('components', []))}.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join(" --- " for _ in head) + "|",
+    ]
+    for e in methods.values():
+        row = [
+            e["label"] + ("" if e["complete"] else " (stopped early)"),
+            ", ".join(_fmt(u) for u in e["max_abs_u"]),
+            _fmt(e["rms_task_error"], ".4g"),
+        ]
+        if split:
+            row += [
+                _fmt(e.get("rms_position_error"), ".4g"),
+                _fmt(e.get("rms_orientation_error"), ".4g"),
+            ]
+        row += [
+            _fmt(e["final_task_error"], ".3g"),
+            _fmt(e["min_sigma"], ".4g"),
+            _fmt(e["time_below_threshold_s"], ".2f"),
+            _fmt(e["step_time_us_median"], ".0f"),
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    s = result["summary"]
+    if "cbf_min_sigma" in s:
+        lines += [
+            "",
+            f"CBF min sigma {_fmt(s['cbf_min_sigma'], '.4g')} "
+            f"{'>=' if s['cbf_above_threshold'] else '<'} sigma_s {th:.4g}"
+            + (
+                f" (pseudo-inverse: {_fmt(s['pinv_min_sigma'], '.3g')})"
+                if "pinv_min_sigma" in s
+                else ""
+            )
+            + ".",
+        ]
+    if "cbf_to_best_ratio" in s:
+        best = methods[s["best_baseline"]]["label"]
+        lines.append(
+            f"CBF RMS task error {_fmt(s['cbf_rms_task_error'], '.4g')} = "
+            f"{_fmt(s['cbf_to_best_ratio'], '.3g')} x the best baseline's ({best}, "
+            f"{_fmt(s['best_baseline_rms_task_error'], '.4g')}); bound {TASK_ERROR_BOUND:g} x: "
+            f"{'holds' if s['within_bound'] else 'does not hold'}."
+        )
+    if "best_safe_baseline" in s:
+        lines.append(
+            "Among the baselines that also keep sigma_min >= sigma_s, the best is "
+            f"{methods[s['best_safe_baseline']]['label']} "
+            f"({_fmt(s['best_safe_baseline_rms_task_error'], '.4g')}; CBF / it = "
+            f"{_fmt(s['cbf_to_best_safe_ratio'], '.3g')})."
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_comparison(result: dict, path: Path) -> None:
+    """sigma_min and task error over time per method; max |u| per joint per method (bars)."""
+    from mjcbf.app.plots import new_figure, save_figure
+
+    rollouts = result["_rollouts"]
+    th = result["threshold_sigma"]
+    fig, (a1, a2, a3) = new_figure(3, 1, figsize=(9, 10.5))
+    for method, (r, err) in rollouts.items():
+        label = result["methods"][method]["label"]
+        style = "-" if method == "cbf" else "--"
+        lw = 2.0 if method == "cbf" else 1.2
+        a1.semilogy(r.t, np.maximum(r.sigma_min, 1e-9), style, lw=lw, label=label)
+        a2.semilogy(r.t, np.maximum(err, 1e-9), style, lw=lw, label=label)
+    a1.axhline(th, color="r", lw=0.8, ls=":", label="threshold sqrt(eps)")
+    a1.set_ylabel("sigma_min(phi)")
+    a2.set_ylabel("task error norm")
+    a2.set_xlabel("time [s]")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+    a1.legend(fontsize=7, ncol=2)
+    names = list(result["methods"])
+    joints = result.get("joints") or []
+    n_joints = len(next(iter(result["methods"].values()))["max_abs_u"]) if names else 0
+    width = 0.8 / max(len(names), 1)
+    xs = np.arange(n_joints)
+    for k, method in enumerate(names):
+        peak = np.maximum(np.array(result["methods"][method]["max_abs_u"], dtype=float), 1e-9)
+        if peak.size == n_joints:
+            a3.bar(xs + (k - (len(names) - 1) / 2) * width, peak, width, label=method)
+    a3.set_yscale("log")
+    a3.set_xticks(xs)
+    a3.set_xticklabels(joints if len(joints) == n_joints else [f"q{j + 1}" for j in xs])
+    a3.set_ylabel("max |u_j|")
+    a3.grid(alpha=0.3, axis="y")
+    a3.legend(fontsize=7, ncol=3)
+    fig.suptitle(f"{result['scenario']}: baselines vs CBF")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def write_comparison(result: dict, out_dir: Path) -> list[Path]:
+    from mjcbf.io import atomic_path, write_json
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = out_dir / "comparison.md"
+    with atomic_path(md) as tmp:
+        tmp.write_text(result["markdown"])
+    data = {k: v for k, v in result.items() if not k.startswith("_") and k != "markdown"}
+    write_json(out_dir / "comparison.json", data)
+    plot_comparison(result, out_dir / "comparison.png")
+    return [md, out_dir / "comparison.json", out_dir / "comparison.png"]

@@ -1,0 +1,68 @@
+"""``mjcbf inspect SCENARIO --state ...``: phi, its singular values, M's eigenvalues and every
+barrier's value at one state."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from mjcbf.exceptions import ScenarioError
+from mjcbf.scenario.model import Scenario
+
+EXIT_OK = 0
+
+
+def inspect_state(scn: Scenario, state: np.ndarray) -> dict:
+    """What ``inspect --json`` prints (its keys are a public interface)."""
+    from mjcbf.singularity import analyze, gram_side
+
+    system = scn.case.build_system(scn)
+    if len(state) != system.n_state:
+        raise ScenarioError(
+            f"{scn.file}: --state: expected {system.n_state} values (the state x), got {len(state)}"
+        )
+    barriers = scn.barrier_type.build(scn, system, log=sys.stderr)
+    rep = analyze(system.compute_phi(state))
+    values = {}
+    for b in barriers:
+        bv = b.evaluate(system, state)
+        values.update({label: float(h) for label, h in zip(b.labels, bv.h, strict=True)})
+    side = gram_side(system.n_task, system.n_input)
+    info = {
+        "scenario": scn.name,
+        "state": state.tolist(),
+        "task": system.task(state).tolist(),
+        "phi": rep.phi.tolist(),
+        "singular_values": rep.singular_values.tolist(),
+        "M": "phi phi^T" if side == "left" else "phi^T phi",
+        "eigenvalues": rep.eigenvalues.tolist(),
+        "rank": rep.rank,
+        "full_rank": rep.full_rank,
+        "barriers": values,
+        "eps": scn.barrier.eps,
+    }
+    info.update(scn.case.inspect_details(system, state))
+    return info
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from mjcbf.scenario import load_scenario
+
+    scn = load_scenario(args.scenario, args.overrides)
+    info = inspect_state(scn, np.array(args.state, dtype=float))
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return EXIT_OK
+    np.set_printoptions(precision=6, suppress=False)
+    print(f"scenario {info['scenario']}, state x = {info['state']}")
+    print(f"task z = {np.array(info['task'])}")
+    print(f"phi =\n{np.array(info['phi'])}")
+    print(f"singular values of phi: {np.array(info['singular_values'])}")
+    print(f"eigenvalues of M = {info['M']}: {np.array(info['eigenvalues'])}")
+    print(f"rank {info['rank']} ({'full' if info['full_rank'] else 'DEFICIENT'})")
+    for label, h in info["barriers"].items():
+        print(f"barrier {label}: h = {h:.6g}{'  (outside the safe set)' if h < 0 else ''}")
+    return EXIT_OK

@@ -1,0 +1,242 @@
+"""One scenario run end to end: simulate (with and without the barrier), write data and video."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from mjcbf import __version__
+from mjcbf.app.build import Setup, build
+from mjcbf.exceptions import VideoUnavailable
+from mjcbf.io import checkpoint, interrupt_handled, interrupts_held, write_json
+from mjcbf.scenario.model import Scenario
+from mjcbf.sim.loop import simulate
+from mjcbf.sim.metrics import compute_metrics, spike_ratio
+from mjcbf.sim.rollout import Rollout
+
+
+@dataclass
+class RunOutput:
+    out_dir: Path
+    rollout: Rollout
+    metrics: dict
+    nominal: Rollout | None = None
+    video: Path | None = None
+    files: list[Path] = field(default_factory=list)
+    #: wall time [s] of the run's phases: simulate (both runs), plots, video
+    phase_s: dict[str, float] = field(default_factory=dict)
+    #: render time of each video frame [ns] (rasterization and read-back)
+    render_times_ns: list[int] = field(default_factory=list)
+
+
+def run_name(scn: Scenario, cbf: bool) -> str:
+    return scn.name if cbf else f"{scn.name}-nocbf"
+
+
+def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, Setup]:
+    """Build fresh objects and simulate; returns (rollout, metrics, setup)."""
+    setup = build(scn, cbf=cbf)
+    t0 = time.perf_counter()
+    rollout = simulate(
+        setup.system,
+        setup.controller,
+        scn.duration,
+        scn.control_dt,
+        safety_filter=setup.safety_filter,
+        monitor_barriers=setup.barriers,
+    )
+    wall = time.perf_counter() - t0
+    return rollout, run_metrics(scn, setup, rollout, cbf, wall), setup
+
+
+def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: float) -> dict:
+    """metrics.json of one run (the keys are a public interface)."""
+    task_error = np.array(
+        [setup.system.task_error(zr, z) for zr, z in zip(rollout.z_ref, rollout.z, strict=True)]
+    ).reshape(rollout.z.shape)
+    metrics = compute_metrics(
+        rollout, scn.name, cbf, scn.controller.reference.segment_ends, task_error=task_error
+    )
+    metrics.update(scn.case.extra_metrics(scn, setup, rollout))
+    metrics["wall_time_s"] = wall
+    metrics["real_time_factor"] = rollout.steps * rollout.dt / wall if wall > 0 else None
+    metrics["scenario_file"] = str(scn.file)
+    metrics["mjcbf_version"] = __version__
+    if setup.safety_filter is not None:
+        metrics["filter"] = setup.safety_filter.describe()
+    metrics["eps"] = scn.barrier.eps
+    metrics["interrupted"] = bool(rollout.interrupted)
+    metrics["warnings"] = list(setup.warnings)
+    metrics.update(recovery_metrics(rollout))
+    return metrics
+
+
+def recovery_metrics(r: Rollout) -> dict:
+    """For a start outside the safe set: the initial margin and when every barrier held again."""
+    if not r.steps or not r.h.size:
+        return {}
+    worst = r.h.min(axis=1)
+    out: dict[str, Any] = {"initial_min_barrier": float(worst[0])}
+    if worst[0] < 0:
+        safe = np.flatnonzero(worst >= 0)
+        out["recovered_at_s"] = float(r.t[safe[0]]) if safe.size else None
+    return out
+
+
+class _Run:
+    """The state of one ``run_scenario`` call, its steps as methods."""
+
+    def __init__(self, scn: Scenario, out_root: Path, cbf: bool, log: TextIO) -> None:
+        self.scn, self.out_root, self.cbf, self.log = scn, out_root, cbf, log
+        self.phase_s = {"simulate_s": 0.0, "plots_s": 0.0, "video_s": 0.0}
+
+    def interrupted(self, during: str) -> None:
+        self.metrics["interrupted"] = True
+        self.metrics.setdefault("interrupted_during", during)
+
+    def simulate(self) -> None:
+        t0 = time.perf_counter()
+        self.rollout, self.metrics, self.setup = simulate_scenario(self.scn, self.cbf)
+        self.phase_s["simulate_s"] += time.perf_counter() - t0
+        for warning in self.setup.warnings:
+            print(f"mjcbf: warning: {warning}", file=self.log)
+
+    def simulate_nominal(self) -> Rollout | None:
+        """With the barrier: the nominal run too, written beside it as ``<name>-nocbf``."""
+        if not self.cbf or self.rollout.interrupted:
+            return None
+        t0 = time.perf_counter()
+        try:
+            nominal, nominal_metrics, _ = simulate_scenario(self.scn, cbf=False)
+        except KeyboardInterrupt:  # while building or summarizing it: the filtered run is kept
+            interrupt_handled()
+            self.interrupted("running the nominal comparison")
+            return None
+        finally:
+            self.phase_s["simulate_s"] += time.perf_counter() - t0
+        self.metrics["comparison"] = {
+            "nominal_max_abs_u": nominal_metrics["max_abs_u"],
+            "spike_ratio": spike_ratio(nominal_metrics, self.metrics),
+            "nominal_min_sigma": nominal_metrics["min_sigma"],
+            "nominal_min_barrier": nominal_metrics["min_barrier"],
+        }
+        nominal_dir = self.out_root / run_name(self.scn, False)
+        with interrupts_held() as held:
+            nominal.save(nominal_dir / "rollout.npz")
+            write_json(nominal_dir / "metrics.json", nominal_metrics)
+        if nominal.interrupted or held:
+            self.interrupted("running the nominal comparison")
+        return nominal
+
+    def save_rollout(self, out: RunOutput) -> None:
+        with interrupts_held() as held:
+            self.rollout.save(out.out_dir / "rollout.npz")
+        if held:
+            self.interrupted("writing rollout.npz")
+        out.files.append(out.out_dir / "rollout.npz")
+
+    def write_plots(self, out: RunOutput, nominal: Rollout | None) -> None:
+        m = self.metrics
+        filtered, base = (self.rollout, nominal) if self.cbf else (None, self.rollout)
+        runs = [r for r in (base, filtered) if r is not None]
+        if m["interrupted"] and not self.rollout.interrupted:
+            m["plots"] = "skipped: run interrupted"
+            return
+        if not all(r.steps > 0 for r in runs):
+            m["plots"] = "skipped: a run has no steps"
+            return
+        t0 = time.perf_counter()
+        try:
+            out.files += self.scn.case.write_plots(
+                self.scn, self.setup, base, filtered, out.out_dir
+            )
+            checkpoint()  # an interrupt lost in matplotlib's finalizers is taken here
+        except KeyboardInterrupt:  # each figure is written atomically: the finished ones stay
+            interrupt_handled()
+            self.interrupted("writing the plots")
+            m["plots"] = "interrupted"
+        finally:
+            self.phase_s["plots_s"] += time.perf_counter() - t0
+
+    def write_video(self, out: RunOutput, video: str | Path | None) -> bool:
+        """The MP4; False when interrupted (metrics.json is then written here)."""
+        m, scn = self.metrics, self.scn
+        if m["interrupted"]:
+            m["video"] = {"skipped": "run interrupted"}
+            return True
+        if self.rollout.steps == 0:
+            m["video"] = {"skipped": "no steps to show"}
+            return True
+        path = Path(video) if video else Path("videos") / f"{run_name(scn, self.cbf)}.mp4"
+        t0 = time.perf_counter()
+        try:
+            frames = scn.case.render_video(
+                scn, self.setup, self.rollout, path, self.log, out.render_times_ns
+            )
+        except KeyboardInterrupt:
+            # The MP4 was being written under a temporary name, now removed: save the rest.
+            interrupt_handled()
+            self.interrupted("writing the video")
+            m["video"] = {"path": str(path), "interrupted": True}
+            with interrupts_held():
+                write_json(out.out_dir / "metrics.json", m)
+            out.files.append(out.out_dir / "metrics.json")
+            return False
+        except VideoUnavailable as exc:
+            # No OpenGL: the data is complete; say so in metrics.json, then report it.
+            m["video"] = {"path": str(path), "unavailable": str(exc)}
+            write_json(out.out_dir / "metrics.json", m)
+            raise
+        finally:
+            self.phase_s["video_s"] += time.perf_counter() - t0
+        m["video"] = {
+            "path": str(path),
+            "frames": frames,
+            "fps": scn.video.fps,
+            "width": scn.video.width,
+            "height": scn.video.height,
+            "quality": scn.video.quality,
+        }
+        out.video = path
+        return True
+
+    def write_metrics(self, out: RunOutput) -> None:
+        with interrupts_held() as held:
+            write_json(out.out_dir / "metrics.json", self.metrics)  # last: marks a finished run
+        if held:  # it was written whole; a second write says the run was interrupted at the end
+            self.interrupted("writing metrics.json")
+            write_json(out.out_dir / "metrics.json", self.metrics)
+        out.files.append(out.out_dir / "metrics.json")
+
+
+def run_scenario(
+    scn: Scenario,
+    out_root: str | Path = "runs",
+    video: str | Path | None = None,
+    make_video: bool = True,
+    cbf: bool = True,
+    log: TextIO | None = None,
+) -> RunOutput:
+    """Run a scenario and write ``out_root/<name>[-nocbf]/`` and the MP4.
+
+    With the barrier, the nominal run is simulated too (written beside it as ``<name>-nocbf``)
+    so the figures and the spike ratio compare the two. From the first run on, Ctrl-C or SIGTERM
+    saves what exists: rollouts and metrics.json are written with the signals held; an interrupt
+    elsewhere skips the remaining plots and the video.
+    """
+    run = _Run(scn, Path(out_root), cbf, log or sys.stderr)  # stderr looked up now: redirectable
+    run.simulate()
+    nominal = run.simulate_nominal()
+    out = RunOutput(run.out_root / run_name(scn, cbf), run.rollout, run.metrics, nominal)
+    out.phase_s = run.phase_s
+    run.save_rollout(out)
+    run.write_plots(out, nominal)
+    if make_video and not run.write_video(out, video):
+        return out
+    run.write_metrics(out)
+    return out

@@ -1,0 +1,282 @@
+"""``mjcbf sweep SWEEP.yaml``: plan, run what is missing, write results.csv, summary.json and
+plots.
+
+Each finished run is stored as ``DIR/<name>/runs/<id>.json`` (the id hashes the base
+scenario's text, ``cbf`` and the run's overrides); the table, summary and plots are built from
+those files only, so a restart skips every run whose file exists and gives the same table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import IO, Any, TextIO
+
+from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
+from mjcbf.app.sweep.execute import execute_run
+from mjcbf.app.sweep.plan import RunSpec, Sweep, load_sweep
+from mjcbf.app.sweep.plots import write_plots
+from mjcbf.app.sweep.progress import Progress
+from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
+from mjcbf.exceptions import ScenarioError
+from mjcbf.io import write_json
+from mjcbf.scenario.model import Scenario
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "sweep",
+        help="many runs of one scenario (grid / random overrides): table, summary, plots",
+    )
+    p.add_argument("sweep", type=Path, metavar="SWEEP.yaml")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/sweeps"),
+        help="output root (default runs/sweeps/): writes DIR/<sweep name>/",
+    )
+    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument(
+        "--workers", type=int, default=None, help="parallel runs (default: the usable cores)"
+    )
+    p.add_argument(
+        "--ray-address", default=None, help="Ray cluster to join (default: start a local one)"
+    )
+    p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
+    p.add_argument("--dry-run", action="store_true", help="list the planned runs and stop")
+    return p
+
+
+def _usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def check_runs(sweep: Sweep) -> list[Scenario]:
+    """Every planned run must give a valid scenario before the first one starts; returns them."""
+    from mjcbf.scenario import load_scenario
+
+    prefix = f"{sweep.base}: "
+    scenarios = []
+    for run in sweep.runs:
+        try:
+            scenarios.append(load_scenario(sweep.base, run.overrides))
+        except ScenarioError as exc:
+            msg = str(exc)
+            key = msg[len(prefix) :].split(": ", 1)[0] if msg.startswith(prefix) else ""
+            key = key.removeprefix("--set ")
+            where = "base"
+            for skey, origin in sweep.swept.items():
+                if key == skey or key.startswith((skey + ".", skey + "[")):
+                    where = origin
+            raise ScenarioError(
+                f"{sweep.file}: {where}: run {run.index} gives an invalid scenario: {msg}"
+            ) from None
+    return scenarios
+
+
+class _Lock:
+    """One sweep at a time writes a sweep directory."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fh: IO[str] | None = None
+
+    def __enter__(self) -> _Lock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fh = self.fh = open(self.path, "w")  # noqa: SIM115 - held for the sweep's lifetime
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise ScenarioError(
+                f"{self.path.parent}: another sweep is writing this directory"
+            ) from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.fh is not None:
+            self.fh.close()
+
+
+def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
+    """``mjcbf sweep``: plan, run what is missing, write results.csv, summary.json, plots."""
+    log = log or sys.stderr
+    sweep = load_sweep(args.sweep)
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    workers = args.workers or _usable_cores()
+    scenarios = check_runs(sweep)
+    if args.dry_run:
+        _print_plan(sweep)
+        return EXIT_OK
+    backend = (
+        RayBackend(workers, args.ray_address, args.workers is not None)
+        if args.backend == "ray"
+        else ProcessBackend(workers)
+    )
+    out_dir = sweep_dir(args.out, sweep)
+    runs_dir = out_dir / "runs"
+    with _Lock(out_dir / ".lock"):
+        records, todo = _stored_runs(sweep, runs_dir, args.retry_failed)
+        _write_plan(sweep, out_dir / "sweep.json")
+        extra = [p for p in runs_dir.glob("*.json") if p.stem not in {r.id for r in sweep.runs}]
+        print(
+            f"sweep {sweep.name}: {len(sweep.runs)} runs, {len(records)} already done, "
+            + (
+                f"{len(todo)} to run on {backend.name} ({min(workers, len(todo))} workers)"
+                if todo
+                else "nothing to run"
+            )
+            + (f"; {len(extra)} run files of other plans ignored" if extra else ""),
+            file=log,
+        )
+        t0 = time.perf_counter()
+        stopped = None
+        if todo:
+            by_id = {r.id: s for r, s in zip(sweep.runs, scenarios, strict=True)}
+            todo_scenarios = [by_id[r.id] for r in todo]
+            todo_scenarios[0].case.prewarm(todo_scenarios, log)
+            stopped = _run_missing(sweep, todo, records, backend, workers, out_dir, log)
+        elapsed = time.perf_counter() - t0
+        ran = len(records) - (len(sweep.runs) - len(todo))
+        if stopped is not None:
+            print(
+                f"mjcbf: sweep {stopped}: {len(records)} of {len(sweep.runs)} runs stored in "
+                f"{runs_dir}/; rerun the same command to finish the missing ones",
+                file=log,
+            )
+            return EXIT_INTERRUPTED if stopped == "interrupted" else EXIT_INTERNAL
+        columns, rows = build_table(sweep, records)
+        write_csv(out_dir / "results.csv", columns, rows)
+        summary = summarize(sweep, columns, rows)
+        write_json(out_dir / "summary.json", summary)
+        plots = write_plots(sweep, columns, rows, out_dir)
+    print(f"ran {ran} runs in {elapsed:.1f} s; {len(sweep.runs) - len(todo)} kept from before")
+    print(
+        f"wrote {out_dir}/results.csv ({len(rows)} runs), summary.json, "
+        + ", ".join(p.name for p in plots)
+    )
+    _print_summary(summary, [k for k, _ in scenarios[0].case.summary_keys] if scenarios else [])
+    return EXIT_INTERNAL if summary["runs"]["failed"] else EXIT_OK
+
+
+def _print_plan(sweep: Sweep) -> None:
+    for run in sweep.runs:
+        sets = " ".join(f"--set {shlex.quote(o)}" for o in run.overrides)
+        print(f"{run.index}\t{run.id}\tmjcbf run {shlex.quote(str(sweep.base))} {sets}")
+    print(f"{len(sweep.runs)} runs of {sweep.base} (cbf {str(sweep.cbf).lower()})")
+
+
+def _stored_runs(
+    sweep: Sweep, runs_dir: Path, retry_failed: bool
+) -> tuple[dict[str, dict], list[RunSpec]]:
+    """The runs stored before (by id) and the ones still to run."""
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in runs_dir.glob(".*.partial-*"):
+        stale.unlink(missing_ok=True)  # left by a kill mid-write
+    records: dict[str, dict] = {}
+    todo: list[RunSpec] = []
+    for run in sweep.runs:
+        rec = read_record(runs_dir / f"{run.id}.json", run)
+        if rec is None or (retry_failed and rec["status"] == "failed"):
+            todo.append(run)
+        else:
+            records[run.id] = rec
+    return records, todo
+
+
+def _write_plan(sweep: Sweep, path: Path) -> None:
+    write_json(
+        path,
+        {
+            "name": sweep.name,
+            "file": str(sweep.file),
+            "base": str(sweep.base),
+            "base_sha256": sweep.base_digest,
+            "cbf": sweep.cbf,
+            "runs": [{"index": r.index, "id": r.id, "overrides": r.overrides} for r in sweep.runs],
+        },
+    )
+
+
+def _run_missing(
+    sweep: Sweep,
+    todo: list[RunSpec],
+    records: dict[str, dict],
+    backend: ProcessBackend | RayBackend,
+    workers: int,
+    out_dir: Path,
+    log: TextIO,
+) -> str | None:
+    """Run ``todo``, storing each record as it arrives; None, or why the sweep stopped."""
+    runs_dir = out_dir / "runs"
+    tasks = [
+        {
+            "id": r.id,
+            "index": r.index,
+            "base": str(sweep.base),
+            "overrides": r.overrides,
+            "cbf": sweep.cbf,
+        }
+        for r in todo
+    ]
+    progress = Progress(sweep.name, len(sweep.runs), len(records), log)
+    progress.update(len(records), force=True)
+    try:
+        with open(out_dir / "sweep.log", "a") as slog:
+            slog.write(
+                f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start backend={backend.name} "
+                f"workers={workers} done={len(records)} todo={len(todo)}\n"
+            )
+            slog.flush()
+            for rec in backend.map(execute_run, tasks):
+                if rec["status"] == "interrupted":
+                    continue
+                write_json(runs_dir / f"{rec['id']}.json", rec)
+                records[rec["id"]] = rec
+                slog.write(
+                    f"ran {rec['index']} {rec['id']} {rec['status']} {rec['wall_time_s']:.3f}s\n"
+                )
+                slog.flush()
+                if rec["status"] == "failed":
+                    progress.message(f"run {rec['index']} ({rec['id']}) failed: {rec['error']}")
+                progress.update(len(records))
+    except KeyboardInterrupt:
+        return "interrupted"
+    except Exception as exc:  # a worker died (killed, out of memory) or Ray failed
+        return f"stopped: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+    finally:
+        progress.close()
+    return None
+
+
+def _print_summary(s: dict, case_keys: list[str]) -> None:
+    r = s["runs"]
+    print(
+        f"  runs: {r['ok']} ok, {r['incomplete']} incomplete, {r['failed']} failed "
+        f"(of {r['total']})"
+    )
+    for label, v in s["barrier_violation"].items():
+        print(
+            f"  barrier violation ({label.replace('_', ' ')}): {v['with_violation']}/{v['runs']} "
+            f"runs = {v['fraction']:.3g} (min h < -{s['violation_tol']:g})"
+        )
+    common = ["spike_ratio", "rms_task_error", "final_task_error"]
+    common += ["nominal_rms_task_error", "nominal_final_task_error"]
+    for c in common + case_keys:
+        d = s["distributions"].get(c)
+        if d:
+            print(
+                f"  {c}: median {d['median']:.4g} (p5 {d['p5']:.4g}, p95 {d['p95']:.4g}; "
+                f"min {d['min']:.4g}, max {d['max']:.4g})"
+            )

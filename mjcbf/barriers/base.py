@@ -1,0 +1,30 @@
+"""Barrier functions h(x) >= 0 and their gradients; they know nothing of solvers.
+
+A barrier returns its values h (k,) and gradients dh/dx (k, n) at a state; the safety filter
+turns them into CBF rows  dh/dx (f + g u) >= -alpha(h).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjcbf.systems.base import ControlAffineSystem
+
+
+@dataclass(frozen=True)
+class BarrierValues:
+    h: np.ndarray  # (k,)
+    grad: np.ndarray  # (k, n) dh/dx
+
+
+class Barrier(ABC):
+    """h(x) and dh/dx for a fixed number of rows ``n_rows`` (unused rows: h = +inf)."""
+
+    n_rows: int
+    labels: list[str]
+
+    @abstractmethod
+    def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues: ...

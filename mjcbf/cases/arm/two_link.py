@@ -1,0 +1,98 @@
+"""The paper's analytic barrier for a planar 2-link arm (Section IV.A), and its barrier type."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, TextIO
+
+import numpy as np
+
+from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.types import EigenvalueType, refuse_unsatisfiable_eps
+from mjcbf.exceptions import ScenarioError
+from mjcbf.systems.base import ControlAffineSystem
+
+if TYPE_CHECKING:
+    from mjcbf.scenario.model import Scenario
+
+
+def two_link_eigenvalues(q2: Any, l1: float = 1.0, l2: float = 1.0) -> tuple[Any, Any]:
+    """Closed-form eigenvalues (lambda_1 <= lambda_2) of J J^T for a planar 2-link arm.
+
+    trace = l1^2 + 2 l2^2 + 2 l1 l2 cos q2, det = (l1 l2 sin q2)^2; with l1 = l2 = 1 this is the
+    paper's lambda_{1,2} = cos q2 -+ 0.5 sqrt(12 cos q2 + 8 cos^2 q2 + 5) + 1.5.
+    """
+    c, s = np.cos(q2), np.sin(q2)
+    tr = l1**2 + 2 * l2**2 + 2 * l1 * l2 * c
+    det = (l1 * l2 * s) ** 2
+    root = np.sqrt(tr**2 - 4 * det)
+    lam2 = 0.5 * (tr + root)
+    # lambda_1 = det / lambda_2 avoids the cancellation of (tr - root) / 2 near the singularity.
+    return det / lam2, lam2
+
+
+def two_link_lambda1_derivative(q2: Any, l1: float = 1.0, l2: float = 1.0) -> Any:
+    """d lambda_1 / d q2 (paper eq. for the gradient when l1 = l2 = 1)."""
+    c, s = np.cos(q2), np.sin(q2)
+    tr = l1**2 + 2 * l2**2 + 2 * l1 * l2 * c
+    det = (l1 * l2 * s) ** 2
+    dtr = -2 * l1 * l2 * s
+    ddet = 2 * (l1 * l2) ** 2 * s * c
+    root = np.sqrt(tr**2 - 4 * det)
+    return 0.5 * (dtr - (tr * dtr - 2 * ddet) / root)
+
+
+class TwoLinkAnalyticBarrier(Barrier):
+    """The paper's analytic barrier h = lambda_1(q2) - eps for a planar 2-link arm."""
+
+    n_rows = 1
+    labels = ["lambda_1"]
+
+    def __init__(self, eps: float, l1: float = 1.0, l2: float = 1.0, elbow_index: int = 1):
+        if not eps > 0:
+            raise ValueError(f"eps must be > 0, got {eps}")
+        self.eps, self.l1, self.l2, self.elbow_index = float(eps), l1, l2, elbow_index
+
+    def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
+        # Scalar math on floats: numpy's per-call overhead would dominate this hot path.
+        l1, l2 = self.l1, self.l2
+        q2 = float(x[self.elbow_index])
+        c, s = math.cos(q2), math.sin(q2)
+        tr = l1 * l1 + 2 * l2 * l2 + 2 * l1 * l2 * c
+        det = (l1 * l2 * s) ** 2
+        root = math.sqrt(tr * tr - 4 * det)
+        lam1 = det / (0.5 * (tr + root))
+        dtr = -2 * l1 * l2 * s
+        ddet = 2 * (l1 * l2) ** 2 * s * c
+        grad = np.zeros((1, system.n_state))
+        grad[0, self.elbow_index] = 0.5 * (dtr - (tr * dtr - 2 * ddet) / root)
+        h = np.empty(1)
+        h[0] = lam1 - self.eps
+        return BarrierValues(h=h, grad=grad)
+
+
+class TwoLinkAnalyticType(EigenvalueType):
+    """``two_link_analytic``: the paper's closed form, on a planar arm of 2 joints and a 2-D
+    task (link lengths read from the model)."""
+
+    name = "two_link_analytic"
+
+    def _lengths(self, scn: Scenario, system: ControlAffineSystem) -> tuple[float, ...]:
+        lengths = getattr(system, "planar_link_lengths", lambda: ())()
+        if len(lengths) != 2 or system.n_task != 2:
+            raise ScenarioError(
+                f"{scn.file}: barrier.type: 'two_link_analytic' needs a planar arm with 2 joints "
+                f"and a 2-D task; use 'eigenvalue' for this model"
+            )
+        return tuple(lengths)
+
+    def check(self, scn: Scenario, system: ControlAffineSystem) -> None:
+        l1, l2 = self._lengths(scn, system)
+        best = float(np.max(two_link_eigenvalues(np.linspace(-np.pi, np.pi, 20001), l1, l2)[0]))
+        refuse_unsatisfiable_eps(scn, best, "its largest value over q2")
+
+    def build(
+        self, scn: Scenario, system: ControlAffineSystem, log: TextIO | None = None
+    ) -> list[Barrier]:
+        assert scn.barrier.eps is not None  # parse() requires it
+        return [TwoLinkAnalyticBarrier(scn.barrier.eps, *self._lengths(scn, system))]

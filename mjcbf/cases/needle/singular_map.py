@@ -1,0 +1,373 @@
+"""Numerical map of the needle's singular configurations over a pose grid.
+
+The smallest singular value sigma_min of the velocity map diag(1/c_t, 1/c_t, 1/c_r) G(X) is
+evaluated on a grid of planar poses; the poses where it falls below a threshold form the
+point cloud of (near-)singular configurations. Maps are cached on disk under a key that hashes
+every input, so a changed parameter can never reuse a stale map.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix
+
+__all__ = [
+    "MAP_FORMAT_VERSION",
+    "MapGrid",
+    "SingularMap",
+    "compute_sigma_min",
+    "map_cache_key",
+    "build_singular_map",
+    "plot_singular_map",
+]
+
+MAP_FORMAT_VERSION = 1
+"""Bumped whenever the map's computation or file layout changes (invalidates caches)."""
+
+ProgressCallback = Callable[[float], None]
+
+_DEFAULT_CHUNK = 1 << 16  # poses per block: about 6 MB of G, cheap to hold twice
+_PLOT_MAX_POINTS = 20_000
+
+
+@dataclass(frozen=True)
+class MapGrid:
+    """Pose grid: an ``nx`` x ``ny`` lattice over [-R, R]^2 clipped to the disk |(x, y)| <= R.
+
+    ``workspace_radius`` R in [m]. theta takes ``ntheta`` values in [0, pi) [rad], end point
+    excluded: reversing the needle's dipole (theta + pi) negates every column of G, so the
+    singular values, and hence the map, are pi-periodic in theta.
+    """
+
+    workspace_radius: float
+    nx: int
+    ny: int
+    ntheta: int
+
+    def __post_init__(self) -> None:
+        if not self.workspace_radius > 0.0:
+            raise ValueError("workspace_radius must be positive")
+        for name in ("nx", "ny", "ntheta"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1")
+
+    @property
+    def theta_values(self) -> NDArray[np.float64]:
+        """The ``ntheta`` orientations [rad], evenly spaced over [0, pi)."""
+        return np.arange(self.ntheta) * (np.pi / self.ntheta)
+
+    def positions(self) -> NDArray[np.float64]:
+        """Lattice points inside the disk, (P, 2) [m]."""
+        r = float(self.workspace_radius)
+        xs = np.linspace(-r, r, self.nx) if self.nx > 1 else np.zeros(1)
+        ys = np.linspace(-r, r, self.ny) if self.ny > 1 else np.zeros(1)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        xy = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+        # A small relative slack keeps lattice points that sit exactly on the rim.
+        inside = np.einsum("ni,ni->n", xy, xy) <= r * r * (1.0 + 1e-12)
+        return xy[inside]
+
+    def poses(self) -> NDArray[np.float64]:
+        """All grid poses (N, 3) = (x [m], y [m], theta [rad]), theta varying fastest."""
+        xy = self.positions()
+        th = self.theta_values
+        out = np.empty((xy.shape[0], th.shape[0], 3), dtype=np.float64)
+        out[:, :, :2] = xy[:, None, :]
+        out[:, :, 2] = th[None, :]
+        return out.reshape(-1, 3)
+
+    @property
+    def size(self) -> int:
+        """Number of grid poses N."""
+        return int(self.positions().shape[0] * self.ntheta)
+
+
+def compute_sigma_min(
+    coils: CoilArray,
+    poses: ArrayLike,
+    needle_moment: float,
+    c_t: float,
+    c_r: float,
+    chunk: int = _DEFAULT_CHUNK,
+    progress: ProgressCallback | None = None,
+) -> NDArray[np.float64]:
+    """Smallest singular value of the velocity map at each pose (..., 3) -> (...).
+
+    V maps currents [A] to (xdot [m/s], ydot [m/s], thetadot [rad/s]); with the default rig
+    its smallest direction is translational, so sigma_min is in effect [m/s / A].
+    sigma_min^2 is the smallest eigenvalue of M = V V^T.
+    ``progress``, if given, receives the fraction of poses done after each block.
+    """
+    if c_t <= 0.0 or c_r <= 0.0:
+        raise ValueError("viscous coefficients must be positive")
+    if chunk < 1:
+        raise ValueError("chunk must be positive")
+    p = np.asarray(poses, dtype=np.float64)
+    if p.shape[-1:] != (3,):
+        raise ValueError("poses must have shape (..., 3)")
+    lead = p.shape[:-1]
+    flat = p.reshape(-1, 3)
+    n = flat.shape[0]
+    out = np.empty(n, dtype=np.float64)
+    inv = np.array([1.0 / c_t, 1.0 / c_t, 1.0 / c_r])[:, None]
+    for start in range(0, n, chunk):
+        stop = min(start + chunk, n)
+        v = compute_actuation_matrix(coils, flat[start:stop], needle_moment)
+        v *= inv
+        # SVD of V itself rather than eigvalsh of V V^T: the theta row is ~1e4 larger than
+        # the x, y rows per ampere, and forming M squares that spread, costing digits exactly
+        # where sigma_min is small.
+        out[start:stop] = np.linalg.svd(v, compute_uv=False)[:, -1]
+        if progress is not None:
+            progress(stop / n)
+    if n == 0 and progress is not None:
+        progress(1.0)
+    return out.reshape(lead)
+
+
+def _float_repr(value: float) -> str:
+    # repr of a Python float round-trips exactly, so equal keys mean bit-equal inputs.
+    return repr(float(value))
+
+
+def map_cache_key(
+    coils: CoilArray,
+    needle_moment: float,
+    c_t: float,
+    c_r: float,
+    grid: MapGrid,
+    threshold: float,
+) -> str:
+    """SHA-256 hex digest of a canonical JSON of every input to :func:`build_singular_map`."""
+    payload = {
+        "format": MAP_FORMAT_VERSION,
+        "coil_positions": [[_float_repr(v) for v in row] for row in coils.positions],
+        "coil_moments_per_amp": [[_float_repr(v) for v in row] for row in coils.moments_per_amp],
+        "needle_moment": _float_repr(needle_moment),
+        "c_t": _float_repr(c_t),
+        "c_r": _float_repr(c_r),
+        "workspace_radius": _float_repr(grid.workspace_radius),
+        "nx": int(grid.nx),
+        "ny": int(grid.ny),
+        "ntheta": int(grid.ntheta),
+        "threshold": _float_repr(threshold),
+    }
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _atomic_temp(path: Path, suffix: str) -> tuple[int, str]:
+    """A temp file beside ``path`` (same filesystem, so os.replace is atomic)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return tempfile.mkstemp(prefix=f".{path.stem}-", suffix=suffix, dir=path.parent)
+
+
+@dataclass
+class SingularMap:
+    """Near-singular poses of the needle.
+
+    ``points`` (N, 3) = (x [m], y [m], theta [rad] in [0, pi)) with sigma_min < ``threshold``;
+    ``sigma`` (N,) their sigma_min (velocity-map units, see :func:`compute_sigma_min`).
+    ``grid_sigma_min`` / ``grid_sigma_max`` are the extremes over the whole grid and
+    ``grid_size`` its pose count. ``parameters`` records the physical inputs; ``key`` is the
+    cache key (empty if unknown).
+    """
+
+    points: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    threshold: float
+    grid: MapGrid
+    grid_sigma_min: float
+    grid_sigma_max: float
+    grid_size: int
+    parameters: dict[str, Any] = field(default_factory=dict)
+    key: str = ""
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write an .npz atomically (temp file in the same directory, then os.replace)."""
+        target = Path(path)
+        fd, tmp = _atomic_temp(target, ".npz")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(
+                    fh,
+                    points=np.asarray(self.points, dtype=np.float64),
+                    sigma=np.asarray(self.sigma, dtype=np.float64),
+                    threshold=np.float64(self.threshold),
+                    workspace_radius=np.float64(self.grid.workspace_radius),
+                    nx=np.int64(self.grid.nx),
+                    ny=np.int64(self.grid.ny),
+                    ntheta=np.int64(self.grid.ntheta),
+                    grid_sigma_min=np.float64(self.grid_sigma_min),
+                    grid_sigma_max=np.float64(self.grid_sigma_max),
+                    grid_size=np.int64(self.grid_size),
+                    parameters=np.str_(json.dumps(self.parameters, sort_keys=True)),
+                    key=np.str_(self.key),
+                    format_version=np.int64(MAP_FORMAT_VERSION),
+                )
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return target
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> SingularMap:
+        """Read a map written by :meth:`save`."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            grid = MapGrid(
+                workspace_radius=float(data["workspace_radius"]),
+                nx=int(data["nx"]),
+                ny=int(data["ny"]),
+                ntheta=int(data["ntheta"]),
+            )
+            return cls(
+                points=np.array(data["points"], dtype=np.float64),
+                sigma=np.array(data["sigma"], dtype=np.float64),
+                threshold=float(data["threshold"]),
+                grid=grid,
+                grid_sigma_min=float(data["grid_sigma_min"]),
+                grid_sigma_max=float(data["grid_sigma_max"]),
+                grid_size=int(data["grid_size"]),
+                parameters=json.loads(str(data["parameters"])),
+                key=str(data["key"]),
+            )
+
+
+def _cache_path(cache_dir: str | os.PathLike[str], key: str) -> Path:
+    return Path(cache_dir) / f"singular_map-{key[:16]}.npz"
+
+
+def build_singular_map(
+    coils: CoilArray,
+    needle_moment: float,
+    c_t: float,
+    c_r: float,
+    grid: MapGrid,
+    threshold: float,
+    cache_dir: str | os.PathLike[str] | None = None,
+    progress: ProgressCallback | None = None,
+) -> SingularMap:
+    """Grid poses whose sigma_min is below ``threshold`` (velocity-map units).
+
+    ``needle_moment`` [A m^2], ``c_t`` [N s / m], ``c_r`` [N m s]. With ``cache_dir`` the map
+    is read from ``singular_map-<key[:16]>.npz`` there when its full key matches, otherwise
+    computed and written.
+    """
+    key = map_cache_key(coils, needle_moment, c_t, c_r, grid, threshold)
+    cache_file = _cache_path(cache_dir, key) if cache_dir is not None else None
+    if cache_file is not None and cache_file.is_file():
+        try:
+            cached = SingularMap.load(cache_file)
+        except (OSError, ValueError, KeyError):
+            cached = None  # unreadable or partial file: recompute and overwrite it
+        # The file name holds only a key prefix; the stored full key rules out collisions.
+        if cached is not None and cached.key == key:
+            if progress is not None:
+                progress(1.0)
+            return cached
+
+    poses = grid.poses()
+    sigma = compute_sigma_min(coils, poses, needle_moment, c_t, c_r, progress=progress)
+    below = sigma < threshold
+    parameters = {
+        "coil_positions": coils.positions.tolist(),
+        "coil_moments_per_amp": coils.moments_per_amp.tolist(),
+        "needle_moment": float(needle_moment),
+        "c_t": float(c_t),
+        "c_r": float(c_r),
+    }
+    smap = SingularMap(
+        points=poses[below],
+        sigma=sigma[below],
+        threshold=float(threshold),
+        grid=grid,
+        grid_sigma_min=float(sigma.min()) if sigma.size else float("nan"),
+        grid_sigma_max=float(sigma.max()) if sigma.size else float("nan"),
+        grid_size=int(sigma.size),
+        parameters=parameters,
+        key=key,
+    )
+    if cache_file is not None:
+        smap.save(cache_file)
+    return smap
+
+
+def plot_singular_map(
+    smap: SingularMap,
+    path: str | os.PathLike[str],
+    trajectory: ArrayLike | None = None,
+) -> Path:
+    """3-D scatter of the map (x, y [mm], theta [rad]; colour = sigma_min) written as PNG.
+
+    ``trajectory`` (T, 3) of poses is overlaid, coloured by time; its theta is wrapped into
+    [0, pi) like the map. More than 20k map points are subsampled (deterministically).
+    """
+    # The Figure/Agg canvas pair avoids pyplot's global state and any interactive backend.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    points = np.asarray(smap.points, dtype=np.float64).reshape(-1, 3)
+    sigma = np.asarray(smap.sigma, dtype=np.float64).reshape(-1)
+    if points.shape[0] > _PLOT_MAX_POINTS:
+        pick = np.random.default_rng(0).choice(points.shape[0], _PLOT_MAX_POINTS, replace=False)
+        pick.sort()
+        points, sigma = points[pick], sigma[pick]
+
+    fig = Figure(figsize=(8.0, 7.0), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    if points.shape[0]:
+        sc = ax.scatter(
+            points[:, 0] * 1e3,
+            points[:, 1] * 1e3,
+            points[:, 2],
+            c=sigma,
+            cmap="viridis",
+            s=4.0,
+            alpha=0.8,
+            linewidths=0,
+        )
+        fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.12, label="sigma_min")
+    if trajectory is not None:
+        traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
+        theta = np.mod(traj[:, 2], np.pi)
+        t = np.linspace(0.0, 1.0, traj.shape[0]) if traj.shape[0] > 1 else np.zeros(1)
+        ts = ax.scatter(
+            traj[:, 0] * 1e3, traj[:, 1] * 1e3, theta, c=t, cmap="autumn", s=6.0, linewidths=0
+        )
+        fig.colorbar(
+            ts, ax=ax, shrink=0.5, pad=0.06, orientation="horizontal", label="time (normalised)"
+        )
+    r_mm = smap.grid.workspace_radius * 1e3
+    ax.set_xlim(-r_mm, r_mm)
+    ax.set_ylim(-r_mm, r_mm)
+    ax.set_zlim(0.0, np.pi)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_zlabel("theta [rad]")
+    ax.set_title(f"sigma_min < {smap.threshold:.3g} ({points.shape[0]} points shown)")
+
+    target = Path(path)
+    fd, tmp = _atomic_temp(target, ".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target

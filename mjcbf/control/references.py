@@ -1,0 +1,81 @@
+"""Task-space references z_ref(t) and their rates zdot_ref(t)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+#: z_ref(t) and zdot_ref(t): a reference is any callable of time [s] giving both
+Reference = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    target: np.ndarray  # task-space target (d,)
+    until: float  # end time of this task [s]
+
+
+class WaypointReference:
+    """Piecewise-constant targets: target k holds until its ``until`` time (the last one after)."""
+
+    def __init__(self, waypoints: Sequence[Waypoint]) -> None:
+        if not waypoints:
+            raise ValueError("at least one waypoint is required")
+        self.waypoints = list(waypoints)
+        self._ends = np.array([w.until for w in self.waypoints])
+        self._targets = np.array([w.target for w in self.waypoints], dtype=float)
+        self._zero = np.zeros(self._targets.shape[1])
+
+    def segment(self, t: float) -> int:
+        """Index of the active waypoint at time t [s]."""
+        k = int(np.searchsorted(self._ends, t, side="right"))
+        return min(k, len(self.waypoints) - 1)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self._targets[self.segment(t)], self._zero
+
+    @property
+    def targets(self) -> np.ndarray:
+        return self._targets
+
+
+class PathReference:
+    """A polyline in the plane followed at constant speed, with a fixed reference orientation.
+
+    z_ref(t) = (x(t), y(t), theta_ref) and zdot_ref = (vx, vy, 0): the needle's suturing path.
+    Before ``start_time`` [s] it holds the first point; after the end it holds the last.
+    """
+
+    def __init__(self, points, speed: float, orientation: float, start_time: float = 0.0):
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+            raise ValueError("a path needs at least two (x, y) points")
+        if speed <= 0:
+            raise ValueError("speed must be > 0")
+        self.points, self.speed, self.orientation = pts, float(speed), float(orientation)
+        self.start_time = float(start_time)
+        seg = np.diff(pts, axis=0)
+        self._lengths = np.linalg.norm(seg, axis=1)
+        self._dirs = seg / np.where(self._lengths > 0, self._lengths, 1.0)[:, None]
+        self._cum = np.concatenate([[0.0], np.cumsum(self._lengths)])
+        self.length = float(self._cum[-1])
+        self.end_time = self.start_time + self.length / self.speed
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        s = (t - self.start_time) * self.speed
+        if s <= 0.0:
+            p, v = self.points[0], np.zeros(2)
+        elif s >= self.length:
+            p, v = self.points[-1], np.zeros(2)
+        else:
+            k = min(int(np.searchsorted(self._cum, s, side="right")) - 1, len(self._lengths) - 1)
+            p = self.points[k] + self._dirs[k] * (s - self._cum[k])
+            v = self._dirs[k] * self.speed
+        return np.array([p[0], p[1], self.orientation]), np.array([v[0], v[1], 0.0])
+
+    def sample(self, n: int = 400) -> np.ndarray:
+        """Points (n, 3) along the whole path, for plots and videos."""
+        ts = np.linspace(self.start_time, self.end_time, n)
+        return np.array([self(t)[0] for t in ts])

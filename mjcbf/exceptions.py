@@ -1,0 +1,71 @@
+"""Every error mjcbf raises on purpose. Catch :class:`MjcbfError` to catch them all.
+
+Each class also derives from the built-in exception it refines (``ValueError``,
+``RuntimeError``), so code written against those keeps working.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mjcbf.filter.safety_filter import CbfProblem
+    from mjcbf.qp.base import QpSolution
+
+
+class MjcbfError(Exception):
+    """Base class of mjcbf's own errors."""
+
+
+class ScenarioError(MjcbfError, ValueError):
+    """A user mistake in a scenario or sweep file, an override or an argument.
+
+    The message is one line: the file, the key and what is allowed.
+    """
+
+
+class ModelError(MjcbfError, ValueError):
+    """A model lacks what was asked for (site, body, joint, keyframe, task component), or an
+    argument does not fit the model (its shape or its units)."""
+
+
+class RegistryError(MjcbfError, ValueError):
+    """A case or barrier type is unknown, or registered twice under one name."""
+
+
+class QpError(MjcbfError, RuntimeError):
+    """A QP backend could not be created, or it failed while solving."""
+
+
+class VideoUnavailable(MjcbfError, RuntimeError):
+    """Offscreen OpenGL could not be set up; a run's data is still written."""
+
+
+class NoSolutionFound(MjcbfError, RuntimeError):
+    """The CBF-QP had no solution (and no slack was allowed), or no solver found one.
+
+    Carries ``problem`` (the step's :class:`~mjcbf.filter.CbfProblem`) and ``solution`` (the
+    solver's :class:`~mjcbf.qp.QpSolution`) for investigation; no input was applied.
+    """
+
+    def __init__(self, problem: CbfProblem, solution: QpSolution) -> None:
+        hint = ""
+        if problem.C.shape[1] == len(problem.v):  # no slack variable in this problem
+            hint = "; no input is applied (set filter.slack_penalty to relax the rows instead)"
+        super().__init__(
+            f"CBF-QP not solved (status {solution.status}); barrier values "
+            f"{problem.h.tolist()}{hint}"
+        )
+        self.problem: Any = problem
+        self.solution: Any = solution
+
+
+__all__ = [
+    "MjcbfError",
+    "ModelError",
+    "NoSolutionFound",
+    "QpError",
+    "RegistryError",
+    "ScenarioError",
+    "VideoUnavailable",
+]

@@ -1,0 +1,443 @@
+"""The CBF-QP safety filter (paper eq. 8 with the task-space cost Q(x), eq. 9).
+
+    min_u (u - v)^T Q(x) (u - v)   s.t.  dh_i/dx (f + g u) >= -alpha(h_i),  lb <= u <= ub
+
+with Q = phi^T W phi (+ Gamma when d < m, or whenever Gamma is given).
+
+Numerics, all exact reformulations unless stated:
+- the cost is divided by trace(Q)/m (the minimizer does not change) and each row by the norm of
+  its input gradient, so solver tolerances mean the same thing on every system;
+- ``regularization`` (default 1e-9, relative to that normalized cost) is added to the diagonal so
+  the problem stays strictly convex where Q degenerates, i.e. at the singularity the barrier
+  keeps away (a state that starts there still gets a well-posed QP); where Q = 0 altogether
+  (phi = 0: no input moves the task) the cost is |u - v|^2;
+- when |v| or a row's bound exceeds SCALE_ABOVE, the QP is solved in the scaled variable
+  u / sigma, where the solver's absolute tolerance is meaningful in double precision; a
+  solution is clipped into the input bounds (the solver meets them only to its tolerance);
+- when v already satisfies every row and bound, u = v is optimal (zero cost) and the solver is not
+  called;
+- with ``active_set_guess`` (default), the solver is asked only when the last step's active set
+  (or a few active-set updates from it) fails the KKT conditions: a certified answer is the exact
+  optimum (``mjcbf.active_set``);
+- with ``slack_penalty`` set, one slack s >= 0 relaxes every row (C u + s >= l) at the exact
+  penalty cost penalty * s + s^2 / 2 (normalized units): s stays 0 whenever the rows can be met,
+  so input bounds can never make the QP infeasible (Remark 2) and each relaxed step is a real
+  violation, counted and reported. Without it, a QP without a solution raises NoSolutionFound;
+- a solve that fails (iteration limit, a backend that raises, an answer failing a row by more
+  than ACCURACY) is never applied: the fallback is an LP for the least violation within the
+  bounds, then the QP without the slack at that violation (``fallback_steps`` counts them).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.class_k import ClassK, LinearClassK
+from mjcbf.exceptions import NoSolutionFound, QpError
+from mjcbf.filter.active_set import GuessThenSolve, project_onto_row
+from mjcbf.qp import INF, QpSolution, make_solver
+from mjcbf.systems.base import ControlAffineSystem
+
+
+@dataclass
+class CbfProblem:
+    """One step's QP in solver form (normalized), plus what built it."""
+
+    H: np.ndarray
+    g: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    h: np.ndarray  # barrier values (k,)
+    row_scale: np.ndarray  # norm of each row's input gradient (k,)
+    v: np.ndarray  # nominal input (m,)
+
+
+@dataclass(slots=True)
+class FilterResult:
+    u: np.ndarray  # filtered input (m,)
+    h: np.ndarray  # barrier values (k,)
+    active: np.ndarray  # rows tight at the solution (k,) bool
+    status: str  # "inactive" | "solved" | "relaxed"
+    solver_called: bool
+    slack: float
+    max_violation: float  # largest normalized row violation l - C u (>= 0)
+    iterations: int
+    time_s: float  # the whole filter call [s]
+
+
+#: Above this magnitude of the nominal input or of a (normalized) row bound the QP is solved in
+#: scaled variables (see SafetyFilter._solve); below it, exactly as built.
+SCALE_ABOVE = 1e2
+#: A returned input meets every (normalized) row to ACCURACY * max(1, |v|, the largest row
+#: demand), beyond the slack; a solver answer that does not is treated as a failed solve.
+ACCURACY = 1e-6
+
+
+def _exact(u: np.ndarray, h: np.ndarray, active: np.ndarray, status: str, t0: float):
+    """A result found without the solver (u = v, or the one-row projection): rows met exactly."""
+    return FilterResult(
+        u=u,
+        h=h,
+        active=active,
+        status=status,
+        solver_called=False,
+        slack=0.0,
+        max_violation=0.0,
+        iterations=0,
+        time_s=time.perf_counter() - t0,
+    )
+
+
+class SafetyFilter:
+    """Minimally modifies a nominal input so every barrier row holds."""
+
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        barriers: Sequence[Barrier],
+        class_k: ClassK | None = None,
+        weight: np.ndarray | None = None,
+        gamma_reg: np.ndarray | None = None,
+        input_lower: np.ndarray | None = None,
+        input_upper: np.ndarray | None = None,
+        solver: str = "proxsuite",
+        slack_penalty: float | None = None,
+        regularization: float = 1e-9,
+        single_row_closed_form: bool = True,
+        active_set_guess: bool = True,
+        active_tolerance: float = 1e-7,
+    ) -> None:
+        m, d = system.n_input, system.n_task
+        self.system = system
+        self.barriers = list(barriers)
+        self.class_k = class_k or LinearClassK(1.0)
+        self.weight = np.eye(d) if weight is None else np.asarray(weight, dtype=float)
+        self._unit_weight = bool(np.array_equal(self.weight, np.eye(d)))
+        if gamma_reg is None and d < m:
+            raise ValueError("over-actuated system (d < m): a regularization Gamma is required")
+        self.gamma_reg = None if gamma_reg is None else np.asarray(gamma_reg, dtype=float)
+        self.has_bounds = input_lower is not None or input_upper is not None
+        self.lower = np.full(m, -INF) if input_lower is None else np.asarray(input_lower, float)
+        self.upper = np.full(m, INF) if input_upper is None else np.asarray(input_upper, float)
+        self.slack_penalty = slack_penalty
+        self.regularization = regularization
+        self.active_tolerance = active_tolerance
+        self._m = m
+        self._reg_eye = regularization * np.eye(m)
+        self._no_rows = np.zeros(sum(b.n_rows for b in self.barriers), dtype=bool)
+        self._no_rows.flags.writeable = False
+        # One row, no bounds, no slack (the 2-link arm): the QP's exact solution is a projection
+        # in the cost's metric; the solver is needed only where that does not apply.
+        n_rows = sum(b.n_rows for b in self.barriers)
+        self._one_row = (
+            single_row_closed_form and n_rows == 1 and not self.has_bounds and slack_penalty is None
+        )
+        self._active_row = np.ones(1, dtype=bool)
+        self._active_row.flags.writeable = False
+        self.n_rows = sum(b.n_rows for b in self.barriers)
+        self.labels = [label for b in self.barriers for label in b.labels]
+
+        self._nvar = m + (1 if slack_penalty is not None else 0)
+        box = self.has_bounds or slack_penalty is not None
+        self.solver = make_solver(solver, self._nvar, self.n_rows, box)
+        if active_set_guess:
+            # Most steps' QPs are answered exactly by the last step's active set, certified by
+            # the KKT conditions; the configured solver gets the rest (mjcbf.active_set).
+            self.solver = GuessThenSolve(self.solver)
+        self.solver_name = solver
+        self._hard_solver = None  # the QP without the slack, made on first use (fallback)
+        self._least = None  # the fallback's least violation (for the failure message)
+        #: steps answered by the fallback after a failed solve (see ``_fallback``)
+        self.fallback_steps = 0
+        # Buffers for the solver-form problem, reused every step.
+        self._H = np.zeros((self._nvar, self._nvar))
+        self._g = np.zeros(self._nvar)
+        self._C = np.zeros((self.n_rows, self._nvar))
+        self._l = np.zeros(self.n_rows)
+        self._lb = self._ub = None
+        if box:
+            self._lb = np.concatenate([self.lower, [0.0]])[: self._nvar]
+            self._ub = np.concatenate([self.upper, [INF]])[: self._nvar]
+        if slack_penalty is not None:
+            # Exact (L1) penalty: cost penalty * s (+ s^2 / 2 for strict convexity). Whenever
+            # the hard problem is feasible and its multipliers are below the penalty, s = 0
+            # exactly; a quadratic penalty alone would relax every active row a little.
+            self._C[:, m] = 1.0
+            self._H[m, m] = 1.0
+            self._g[m] = slack_penalty
+
+    # ----------------------------------------------------------------------------------------
+    def compute_cost_matrix(self, x: np.ndarray) -> np.ndarray:
+        """Q(x) = phi^T W phi (+ Gamma) (m, m), in the system's units."""
+        phi = self.system.compute_phi(x)
+        Q = phi.T @ phi if self._unit_weight else phi.T @ self.weight @ phi
+        if self.gamma_reg is not None:
+            Q += self.gamma_reg
+        return Q
+
+    def evaluate_barriers(self, x: np.ndarray) -> list[BarrierValues]:
+        """Every barrier's values and gradients at x."""
+        return [b.evaluate(self.system, x) for b in self.barriers]
+
+    def _rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Barrier values h (k,) and the raw CBF rows A u >= b (A (k, m), b (k,))."""
+        if len(self.barriers) == 1:  # the common case, without a list
+            return self.rows_from_values(x, self.barriers[0].evaluate(self.system, x))
+        return self.rows_from_values(x, *self.evaluate_barriers(x))
+
+    def rows_from_values(
+        self, x: np.ndarray, *values: BarrierValues
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(h, A, b) of the CBF rows A u >= b from barrier values at x (one per barrier)."""
+        sys = self.system
+        if len(values) == 1:
+            h, grad = values[0].h, values[0].grad
+        else:
+            h = np.concatenate([bv.h for bv in values])
+            grad = np.concatenate([bv.grad for bv in values])
+        A = grad if sys.identity_input else grad @ sys.input_matrix(x)  # L_g h (k, m)
+        b = -self.class_k(h)  # -alpha(h) - L_f h
+        if not sys.driftless:
+            b -= grad @ sys.drift(x)
+        return h, A, b
+
+    def _fill(self, x: np.ndarray, v: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Write the normalized QP into the reused buffers; returns the row scales (k,)."""
+        m = self._m
+        scale = np.sqrt((A * A).sum(axis=1))
+        self._unreachable = scale < 1e-12  # rows no input can change
+        scale[self._unreachable] = 1.0
+        np.divide(A, scale[:, None], out=self._C[:, :m])
+        np.divide(b, scale, out=self._l)
+        np.maximum(self._l, -INF, out=self._l)  # unused rows (h = +inf) are always satisfied
+        Q = self.compute_cost_matrix(x)
+        q_scale = Q.trace() / m
+        if q_scale > 0:
+            Q /= q_scale
+        else:  # Q = 0 (phi = 0): every input is as close to v; take the Euclidean closest
+            Q = np.eye(m)
+        Q += self._reg_eye
+        self._H[:m, :m] = Q
+        np.matmul(Q, -v, out=self._g[:m])
+        return scale
+
+    def build_problem(
+        self, x: np.ndarray, v: np.ndarray, values: list[BarrierValues] | None = None
+    ) -> CbfProblem:
+        """The step's QP (without solving it), so tests can inspect it. ``values``: the
+        barriers' values at x, if already evaluated (one per barrier)."""
+        v = np.asarray(v, dtype=float)
+        h, A, b = self._rows(x) if values is None else self.rows_from_values(x, *values)
+        scale = self._fill(x, v, A, b)
+        return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
+
+    def filter(self, x: np.ndarray, v: np.ndarray) -> FilterResult:
+        """Safe input closest to v in the task-space metric Q(x)."""
+        t0 = time.perf_counter()
+        v = np.asarray(v, dtype=float)
+        h, A, b = self._rows(x)
+        # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
+        # Checked on the raw rows, before the cost is even formed (positive row scaling does not
+        # change which rows hold).
+        if (A @ v - b).min() >= 0.0 and (
+            not self.has_bounds or ((v >= self.lower).all() and (v <= self.upper).all())
+        ):
+            return _exact(v.copy(), h, self._no_rows, "inactive", t0)
+        if self._one_row:
+            u = self._project_one_row(x, v, A[0], float(b[0]))
+            if u is not None:
+                return _exact(u, h, self._active_row, "solved", t0)
+        m = self._m
+        scale = self._fill(x, v, A, b)
+        Cu = self._C[:, :m]
+        reason = None
+        if not (np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()):
+            reason = "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
+        elif (
+            self.slack_penalty is None
+            and self._unreachable.any()
+            and (self._unreachable & (self._l > 1e-9)).any()
+        ):
+            # A violated row that no input can change (e.g. h < 0 where dh/dx g = 0): infeasible.
+            # Say so now: ProxSuite cannot certify it and ran to its iteration limit (~10 s).
+            reason = "row_without_input_gradient"
+        elif self.slack_penalty is None and self.has_bounds:
+            # A row that no input within the bounds can meet (its best value over the box is
+            # exact): infeasible. ProxSuite would run to its iteration limit (~10 s) to say so.
+            best = np.where(Cu > 0.0, Cu * self.upper, Cu * self.lower).sum(axis=1)
+            if (best < self._l - 1e-9).any():
+                reason = "row_unattainable_within_input_bounds"
+        if reason is not None:
+            nan = np.full(self._nvar, np.nan)
+            problem = CbfProblem(
+                self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
+            )
+            raise NoSolutionFound(problem, QpSolution(nan, False, reason, 0, 0.0))
+        # The size of the answer: v, or a row's demand (a negative bound demands nothing).
+        sigma = max(float(np.abs(v).max()), float(self._l.max(initial=0.0)))
+        l_qp, lb_qp = self._l, self._lb
+        if self._unreachable.any():
+            # A row no input changes holds or not whatever u is (violated ones were refused
+            # above, without the slack); as a row it only burdens the solver, and with the slack
+            # it is parallel to the slack's bound, where ProxSuite stalls halfway. Exactly: with
+            # the slack it becomes the slack's lower bound, s >= l_i.
+            l_qp = np.where(self._unreachable, -INF, self._l)
+            if self.slack_penalty is not None:
+                lb_qp = self._lb.copy()
+                lb_qp[m] = max(0.0, float(self._l[self._unreachable].max()))
+        sol = self._solve(self.solver, self._H, self._g, self._C, l_qp, lb_qp, self._ub, sigma)
+        slack = max(float(sol.x[m]), 0.0) if self.slack_penalty is not None else 0.0
+        x = sol.x
+        if not (sol.solved and self._meets_rows(sol.x, slack, Cu, sigma)):
+            # The solver failed, or its answer fails a row: never applied. The fallback
+            # (counted): the least violation any input within the bounds can reach, by an LP,
+            # then the input closest to v at that violation.
+            found = self._fallback(Cu, sigma)
+            if found is None:
+                problem = CbfProblem(
+                    self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
+                )
+                status = sol.status if not sol.solved else "inaccurate_solution"
+                if self._least is not None and self._least > 1e-9:
+                    status += f"; infeasible: the least violation of a row is {self._least:.3g}"
+                raise NoSolutionFound(
+                    problem, QpSolution(sol.x, False, status, sol.iterations, sol.solve_time_s)
+                )
+            x, slack = found
+            self.fallback_steps += 1
+        u = x[:m].copy()
+        if self.has_bounds:  # the solver meets the bounds to its tolerance; make them exact
+            np.clip(u, self.lower, self.upper, out=u)
+        margin = Cu @ u
+        margin -= self._l
+        worst = float(margin.min())
+        relaxed = slack > self.active_tolerance
+        return FilterResult(
+            u=u,
+            h=h,
+            active=margin <= self.active_tolerance,
+            status="relaxed" if relaxed else "solved",
+            solver_called=True,
+            slack=slack,
+            max_violation=-worst if worst < 0.0 else 0.0,
+            iterations=sol.iterations,
+            time_s=time.perf_counter() - t0,
+        )
+
+    def _project_one_row(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
+        """Exact minimizer of (u - v)^T H (u - v) s.t. a.u >= b, for a violated row:
+        u = v + (b - a.v) / (a.H^-1 a) H^-1 a, with H the same normalized, regularized cost the
+        solver would get. None where it does not apply (non-finite data, a row no input
+        changes): the general path then reports it."""
+        if not (
+            math.isfinite(b) and math.isfinite(float(a.sum())) and math.isfinite(float(v.sum()))
+        ):
+            return None
+        if float(a @ a) < 1e-24:
+            return None
+        Q = self.compute_cost_matrix(x)
+        q_scale = Q.trace() / self._m
+        if q_scale > 0:
+            Q /= q_scale
+        Q += self._reg_eye
+        return project_onto_row(Q, v, a, b)
+
+    def _meets_rows(self, x: np.ndarray, slack: float, Cu: np.ndarray, sigma: float) -> bool:
+        """x finite and (clipped into the bounds) no row failing by more than the slack plus
+        ACCURACY * max(1, sigma)."""
+        u = x[: self._m]
+        if not np.isfinite(u).all():
+            return False
+        if self.has_bounds:
+            u = np.clip(u, self.lower, self.upper)
+        worst = float((self._l - Cu @ u).max(initial=-np.inf))
+        return worst <= slack + ACCURACY * max(1.0, sigma)
+
+    @staticmethod
+    def _solve(solver, H, g, C, l, lb, ub, sigma: float) -> QpSolution:
+        """Solve, in w = x / sigma when the data are large (|v| or a row's demand above
+        SCALE_ABOVE): an exact reformulation (cost / sigma^2, rows and bounds / sigma, the
+        slack's penalty / sigma) where the solver's absolute tolerance would be below what
+        double precision resolves. A backend that raises gives a failed solve."""
+        try:
+            if sigma <= SCALE_ABOVE:
+                return solver.solve(H, g, C, l, lb, ub)
+            l = np.where(l <= -INF, -INF, l / sigma)
+            if lb is not None:
+                lb = np.where(lb <= -INF, -INF, lb / sigma)
+                ub = np.where(ub >= INF, INF, ub / sigma)
+            sol = solver.solve(H, g / sigma, C, l, lb, ub)
+            sol.x = sol.x * sigma
+            return sol
+        except (QpError, ValueError, RuntimeError, ArithmeticError) as exc:  # backend faults
+            status = f"solver_error ({type(exc).__name__}: {exc})"
+            return QpSolution(np.full(len(g), np.nan), False, status, 0, 0.0)
+
+    def _fallback(self, Cu: np.ndarray, sigma: float) -> tuple[np.ndarray, float] | None:
+        """After a failed solve: the least violation s* any input within the bounds reaches (an
+        LP, HiGHS through scipy), then the QP without the slack with every row relaxed by s*
+        (feasible by construction), else the LP's input itself. Without filter.slack_penalty only
+        s* = 0 is acceptable. Returns (x, slack), or None (s* > 0 without the slack, or no
+        answer meets the rows)."""
+        from scipy.optimize import linprog
+
+        m = self._m
+        self._least = None
+        rows = self._l > -INF
+        bounds = [
+            (None if lo <= -INF else lo, None if hi >= INF else hi)
+            for lo, hi in zip(self.lower, self.upper, strict=True)
+        ]
+        cost = np.zeros(m + 1)
+        cost[m] = 1.0
+        try:
+            lp = linprog(
+                cost,
+                A_ub=-np.hstack([Cu[rows], np.ones((int(rows.sum()), 1))]),
+                b_ub=-self._l[rows],
+                bounds=[*bounds, (0.0, None)],
+                method="highs",
+            )
+        except ValueError:  # data HiGHS refuses
+            return None
+        if lp.status != 0:
+            return None
+        least = self._least = max(float(lp.x[m]), 0.0)
+        tol = ACCURACY * max(1.0, sigma)
+        if self.slack_penalty is None:
+            if least > 1e-9:
+                return None  # no input meets every row: infeasible, certified by the LP
+            least = 0.0
+        if self._hard_solver is None:
+            self._hard_solver = make_solver(self.solver_name, m, self.n_rows, self.has_bounds)
+        l = np.where(self._unreachable | ~rows, -INF, self._l - least)
+        lb, ub = (self.lower, self.upper) if self.has_bounds else (None, None)
+        sol = self._solve(
+            self._hard_solver, self._H[:m, :m], self._g[:m], self._C[:, :m], l, lb, ub, sigma
+        )
+        if sol.solved and self._meets_rows(sol.x, least, Cu, sigma):
+            return sol.x, least
+        if self._meets_rows(lp.x, least + tol, Cu, sigma):  # HiGHS meets rows to ~1e-7
+            return lp.x[:m], least
+        return None
+
+    def describe(self) -> dict:
+        """Everything that decides the filter's answer, for metrics and logs."""
+        return {
+            "barriers": self.labels,
+            "class_k": self.class_k.describe(),
+            "solver": self.solver.settings_summary(),
+            "single_row_closed_form": self._one_row,
+            "regularization": self.regularization,
+            "slack_penalty": self.slack_penalty,
+            "input_bounds": bool(self.has_bounds),
+            "fallback_steps": self.fallback_steps,
+        }

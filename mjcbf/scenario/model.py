@@ -1,0 +1,135 @@
+"""A validated scenario as plain dataclasses (what ``load_scenario`` returns).
+
+The sections every scenario shares are typed here; ``Scenario.system`` and the reference of
+``Scenario.controller`` are the case's own config objects (see ``mjcbf.case.Case``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from mjcbf.control.baselines import BaselineSettings
+from mjcbf.control.references import Reference, Waypoint, WaypointReference
+
+if TYPE_CHECKING:
+    from mjcbf.barriers.types import BarrierType
+    from mjcbf.case import Case
+
+
+class ReferenceConfig(Protocol):
+    """A controller's reference as the scenario gives it: builds the reference z_ref(t)."""
+
+    @property
+    def segment_ends(self) -> list[float]:
+        """End times [s] of the reference's segments (task_end_errors is taken at each)."""
+        ...
+
+    def build(self) -> Reference: ...
+
+
+@dataclass
+class WaypointConfig:
+    target: np.ndarray  # (d,) task-space target
+    until: float  # [s]
+
+
+@dataclass
+class WaypointsConfig:
+    """``controller.waypoints``: piecewise-constant targets, each held until its time."""
+
+    waypoints: list[WaypointConfig]
+
+    @property
+    def segment_ends(self) -> list[float]:
+        return [w.until for w in self.waypoints]
+
+    @property
+    def targets(self) -> np.ndarray:
+        """(W, d) the waypoints' targets."""
+        return np.array([w.target for w in self.waypoints])
+
+    def build(self) -> WaypointReference:
+        return WaypointReference([Waypoint(w.target, w.until) for w in self.waypoints])
+
+
+@dataclass
+class ControllerConfig:
+    kp: np.ndarray  # (d,) [1/s]
+    reference: Any  # a ReferenceConfig
+
+    @property
+    def waypoints(self) -> list[WaypointConfig] | None:
+        """The waypoints, for a waypoint reference (None otherwise)."""
+        return getattr(self.reference, "waypoints", None)
+
+
+@dataclass
+class BarrierConfig:
+    """The ``barrier`` section. Barrier types with more keys subclass it."""
+
+    type: str
+    eps: float | None  # eigenvalue barriers: lambda_i >= eps
+    class_k: str
+    gamma: float
+
+
+@dataclass
+class FilterConfig:
+    solver: str
+    weight: np.ndarray | None  # diagonal of W
+    gamma_reg: np.ndarray | None  # diagonal of Gamma
+    input_lower: np.ndarray | None
+    input_upper: np.ndarray | None
+    slack_penalty: float | None
+    regularization: float
+    single_row_closed_form: bool  # exact projection instead of the solver for one row
+    active_set_guess: bool  # certified active-set guess before the solver
+
+
+@dataclass
+class VideoConfig:
+    fps: float
+    width: int
+    height: int
+    quality: str
+    camera: str | None
+    duration: float | None  # seconds of simulation to show (default: all)
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    file: Path
+    system_type: str  # the case's name
+    system: Any  # the case's config (components, initial_state, ...)
+    duration: float  # [s]
+    control_dt: float  # [s]
+    controller: ControllerConfig
+    barrier: BarrierConfig
+    filter: FilterConfig
+    video: VideoConfig
+    raw: dict = field(repr=False, default_factory=dict)
+    baselines: BaselineSettings = field(default_factory=BaselineSettings)  # mjcbf compare
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.control_dt))
+
+    @property
+    def case(self) -> Case:
+        """The registered case of ``system.type``."""
+        from mjcbf.registry import get_case
+
+        return get_case(self.system_type)
+
+    @property
+    def barrier_type(self) -> BarrierType:
+        """The registered barrier type of ``barrier.type``."""
+        from mjcbf.registry import get_barrier_type
+
+        return get_barrier_type(self.barrier.type)
