@@ -160,7 +160,8 @@ class _Loader(importlib.abc.Loader):
         spec = importlib.util.find_spec(self.new)
         if spec is None or spec.loader is None or not hasattr(spec.loader, "get_code"):
             return None
-        return spec.loader.get_code(self.new)  # type: ignore[no-any-return]
+        code: types.CodeType | None = spec.loader.get_code(self.new)
+        return code
 
 
 class _Finder(importlib.abc.MetaPathFinder):

@@ -22,26 +22,51 @@ BARRIER_GROUP = "mjcbf.barriers"
 
 _CASES: dict[str, Case] = {}
 _BARRIERS: dict[str, BarrierType] = {}
+#: registered with register_case / register_barrier_type (not found by entry points): what a
+#: sweep's worker processes must be given to know them
+_IN_PROCESS: dict[str, Case | BarrierType] = {}
 _loaded = False
 
 
 def register_case(case: Case, *, replace: bool = False) -> Case:
     """Make ``case`` available as ``system.type: <case.name>``, with the barrier types it
-    brings (``case.own_barrier_types()``, if it has that method). Returns the case."""
+    brings (``case.own_barrier_types()``, if it has that method). Returns the case.
+
+    Sweep workers are new processes: they are given these registrations (the case must be
+    picklable, i.e. defined in an importable module)."""
     _load()
-    return _add_case(case, replace)
+    _add_case(case, replace)
+    _IN_PROCESS[f"case:{case.name}"] = case
+    return case
 
 
 def register_barrier_type(barrier_type: BarrierType, *, replace: bool = False) -> BarrierType:
     """Make ``barrier_type`` available as ``barrier.type: <barrier_type.name>``."""
     _load()
-    return _add_barrier(barrier_type, replace)
+    _add_barrier(barrier_type, replace)
+    _IN_PROCESS[f"barrier:{barrier_type.name}"] = barrier_type
+    return barrier_type
 
 
 def unregister_case(name: str) -> None:
     """Remove a case registered in-process (tests, notebooks)."""
     _load()
     _CASES.pop(name, None)
+    _IN_PROCESS.pop(f"case:{name}", None)
+
+
+def in_process_registrations() -> list[Case | BarrierType]:
+    """What was registered in this process by register_case / register_barrier_type."""
+    return list(_IN_PROCESS.values())
+
+
+def register_all(items: list[Case | BarrierType]) -> None:
+    """Register cases and barrier types handed over from another process (a sweep worker)."""
+    for item in items:
+        if isinstance(item, Case):
+            register_case(item, replace=True)
+        else:
+            register_barrier_type(item, replace=True)
 
 
 def get_case(name: str) -> Case:

@@ -1,10 +1,11 @@
-"""Shared test setup: offscreen EGL, and a private singular-map cache per test session."""
+"""Shared test setup: a private singular-map cache per test session.
+
+MUJOCO_GL is left as the environment has it: unset, mjcbf's renderer asks for EGL itself.
+"""
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import pytest  # noqa: E402
+import pytest
 
 
 @pytest.fixture(autouse=True, scope="session")

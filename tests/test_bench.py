@@ -14,6 +14,7 @@ from mjcbf.app import bench
 from mjcbf.app.bench import qp_replay, report, runs
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow  # the whole quick bench runs once for the module
 
 
 @pytest.fixture(scope="module")

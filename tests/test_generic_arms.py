@@ -475,6 +475,7 @@ def test_compare_errors(tmp_path: Path, capsys) -> None:
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_compare_acceptance_on_the_full_three_link_scenario() -> None:
     result = compare_scenario(load_scenario(THREE_LINK))
     s = result["summary"]
@@ -487,6 +488,7 @@ def test_compare_acceptance_on_the_full_three_link_scenario() -> None:
     assert m["pinv"]["time_below_threshold_s"] > 1.0
 
 
+@pytest.mark.slow
 def test_ur_cbf_acceptance_full_scenario() -> None:
     """The whole UR path: pinv goes singular three times, the barrier keeps sigma_min >= 0.1."""
     result = compare_scenario(load_scenario(UR), ["pinv", "cbf"])

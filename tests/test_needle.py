@@ -163,6 +163,7 @@ def test_unused_rows_are_always_satisfied(barrier):
 
 
 # --- acceptance -------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_barrier_keeps_the_needle_out_of_the_singular_set(runs, scenario):
     (r, m, _), (rn, mn, _) = runs
     assert r.complete and m["qp"]["failed"] == 0
@@ -227,6 +228,7 @@ def test_build_gives_fresh_systems(scenario):
     assert a.system is not b.system and a.system.model is not b.system.model
 
 
+@pytest.mark.slow
 def test_active_set_guess_gives_proxsuites_trajectory(runs, scenario):
     # The default filter answers most solver-calling steps from a certified active-set guess;
     # the run must be the one ProxSuite alone gives (its answers are within ~2e-9 of exact).

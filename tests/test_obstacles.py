@@ -165,6 +165,7 @@ def blob_cloud():
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [0.02, 0.04])
 def test_closest_points_equals_bruteforce(blob_cloud, alpha):
     s = ObstacleSet.from_point_cloud(blob_cloud, alpha)
@@ -210,6 +211,7 @@ def test_neighbor_list_answers_exactly_as_closest_points(blob_cloud, radius):
     assert len(NeighborList(ObstacleSet([]), 0.1, 0.01).closest_points(q).obstacle_ids) == 0
 
 
+@pytest.mark.slow
 def test_nearest_equals_bruteforce(blob_cloud):
     s = ObstacleSet.from_point_cloud(blob_cloud, 0.02)
     rng = np.random.default_rng(6)

@@ -22,7 +22,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -156,6 +155,7 @@ def test_non_finite_state_stops_the_arm_run(tmp_path, monkeypatch) -> None:
     assert r.steps == 12 and not r.complete and np.all(np.isfinite(r.x))
 
 
+@pytest.mark.slow
 def test_non_finite_state_stops_the_needle_run(tmp_path, monkeypatch) -> None:
     original = MagneticNeedle.step
 
@@ -235,7 +235,9 @@ def test_tight_bounds_without_slack_stop_with_the_qp_failure(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("slack", ["null", "1000.0"])
-def test_needle_tight_current_bounds(slack) -> None:
+def test_needle_tight_current_bounds(slack, monkeypatch) -> None:
+    from mjcbf.qp import ProxsuiteSolver
+
     bound = "1.0e-4"
     scn = load_scenario(
         NEEDLE,
@@ -247,12 +249,16 @@ def test_needle_tight_current_bounds(slack) -> None:
             f"filter.slack_penalty={slack}",
         ],
     )
-    t0 = time.perf_counter()
+    solves = []
+    original = ProxsuiteSolver.solve
+    monkeypatch.setattr(
+        ProxsuiteSolver, "solve", lambda self, *a, **k: solves.append(1) or original(self, *a, **k)
+    )
     r, m, _ = simulate_scenario(scn, cbf=True)
     if slack == "null":
         assert not r.complete and r.steps == 0
         assert "row_unattainable_within_input_bounds" in r.stop_reason
-        assert time.perf_counter() - t0 < 5  # said at once, not after the solver's limit
+        assert solves == []  # said at once, from the rows: no solver ran to its limit
     else:
         assert r.complete and m["qp"]["relaxed"] > 0
         assert m["qp"]["largest_constraint_violation"] > 0
@@ -494,6 +500,7 @@ def _no_gl_envs() -> list:
     return cases
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", _no_gl_envs())
 def test_no_opengl_writes_the_data_and_says_how_to_skip_video(tmp_path, backend) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
@@ -527,53 +534,42 @@ def test_no_opengl_writes_the_data_and_says_how_to_skip_video(tmp_path, backend)
 
 
 # --- interrupts and atomic outputs -----------------------------------------------------------
-def _start_run(tmp_path: Path, own_group: bool) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "mjcbf", "run", str(ARM), "--out", str(tmp_path / "runs")]
-    cmd += ["--video", str(tmp_path / "v.mp4"), "--set", "video.width=320"]
-    cmd += ["--set", "video.height=240"]
-    return subprocess.Popen(
+HOOKS = Path(__file__).resolve().parent / "interrupt_hooks.py"
+
+
+def _run_interrupted(tmp_path: Path, where: str, how: str = "SIGINT") -> tuple[int, str]:
+    """``mjcbf run`` of the arm with a signal sent at ``where`` (tests/interrupt_hooks.py)."""
+    cmd = [sys.executable, str(HOOKS), where, how, "--", "run", str(ARM)]
+    cmd += ["--out", str(tmp_path / "runs"), "--video", str(tmp_path / "v.mp4")]
+    cmd += ["--set", "video.width=320", "--set", "video.height=240"]
+    p = subprocess.run(
         cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        capture_output=True,
         text=True,
-        # The child must see SIGINT (a shell's background job inherits it ignored).
+        timeout=180,
+        # The child must see SIGINT (a shell's background job inherits it ignored), and a
+        # signal to its process group must not reach pytest.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-        start_new_session=own_group,
+        start_new_session=True,
     )
+    return p.returncode, p.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
-    "how", ["SIGINT", "SIGTERM", "SIGINT-to-group"], ids=["ctrl-c", "kill", "ctrl-c-terminal"]
+    "how", ["SIGINT", "SIGTERM", "SIGINT-group"], ids=["ctrl-c", "kill", "ctrl-c-terminal"]
 )
 def test_interrupt_while_writing_the_video(tmp_path, how) -> None:
-    # "SIGINT-to-group" is what a terminal's Ctrl-C does: ffmpeg gets the signal too.
-    p = _start_run(tmp_path, own_group=how == "SIGINT-to-group")
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and p.poll() is None:
-        if list(tmp_path.glob(".v.partial-*.mp4")):
-            break
-        time.sleep(0.01)
-    time.sleep(0.3)  # a few frames into the file
-    if how == "SIGINT-to-group":
-        os.killpg(p.pid, signal.SIGINT)
-    else:
-        p.send_signal(signal.SIGINT if how == "SIGINT" else signal.SIGTERM)
-    _, err = p.communicate(timeout=60)
-    assert "Traceback" not in err
-    video = tmp_path / "v.mp4"
-    run_dir = tmp_path / "runs" / ARM_NAME
-    if p.returncode == EXIT_INTERRUPTED:
-        assert not video.exists()
-        m = _metrics(run_dir)
-        assert m["interrupted"] is True and m["video"] == {"path": str(video), "interrupted": True}
-        assert m["complete"] is True  # the simulation had finished; only the video did not
-        assert Rollout.load(run_dir / "rollout.npz").steps == 1000
-        assert "interrupted while writing the video" in err
-    else:  # the run finished before the signal: the video must then be whole
-        assert p.returncode == EXIT_OK, err
-        reader = imageio.get_reader(str(video))
-        assert sum(1 for _ in reader) == 300
-        reader.close()
+    # "SIGINT-group" is what a terminal's Ctrl-C does: ffmpeg gets the signal too.
+    rc, err = _run_interrupted(tmp_path, "frame:30", how)
+    assert rc == EXIT_INTERRUPTED, err
+    assert "Traceback" not in err and "interrupted while writing the video" in err
+    video, run_dir = tmp_path / "v.mp4", tmp_path / "runs" / ARM_NAME
+    assert not video.exists()
+    m = _metrics(run_dir)
+    assert m["interrupted"] is True and m["video"] == {"path": str(video), "interrupted": True}
+    assert m["complete"] is True  # the simulation had finished; only the video did not
+    assert Rollout.load(run_dir / "rollout.npz").steps == 1000
     _no_partial_files(tmp_path)
 
 
@@ -651,27 +647,53 @@ def _check_complete_file(path: Path) -> None:
         raise AssertionError(f"unexpected output {path}")
 
 
-@pytest.mark.parametrize("delay", [0.6, 1.0, 1.4, 1.8])
-def test_interrupt_at_any_moment_leaves_only_whole_files(tmp_path, delay) -> None:
-    # Wherever the signal lands (startup, simulation, nominal run, saving, plots, video), every
-    # file under a final name is complete, no temporary file is left, and once a rollout is
-    # saved its metrics.json is too.
-    p = _start_run(tmp_path, own_group=False)
-    time.sleep(delay)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=60)
-    if not (tmp_path / "runs").exists() and (p.returncode < 0 or "KeyboardInterrupt" in err):
-        # On a slow machine the signal can land while Python itself starts, before mjcbf's
-        # handlers exist: Python's own behaviour, and nothing existed to save.
-        return
-    assert p.returncode in (EXIT_OK, EXIT_INTERRUPTED), err
+#: where the signal lands -> (the files that exist, what metrics.json of the filtered run says)
+PHASES = {
+    "startup": (set(), None),
+    "step:250": ({"rollout", "plots"}, {"complete": False, "steps": 250}),
+    "step:1250": (
+        {"rollout", "nominal"},
+        {
+            "interrupted_during": "running the nominal comparison",
+            "plots": "skipped: run interrupted",
+        },
+    ),
+    "save": ({"rollout", "nominal"}, {"interrupted_during": "writing rollout.npz"}),
+    "plots": ({"rollout", "nominal"}, {"plots": "interrupted"}),
+    "frame:30": ({"rollout", "nominal", "plots"}, {"interrupted_during": "writing the video"}),
+    "metrics": (
+        {"rollout", "nominal", "plots", "video"},
+        {"interrupted_during": "writing metrics.json", "complete": True},
+    ),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", list(PHASES))
+def test_interrupt_in_each_phase_leaves_only_whole_files(tmp_path, where) -> None:
+    # Wherever the signal lands, the run exits 130 with one line, every file under a final
+    # name is complete, no temporary file is left, and once a rollout is saved its
+    # metrics.json is too, saying what was interrupted.
+    rc, err = _run_interrupted(tmp_path, where)
+    assert rc == EXIT_INTERRUPTED, err
     assert "Traceback" not in err and "Exception ignored" not in err
+    assert err.strip().splitlines()[-1].startswith("mjcbf: interrupted")
     _no_partial_files(tmp_path)
     for path in tmp_path.rglob("*"):
         if path.is_file():
             _check_complete_file(path)
-    for run_dir in (tmp_path / "runs").glob("*"):
-        if (run_dir / "rollout.npz").exists():
-            m = _metrics(run_dir)
-            if p.returncode == EXIT_INTERRUPTED and not run_dir.name.endswith("-nocbf"):
-                assert m["interrupted"] is True
+    files, expected = PHASES[where]
+    run_dir, nominal_dir = tmp_path / "runs" / ARM_NAME, tmp_path / "runs" / f"{ARM_NAME}-nocbf"
+    exists = {
+        "rollout": (run_dir / "rollout.npz").is_file(),
+        "nominal": (nominal_dir / "metrics.json").is_file(),
+        "plots": (run_dir / "task_path.png").is_file(),  # the last figure: all of them
+        "video": (tmp_path / "v.mp4").is_file(),
+    }
+    assert {k for k, v in exists.items() if v} == files
+    if expected is None:
+        assert not (tmp_path / "runs").exists()
+        return
+    m = _metrics(run_dir)
+    assert m["interrupted"] is True
+    assert {k: m.get(k) for k in expected} == expected

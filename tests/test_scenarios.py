@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from mjcbf.app.build import build
 from mjcbf.app.runner import simulate_scenario
@@ -42,7 +43,6 @@ def _check_finite(r: Rollout, steps: int) -> None:
     assert r.h.shape[0] == steps
     assert not np.any(np.isnan(r.h)) and not np.any(r.h == -np.inf)
     assert np.all(r.sigma_min >= 0)
-    np.testing.assert_allclose(r.t, np.arange(steps) * r.dt)
 
 
 def test_scenarios_exist() -> None:
@@ -51,10 +51,13 @@ def test_scenarios_exist() -> None:
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_scenario_loads(path: Path) -> None:
+    raw = yaml.safe_load(path.read_text())  # the file read independently of mjcbf
     scn = load_scenario(path)
-    assert scn.name and scn.duration > 0 and scn.control_dt > 0
-    assert scn.steps == round(scn.duration / scn.control_dt)
-    assert scn.file == path
+    assert scn.name == raw["name"] and scn.file == path
+    assert scn.duration == float(raw["simulation"]["duration"])
+    assert scn.control_dt == float(raw["simulation"]["control_dt"])
+    assert scn.system_type == raw["system"]["type"] and scn.barrier.type == raw["barrier"]["type"]
+    np.testing.assert_allclose(scn.system.initial_state, raw["system"]["initial_state"])
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
@@ -64,6 +67,8 @@ def test_scenario_runs_with_filter_reproducibly(path: Path) -> None:
     r1, m1, setup = simulate_scenario(scn, cbf=True)
     assert setup.safety_filter is not None
     _check_finite(r1, steps)
+    # The system itself was advanced 30 control periods (its own clock, not the rollout's).
+    assert setup.system.data.time == pytest.approx(steps * scn.control_dt, abs=1e-9)
     assert np.all(np.isfinite(r1.filter_time_us))
     assert set(np.unique(r1.filter_status)) <= {
         STATUS_CODES[s] for s in ("inactive", "solved", "relaxed")

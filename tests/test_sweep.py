@@ -142,6 +142,7 @@ def test_shipped_sweeps_plan(tmp_path) -> None:
 
 
 # --- the process backend ---------------------------------------------------------------------
+@pytest.mark.slow
 def test_process_sweep_table(process_run) -> None:
     rc, stdout, stderr, out = process_run
     assert rc == EXIT_OK, stderr
@@ -172,6 +173,7 @@ def test_process_sweep_table(process_run) -> None:
     assert "barrier violation (with barrier): 0/6" in stdout
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_identical_table(tiny, process_run, tmp_path) -> None:
     pytest.importorskip("ray", reason="ray is not installed (pip install 'mjcbf[ray]')")
     rc, _, stderr = _call(["sweep", tiny, "--out", tmp_path, "--backend", "ray", "--workers", "2"])
@@ -182,6 +184,7 @@ def test_ray_backend_gives_identical_table(tiny, process_run, tmp_path) -> None:
 
 
 # --- resuming --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_rerun_runs_only_missing(process_run, tmp_path) -> None:
     out = tmp_path / "tiny"
     shutil.copytree(process_run[3], out)
@@ -207,20 +210,24 @@ def test_rerun_runs_only_missing(process_run, tmp_path) -> None:
     assert (out / "results.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_killed_sweep_restarts_with_missing_runs(tmp_path, sig) -> None:
-    data = dict(TINY, name="killed", set={"simulation.duration": 6.0})
-    data["random"] = dict(TINY["random"], samples=4)  # 8 runs of ~0.3 s each, one worker
+    data = dict(TINY, name="killed", set={"simulation.duration": 2.0})
+    data["random"] = dict(TINY["random"], samples=4)  # 8 runs, one worker
     sweep_file = _write(tmp_path / "killed.yaml", data)
     runs = tmp_path / "killed" / "runs"
-    cmd = [sys.executable, "-m", "mjcbf", "sweep", str(sweep_file), "--out", str(tmp_path)]
+    # The worker stops for good after 3 runs (tests/sweep_hooks.py): the kill lands at a known
+    # point, after exactly 3 stored runs, whatever the machine's speed.
+    hooks = Path(__file__).resolve().parent / "sweep_hooks.py"
+    cmd = [sys.executable, str(hooks), "3", "--", "sweep", str(sweep_file), "--out", str(tmp_path)]
     proc = subprocess.Popen(
         [*cmd, "--workers", "1"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         start_new_session=True,
     )
-    deadline = time.monotonic() + 40
+    deadline = time.monotonic() + 120
     while len(list(runs.glob("*.json"))) < 3 and time.monotonic() < deadline:
         assert proc.poll() is None, proc.stderr.read().decode()
         time.sleep(0.02)
@@ -234,7 +241,7 @@ def test_killed_sweep_restarts_with_missing_runs(tmp_path, sig) -> None:
         assert rc == EXIT_INTERRUPTED, err
         assert "rerun the same command" in err
     first = {p.stem for p in runs.glob("*.json")}
-    assert 3 <= len(first) < 8, "the sweep was not killed halfway"
+    assert len(first) == 3
     mtimes = {s: (runs / f"{s}.json").stat().st_mtime_ns for s in first}
     assert not (tmp_path / "killed" / "results.csv").exists()
 

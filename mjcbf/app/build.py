@@ -86,7 +86,7 @@ def setup_warnings(
     case's own."""
     warnings = []
     x0 = system.state()
-    h0 = np.concatenate([b.evaluate(system, x0).h for b in barriers]) if barriers else []
+    h0 = np.concatenate([b.evaluate(system, x0).h for b in barriers]) if barriers else np.zeros(0)
     sigma0 = float(np.linalg.svd(system.compute_phi(x0), compute_uv=False)[-1])
     start = scn.barrier_type.initial_state_warning(scn, system, sigma0)
     if start is not None:

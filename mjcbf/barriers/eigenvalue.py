@@ -29,6 +29,8 @@ class EigenvalueBarrier(Barrier):
         *,
         n_task: int | None = None,
     ) -> None:
+        d: int | None
+        m: int | None
         if isinstance(system, ControlAffineSystem):
             d, m = system.n_task, system.n_input
         else:

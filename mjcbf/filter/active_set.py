@@ -115,10 +115,11 @@ class ActiveSetGuess:
         self.n, self.n_rows = n, n_rows
         self.max_guesses = max_guesses
         self.tolerance = tolerance
-        self._bounds_key = None  # the bounds the constraint rows below were written for
+        self._bounds_key: object = None  # the bounds the constraint rows were written for
+        self._A = np.zeros((0, n + 1))  # the constraint rows [A | -b], see _set_bounds
         self._rows: np.ndarray | None = None  # last certified active set (indices), or None
         # One KKT matrix per guess size w, and its constant right-hand side e_n.
-        self._kkt = []
+        self._kkt: list[tuple[np.ndarray, np.ndarray]] = []
         for w in range(n + 1):
             K = np.zeros((n + 1 + w, n + 1 + w))
             K[n, n] = 1.0
@@ -130,18 +131,18 @@ class ActiveSetGuess:
 
     def _set_bounds(self, lb: np.ndarray | None, ub: np.ndarray | None) -> None:
         """Constraint rows [C; I_lb; -I_ub] with their bounds, rewritten when the bounds change."""
-        key = "none" if lb is None else (lb.tobytes(), ub.tobytes())
+        key: object = "none" if lb is None or ub is None else (lb.tobytes(), ub.tobytes())
         if key == self._bounds_key:
             return
         n, k = self.n, self.n_rows
         lo = np.zeros(n, dtype=bool) if lb is None else lb > -INF
-        hi = np.zeros(n, dtype=bool) if lb is None else ub < INF
+        hi = np.zeros(n, dtype=bool) if ub is None else ub < INF
         ilo, ihi = np.flatnonzero(lo), np.flatnonzero(hi)
         p = k + ilo.size + ihi.size
         A = np.zeros((p, n + 1))
         A[k + np.arange(ilo.size), ilo] = 1.0
         A[k + ilo.size + np.arange(ihi.size), ihi] = -1.0
-        if lb is not None:
+        if lb is not None and ub is not None:
             A[k : k + ilo.size, n] = -lb[ilo]
             A[k + ilo.size :, n] = ub[ihi]
         if self._bounds_key is None or A.shape != self._A.shape:

@@ -41,7 +41,7 @@ from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import NoSolutionFound, QpError
 from mjcbf.filter.active_set import GuessThenSolve, project_onto_row
-from mjcbf.qp import INF, QpSolution, make_solver
+from mjcbf.qp import INF, QpSolution, QpSolver, make_solver
 from mjcbf.systems.base import ControlAffineSystem
 
 
@@ -147,14 +147,15 @@ class SafetyFilter:
 
         self._nvar = m + (1 if slack_penalty is not None else 0)
         box = self.has_bounds or slack_penalty is not None
-        self.solver = make_solver(solver, self._nvar, self.n_rows, box)
+        self.solver: QpSolver = make_solver(solver, self._nvar, self.n_rows, box)
         if active_set_guess:
             # Most steps' QPs are answered exactly by the last step's active set, certified by
             # the KKT conditions; the configured solver gets the rest (mjcbf.active_set).
             self.solver = GuessThenSolve(self.solver)
         self.solver_name = solver
-        self._hard_solver = None  # the QP without the slack, made on first use (fallback)
-        self._least = None  # the fallback's least violation (for the failure message)
+        #: the QP without the slack, made on first use (fallback)
+        self._hard_solver: QpSolver | None = None
+        self._least: float | None = None  # the fallback's least violation (failure message)
         #: steps answered by the fallback after a failed solve (see ``_fallback``)
         self.fallback_steps = 0
         # Buffers for the solver-form problem, reused every step.
@@ -162,7 +163,8 @@ class SafetyFilter:
         self._g = np.zeros(self._nvar)
         self._C = np.zeros((self.n_rows, self._nvar))
         self._l = np.zeros(self.n_rows)
-        self._lb = self._ub = None
+        self._lb: np.ndarray | None = None
+        self._ub: np.ndarray | None = None
         if box:
             self._lb = np.concatenate([self.lower, [0.0]])[: self._nvar]
             self._ub = np.concatenate([self.upper, [INF]])[: self._nvar]
@@ -290,7 +292,7 @@ class SafetyFilter:
             # it is parallel to the slack's bound, where ProxSuite stalls halfway. Exactly: with
             # the slack it becomes the slack's lower bound, s >= l_i.
             l_qp = np.where(self._unreachable, -INF, self._l)
-            if self.slack_penalty is not None:
+            if self.slack_penalty is not None and self._lb is not None:
                 lb_qp = self._lb.copy()
                 lb_qp[m] = max(0.0, float(self._l[self._unreachable].max()))
         sol = self._solve(self.solver, self._H, self._g, self._C, l_qp, lb_qp, self._ub, sigma)

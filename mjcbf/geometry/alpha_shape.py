@@ -45,7 +45,8 @@ class Obstacle:
     @classmethod
     def point(cls, p: ArrayLike) -> Obstacle:
         """A point obstacle at `p` (3,)."""
-        return cls(np.asarray(p, dtype=np.float64).reshape(1, 3), np.zeros((0, 3)), "point")
+        no_faces = np.zeros((0, 3), dtype=np.intp)
+        return cls(np.asarray(p, dtype=np.float64).reshape(1, 3), no_faces, "point")
 
     @classmethod
     def mesh(cls, vertices: ArrayLike, faces: ArrayLike) -> Obstacle:

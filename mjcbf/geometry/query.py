@@ -221,6 +221,7 @@ def _within(
     hit = dist <= radius
     if not hit.any():
         return _EMPTY
+    assert site_ids is not None  # given whenever the candidates span several obstacles
     return _best_per_obstacle(site_ids[hit], pts[hit], dist[hit])
 
 

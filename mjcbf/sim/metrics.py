@@ -27,7 +27,7 @@ def compute_metrics(
         # simulate() stops at the failed step and keeps only the steps before it, so the
         # failed step's status is not in the arrays: count it from the stop reason.
         counts["failed"] = 1
-    ends = []
+    ends: list[float | None] = []
     for t_end in segment_ends:
         idx = np.searchsorted(r.t, t_end - 1e-9 - r.dt / 2, side="right") - 1
         if 0 <= idx < r.steps and r.t[idx] + r.dt >= t_end - 1e-9:

@@ -79,7 +79,7 @@ class Rollout:
             arrays[f.name] = np.asarray(value)
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
+                np.savez_compressed(fh, allow_pickle=False, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> Rollout:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import gc
 import math
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,7 +32,15 @@ class RecordingSolver(QpSolver):
         self.problems: list[tuple] = []
         self.times_ns: list[int] = []
 
-    def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:  # type: ignore[no-untyped-def]
+    def solve(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        C: np.ndarray,
+        l: np.ndarray,
+        lb: np.ndarray | None = None,
+        ub: np.ndarray | None = None,
+    ) -> QpSolution:
         t0 = ns()
         sol = self.inner.solve(H, g, C, l, lb, ub)
         self.times_ns.append(ns() - t0)
@@ -81,9 +90,9 @@ def _rows_form(H, g, C, l, lb, ub):
     if ub is not None:
         A.append(-np.eye(n))
         b.append(-ub)
-    A, b = np.vstack(A), np.concatenate(b)
-    keep = b > -NO_BOUND
-    return A[keep], b[keep]
+    A_all, b_all = np.vstack(A), np.concatenate(b)
+    keep = b_all > -NO_BOUND
+    return A_all[keep], b_all[keep]
 
 
 def exact_reference(problems: list[tuple]) -> tuple[list[np.ndarray], dict]:
@@ -355,6 +364,15 @@ def solver_table(n: int, rows: int, box: bool, cvxpy_info: dict) -> list[dict]:
     return table
 
 
+@dataclass
+class _Tally:
+    """One solver's replay: solve times [ns], errors against exact, failed solves."""
+
+    times: list[int] = field(default_factory=list)
+    errors: list[float] = field(default_factory=list)
+    failures: int = 0
+
+
 def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) -> dict:
     """Replay the recorded QPs through every solver: time per solve and error vs exact."""
     if not problems:
@@ -382,7 +400,7 @@ def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) 
             )
             continue
         todo = problems if not row["slow"] or not slow_limit else problems[:slow_limit]
-        runnable.append((row, entry, todo, {"times": [], "errors": [], "failures": 0}))
+        runnable.append((row, entry, todo, _Tally()))
     # Passes outermost, so a change of machine load spreads over all solvers alike.
     with quiet():
         for p in range(passes):
@@ -397,23 +415,23 @@ def compare_solvers(problems: list[tuple], passes: int, slow_limit: int | None) 
                         x = solve(H, g, C, l, lb, ub)
                     except Exception:  # noqa: BLE001 - a backend fault counts as a failure
                         x = None
-                    acc["times"].append(ns() - t0)
+                    acc.times.append(ns() - t0)
                     if p == 0:
                         if x is None or not np.all(np.isfinite(x)):
-                            acc["failures"] += 1
+                            acc.failures += 1
                         else:
-                            acc["errors"].append(float(np.abs(np.asarray(x) - exact[i]).max()))
+                            acc.errors.append(float(np.abs(np.asarray(x) - exact[i]).max()))
     for row, entry, todo, acc in runnable:
-        st = stats(acc["times"])
-        err = max(acc["errors"]) if acc["errors"] else None
+        st = stats(acc.times)
+        err = max(acc.errors) if acc.errors else None
         entry.update(
             median_us=st["median_us"],
             p99_us=st["p99_us"],
             solves=st["n"],
             problems=len(todo),
-            failures=acc["failures"],
+            failures=acc.failures,
             max_abs_error=err,
-            within_tol=bool(acc["failures"] == 0 and err is not None and err <= EXACT_TOL),
+            within_tol=bool(acc.failures == 0 and err is not None and err <= EXACT_TOL),
         )
         if row["key"] == "cvxpy" and cvxpy_info.get("solver"):
             entry["settings"] += f": {cvxpy_info['solver']}"

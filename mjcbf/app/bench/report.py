@@ -114,6 +114,7 @@ def evaluate_targets(results: dict) -> list[dict]:
             ),
             None,
         )
+        assert short is not None  # the render benchmark always has this preset
         shown = next((s for s in results["scenarios"] if s["name"] == rend["scenario"]), None)
         whole = shown["run_with_video"] if shown else None
         if whole and whole["video_config"] == "640x480 fast" and whole["video_render_fps"]:

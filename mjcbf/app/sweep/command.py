@@ -219,7 +219,10 @@ def _run_missing(
     log: TextIO,
 ) -> str | None:
     """Run ``todo``, storing each record as it arrives; None, or why the sweep stopped."""
+    from mjcbf.registry import in_process_registrations
+
     runs_dir = out_dir / "runs"
+    registrations = in_process_registrations()
     tasks = [
         {
             "id": r.id,
@@ -227,6 +230,7 @@ def _run_missing(
             "base": str(sweep.base),
             "overrides": r.overrides,
             "cbf": sweep.cbf,
+            "registrations": registrations,
         }
         for r in todo
     ]

@@ -44,10 +44,12 @@ def case_keys(kept: dict) -> list[str]:
 def execute_run(task: dict) -> dict:
     """Simulate one run of a sweep and return its record (the pool and Ray both call this).
 
-    ``task``: ``id``, ``index``, ``base`` (scenario path), ``overrides``, ``cbf``. Errors become
+    ``task``: ``id``, ``index``, ``base`` (scenario path), ``overrides``, ``cbf``, and
+    ``registrations``: cases and barrier types the driver registered in-process. Errors become
     a record with status 'failed'; a run interrupted mid-way is marked 'interrupted' (never
     stored).
     """
+    from mjcbf import registry
     from mjcbf.app.runner import simulate_scenario
     from mjcbf.scenario import load_scenario
     from mjcbf.sim.metrics import spike_ratio
@@ -66,6 +68,7 @@ def execute_run(task: dict) -> dict:
         "comparison": None,
     }
     try:
+        registry.register_all(task.get("registrations", []))
         scn = load_scenario(task["base"], list(task["overrides"]))
         case_keys = scn.case.metric_keys
         if task["cbf"]:

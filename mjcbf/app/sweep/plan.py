@@ -29,8 +29,8 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 @dataclass
 class Distribution:
     kind: str  # uniform | log_uniform | choice
-    low: np.ndarray | None = None
-    high: np.ndarray | None = None
+    low: Any = None  # [low, high] range: a number, or an array per component
+    high: Any = None
     vector: bool = False
     options: list | None = None
     round: int | None = None

@@ -36,10 +36,11 @@ def write_plots(sweep: Sweep, columns: list[str], rows: list[dict], out_dir: Pat
         s = s[np.isfinite(s) & (s > 0)]
         if s.size:
             fig, ax = new_figure(figsize=(6, 4))
-            bins = np.geomspace(s.min(), s.max(), 30) if s.max() > s.min() else 10
-            ax.hist(s, bins=bins, color="tab:blue")
-            if s.max() > s.min():
+            if s.max() > s.min() * (1 + 1e-6):  # log bins need distinct ends
+                ax.hist(s, bins=np.geomspace(s.min(), s.max(), 30), color="tab:blue")
                 ax.set_xscale("log")
+            else:  # one value (to 1e-6): one bar around it
+                ax.hist(s, bins=1, range=(0.5 * s.min(), 1.5 * s.min()), color="tab:blue")
             ax.set_xlabel("spike ratio: peak |u| without / with the barrier")
             ax.set_ylabel("runs")
             ax.set_title(f"{sweep.name}: spike ratio ({s.size} runs)")

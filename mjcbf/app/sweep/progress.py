@@ -29,7 +29,7 @@ class Progress:
         elapsed = now - self.t0
         ran = self.done - self.start_done
         # Throughput from the first finished run on: start-up (workers, Ray) is not the rate.
-        if ran >= 2 and now > self.t_first:
+        if ran >= 2 and self.t_first is not None and now > self.t_first:
             rate = (ran - 1) / (now - self.t_first)
         else:
             rate = ran / elapsed if elapsed > 0 and ran else 0.0

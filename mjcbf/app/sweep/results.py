@@ -64,8 +64,8 @@ def _flat_metrics(prefix: str, m: dict | None, tol: float) -> dict:
     row[f"{prefix}max_abs_u"] = max(u) if u else None
     for j, v in enumerate(u):
         row[f"{prefix}max_abs_u[{j}]"] = v
-    for k in case_keys(m):  # the case's own metrics, in its order
-        row[f"{prefix}{k}"] = m[k]
+    for key in case_keys(m):  # the case's own metrics, in its order
+        row[f"{prefix}{key}"] = m[key]
     if "qp" in m:
         row[f"{prefix}qp_relaxed"] = m["qp"]["relaxed"]
         row[f"{prefix}qp_failed"] = m["qp"]["failed"]
@@ -147,8 +147,7 @@ def summarize(sweep: Sweep, columns: list[str], rows: list[dict]) -> dict:
         "barrier_violation": {},
     }
     for label, prefix in (("with_barrier", ""), ("nominal", "nominal_")):
-        flags = [r.get(f"{prefix}violation") for r in rows]
-        flags = [f for f in flags if f is not None]
+        flags = [bool(f) for r in rows if (f := r.get(f"{prefix}violation")) is not None]
         if not flags:
             continue
         starts = [r.get(f"{prefix}initial_min_barrier") for r in rows]

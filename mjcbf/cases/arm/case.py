@@ -108,8 +108,11 @@ class ArmCase(Case):
         log: TextIO,
         render_times_ns: list[int] | None = None,
     ) -> int:
+        from mjcbf.cases.arm.system import MujocoArm
         from mjcbf.cases.arm.video import render_arm_video
 
+        system = setup.system
+        assert isinstance(system, MujocoArm)
         return render_arm_video(
-            scn, setup.system, rollout, path, log=log, render_times_ns=render_times_ns
+            scn, system, rollout, path, log=log, render_times_ns=render_times_ns
         )

@@ -28,7 +28,7 @@ ROTATION_COMPONENTS = {"rx": 0, "ry": 1, "rz": 2}
 TASK_COMPONENTS = (*POSITION_COMPONENTS, *ROTATION_COMPONENTS)
 
 
-def quat_to_rotvec(quat: Sequence[float]) -> np.ndarray:
+def quat_to_rotvec(quat: Sequence[float] | np.ndarray) -> np.ndarray:
     """Rotation vector (3,) [rad] of a unit quaternion (w, x, y, z); angle in [0, pi]."""
     w, x, y, z = (float(v) for v in quat)
     if w < 0.0:  # q and -q are the same rotation: take the one with angle <= pi
@@ -42,7 +42,7 @@ def quat_to_rotvec(quat: Sequence[float]) -> np.ndarray:
     return np.array([k * x, k * y, k * z])
 
 
-def rotvec_to_quat(r: Sequence[float]) -> np.ndarray:
+def rotvec_to_quat(r: Sequence[float] | np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation vector [rad]."""
     x, y, z = (float(v) for v in r)
     angle = math.sqrt(x * x + y * y + z * z)
@@ -52,7 +52,7 @@ def rotvec_to_quat(r: Sequence[float]) -> np.ndarray:
     return np.array([math.cos(0.5 * angle), k * x, k * y, k * z])
 
 
-def quat_multiply(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+def quat_multiply(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> np.ndarray:
     """Hamilton product a * b of quaternions (w, x, y, z)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
@@ -66,7 +66,7 @@ def quat_multiply(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
     )
 
 
-def quat_conjugate(q: Sequence[float]) -> np.ndarray:
+def quat_conjugate(q: Sequence[float] | np.ndarray) -> np.ndarray:
     return np.array([q[0], -q[1], -q[2], -q[3]])
 
 
@@ -77,7 +77,7 @@ def mat_to_quat(mat: np.ndarray) -> np.ndarray:
     return q
 
 
-def rpy_to_quat(rpy: Sequence[float]) -> np.ndarray:
+def rpy_to_quat(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """Quaternion of R = Rz(yaw) Ry(pitch) Rx(roll) [rad]."""
     roll, pitch, yaw = (float(v) for v in rpy)
     qx = np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0])
@@ -86,7 +86,9 @@ def rpy_to_quat(rpy: Sequence[float]) -> np.ndarray:
     return quat_multiply(qz, quat_multiply(qy, qx))
 
 
-def orientation_error(r_ref: Sequence[float], r: Sequence[float]) -> np.ndarray:
+def orientation_error(
+    r_ref: Sequence[float] | np.ndarray, r: Sequence[float] | np.ndarray
+) -> np.ndarray:
     """World-frame rotation vector of R_ref R^T (3,) [rad], from two rotation vectors."""
     q = quat_multiply(rotvec_to_quat(r_ref), quat_conjugate(rotvec_to_quat(r)))
     return quat_to_rotvec(q)

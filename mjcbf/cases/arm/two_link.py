@@ -77,14 +77,16 @@ class TwoLinkAnalyticType(EigenvalueType):
 
     name = "two_link_analytic"
 
-    def _lengths(self, scn: Scenario, system: ControlAffineSystem) -> tuple[float, ...]:
-        lengths = getattr(system, "planar_link_lengths", lambda: ())()
+    def _lengths(self, scn: Scenario, system: ControlAffineSystem) -> tuple[float, float]:
+        from mjcbf.cases.arm.system import MujocoArm
+
+        lengths = system.planar_link_lengths() if isinstance(system, MujocoArm) else ()
         if len(lengths) != 2 or system.n_task != 2:
             raise ScenarioError(
                 f"{scn.file}: barrier.type: 'two_link_analytic' needs a planar arm with 2 joints "
                 f"and a 2-D task; use 'eigenvalue' for this model"
             )
-        return tuple(lengths)
+        return float(lengths[0]), float(lengths[1])
 
     def check(self, scn: Scenario, system: ControlAffineSystem) -> None:
         l1, l2 = self._lengths(scn, system)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, TextIO
 from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import CLASS_K_TYPES
 from mjcbf.barriers.types import BarrierType
-from mjcbf.cases.needle.config import SingularSetConfig, parse_singular_set
+from mjcbf.cases.needle.config import SingularSetConfig, parse_singular_set, singular_set_config
 from mjcbf.systems.base import ControlAffineSystem
 
 if TYPE_CHECKING:
@@ -27,14 +27,16 @@ class SingularSetType(BarrierType):
         from mjcbf.cases.needle.maps import scenario_obstacles
         from mjcbf.cases.needle.singular_set import SingularSetBarrier
 
-        cfg = scn.barrier
+        cfg = singular_set_config(scn)
         _, geometry = scenario_obstacles(scn, log=log)
         return [SingularSetBarrier(geometry, cfg.delta, cfg.activation_distance, cfg.max_rows)]
 
     def initial_state_warning(
         self, scn: Scenario, system: ControlAffineSystem, sigma0: float
     ) -> str | None:
-        threshold = scn.barrier.map.threshold
+        from mjcbf.cases.needle.maps import map_threshold
+
+        threshold = map_threshold(scn)
         if sigma0 >= threshold:
             return None
         # The distance barrier measures the distance to the set's surface, unsigned: from

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
@@ -140,7 +141,7 @@ class NeedleCase(Case):
         out_dir: Path,
     ) -> list[Path]:
         from mjcbf.app.plots import plot_barriers
-        from mjcbf.cases.needle.maps import scenario_singular_map
+        from mjcbf.cases.needle.maps import map_threshold, scenario_singular_map
         from mjcbf.cases.needle.outputs import plot_needle_signals, plot_snapshots
         from mjcbf.cases.needle.singular_map import plot_singular_map
 
@@ -152,7 +153,7 @@ class NeedleCase(Case):
             scenario_singular_map(scn), out_dir / "trajectory_3d.png", trajectory=shown.x
         )
         plot_needle_signals(
-            nominal, filtered, out_dir / "signals.png", scn.barrier.map.threshold, _limit(scn)
+            nominal, filtered, out_dir / "signals.png", map_threshold(scn), _limit(scn)
         )
         plot_barriers(nominal, filtered, out_dir / "barriers.png")
         names = ("snapshots.png", "trajectory_3d.png", "signals.png", "barriers.png")
@@ -168,10 +169,13 @@ class NeedleCase(Case):
         render_times_ns: list[int] | None = None,
     ) -> int:
         from mjcbf.cases.needle.outputs import render_needle_video
+        from mjcbf.cases.needle.system import MagneticNeedle
 
         points = scn.controller.reference.points
+        system = setup.system
+        assert isinstance(system, MagneticNeedle)
         return render_needle_video(
-            scn, setup.system, rollout, path, points, _limit(scn), log, render_times_ns
+            scn, system, rollout, path, points, _limit(scn), log, render_times_ns
         )
 
     def inspect_details(self, system: ControlAffineSystem, state: np.ndarray) -> dict:
@@ -212,9 +216,9 @@ class NeedleCase(Case):
         for b in setup.barriers:
             if isinstance(b, SingularSetBarrier):
                 s = b.geometry.to_unit(x)
-                pieces["closest_points"] = lambda b=b, s=s: b.neighbors.closest_points(s)
-                pieces["closest_points_uncached"] = lambda b=b, s=s: (
-                    b.geometry.obstacles.closest_points(s, b.activation_distance)
+                pieces["closest_points"] = partial(b.neighbors.closest_points, s)
+                pieces["closest_points_uncached"] = partial(
+                    b.geometry.obstacles.closest_points, s, b.activation_distance
                 )
         return pieces
 

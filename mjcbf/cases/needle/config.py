@@ -15,6 +15,7 @@ from mjcbf.scenario.schema import Section
 
 if TYPE_CHECKING:
     from mjcbf.cases.needle.magnetics import CoilArray
+    from mjcbf.scenario.model import Scenario
 
 DYNAMICS = ("mujoco", "first_order")
 MAX_SUBSTEPS = 100_000  # physics steps per control step (control_dt / physics_dt)
@@ -76,6 +77,14 @@ class SingularSetConfig(BarrierConfig):
     delta: float = 0.02  # minimum distance to an obstacle [unit-cube units]
     activation_distance: float = 0.15  # [unit-cube units]
     max_rows: int = 4
+
+
+def singular_set_config(scn: Scenario) -> SingularSetConfig:
+    """The scenario's ``barrier`` section, as the singular-set barrier reads it."""
+    cfg = scn.barrier
+    if not isinstance(cfg, SingularSetConfig):
+        raise TypeError(f"barrier.type is '{cfg.type}', not 'singular_set'")
+    return cfg
 
 
 def parse_needle(sec: Section, base: Path) -> NeedleConfig:

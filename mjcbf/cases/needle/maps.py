@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from mjcbf.cache import default_cache_dir
+from mjcbf.cases.needle.config import singular_set_config
 from mjcbf.cases.needle.singular_map import MapGrid, SingularMap, build_singular_map, map_cache_key
 from mjcbf.cases.needle.singular_set import SingularObstacles
 
@@ -19,15 +20,23 @@ _OBSTACLES: dict[tuple, SingularObstacles] = {}
 
 
 def map_grid(scn: Scenario) -> MapGrid:
-    mc = scn.barrier.map
+    mc = singular_set_config(scn).map
+    assert mc is not None  # parse_singular_set always sets it
     return MapGrid(scn.system.workspace_radius, mc.nx, mc.ny, mc.ntheta)
+
+
+def map_threshold(scn: Scenario) -> float:
+    """sigma_min under which a pose is singular [m/s per A]."""
+    mc = singular_set_config(scn).map
+    assert mc is not None
+    return mc.threshold
 
 
 def scenario_map_key(scn: Scenario) -> str:
     """The cache key of the scenario's map (equal keys: the same map)."""
     cfg = scn.system
     return map_cache_key(
-        cfg.coils, cfg.needle_moment, cfg.c_t, cfg.c_r, map_grid(scn), scn.barrier.map.threshold
+        cfg.coils, cfg.needle_moment, cfg.c_t, cfg.c_r, map_grid(scn), map_threshold(scn)
     )
 
 
@@ -44,7 +53,7 @@ def scenario_singular_map(
         cfg.c_t,
         cfg.c_r,
         map_grid(scn),
-        scn.barrier.map.threshold,
+        map_threshold(scn),
         cache_dir=cache_dir or default_cache_dir(),
         progress=progress,
     )
@@ -55,16 +64,17 @@ def scenario_obstacles(
 ) -> tuple[SingularMap, SingularObstacles]:
     """The map and its meshed obstacles (meshed once per process for each map and alpha)."""
     smap = scenario_singular_map(scn)
-    key = (smap.key, scn.barrier.alpha)
+    alpha = singular_set_config(scn).alpha
+    key = (smap.key, alpha)
     if key not in _OBSTACLES:
         if log is not None:
             print(
                 f"meshing the singular set: {len(smap.points)} map points, tiled over one "
-                f"theta period (alpha {scn.barrier.alpha:g})",
+                f"theta period (alpha {alpha:g})",
                 file=log,
             )
         t0 = time.perf_counter()
-        geometry = SingularObstacles.from_map(smap, scn.barrier.alpha)
+        geometry = SingularObstacles.from_map(smap, alpha)
         if log is not None:
             n_mesh = sum(o.kind == "mesh" for o in geometry.obstacles.obstacles)
             print(

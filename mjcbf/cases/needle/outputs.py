@@ -77,10 +77,10 @@ def plot_needle_signals(
         axes[1].plot(r.t, 1e3 * np.hypot(e[:, 0], e[:, 1]), style, label=title)
         axes[2].plot(r.t, wrap_angle(e[:, 2]), style, label=title)
         axes[3].semilogy(r.t, np.maximum(r.sigma_min, 1e-12), style, label=title)
-    r = filtered or nominal
-    assert r is not None  # the caller plots only runs that exist
-    for c in range(r.u.shape[1]):
-        axes[0].plot(r.t, r.u[:, c], label=f"coil {c}")
+    shown = filtered or nominal
+    assert shown is not None  # the caller plots only runs that exist
+    for c in range(shown.u.shape[1]):
+        axes[0].plot(shown.t, shown.u[:, c], label=f"coil {c}")
     if current_limit is not None:
         for s in (-1, 1):
             axes[0].axhline(s * current_limit, color="r", lw=0.8, ls=":")

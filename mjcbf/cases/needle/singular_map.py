@@ -65,7 +65,7 @@ class MapGrid:
     @property
     def theta_values(self) -> NDArray[np.float64]:
         """The ``ntheta`` orientations [rad], evenly spaced over [0, pi)."""
-        return np.arange(self.ntheta) * (np.pi / self.ntheta)
+        return np.arange(self.ntheta, dtype=np.float64) * (np.pi / self.ntheta)
 
     def positions(self) -> NDArray[np.float64]:
         """Lattice points inside the disk, (P, 2) [m]."""

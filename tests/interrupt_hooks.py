@@ -1,0 +1,102 @@
+"""Run ``mjcbf`` with a signal sent at a named point of the run (tests only).
+
+    python tests/interrupt_hooks.py WHERE HOW -- ARGS...
+
+WHERE: ``startup`` (while mujoco is imported), ``step:N`` (before control step N, counted over
+the filtered and then the nominal run), ``save`` (while the filtered run's rollout.npz is
+written; the nominal run's is the first), ``plots``
+(before the barrier figure), ``frame:N`` (before video frame N is rendered), ``metrics`` (while
+the filtered run's metrics.json is written). HOW: ``SIGINT``, ``SIGTERM``, or ``SIGINT-group``
+(to the whole process group, as a terminal's Ctrl-C does: ffmpeg gets it too). Deterministic:
+the signal lands where it is named, not after a sleep.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from collections.abc import Callable
+from functools import wraps
+from typing import Any
+
+
+def _fire(how: str) -> Callable[[], None]:
+    sig = signal.SIGTERM if how == "SIGTERM" else signal.SIGINT
+
+    def fire() -> None:
+        if how.endswith("-group"):
+            os.killpg(os.getpgid(0), sig)
+        else:
+            os.kill(os.getpid(), sig)
+
+    return fire
+
+
+def _wrap(owner: Any, name: str, before: Callable[..., None]) -> None:
+    original = getattr(owner, name)
+
+    @wraps(original)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        before(*args, **kwargs)
+        return original(*args, **kwargs)
+
+    setattr(owner, name, wrapper)
+
+
+def install(where: str, fire: Callable[[], None]) -> None:
+    kind, _, arg = where.partition(":")
+    count = [0]
+
+    def nth(n: int) -> Callable[..., None]:
+        def before(*args: Any, **kwargs: Any) -> None:
+            count[0] += 1
+            if count[0] == n:
+                fire()
+
+        return before
+
+    if kind == "startup":
+        import mjcbf.app.gl as gl
+
+        _wrap(gl, "import_mujoco", lambda: fire())
+    elif kind == "step":
+        import mjcbf.sim.loop as loop
+
+        _wrap(loop, "_step", nth(int(arg) + 1))
+    elif kind == "save":
+        from mjcbf.sim.rollout import Rollout
+
+        _wrap(Rollout, "save", nth(2))
+    elif kind == "plots":
+        import mjcbf.app.plots as plots
+
+        _wrap(plots, "plot_barriers", nth(1))
+    elif kind == "frame":
+        from mjcbf.app.gl import OffscreenRenderer
+
+        _wrap(OffscreenRenderer, "render", nth(int(arg) + 1))
+    elif kind == "metrics":
+        import mjcbf.app.runner as runner
+
+        def before(path: Any, data: dict) -> None:  # the filtered run's first, not the nominal's
+            if data.get("cbf") and str(path).endswith("metrics.json") and not count[0]:
+                count[0] += 1
+                fire()
+
+        _wrap(runner, "write_json", before)
+    else:
+        raise SystemExit(f"unknown hook {where!r}")
+
+
+def main() -> int:
+    where, how, sep, *argv = sys.argv[1:]
+    assert sep == "--", "usage: interrupt_hooks.py WHERE HOW -- ARGS..."
+    install(where, _fire(how))
+    from mjcbf.app.cli import main as cli
+
+    return cli(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
