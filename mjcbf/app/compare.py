@@ -87,17 +87,8 @@ def compare_scenario(
     scn: Scenario, methods: list[str] | None = None, log: TextIO | None = None
 ) -> dict:
     """Run ``methods`` on the scenario; the results as plain data (plus the rollouts)."""
-    from mjcbf.app.build import build
-    from mjcbf.control.baselines import (
-        METHOD_LABELS,
-        METHODS,
-        TimedController,
-        make_controller,
-        resolve_settings,
-    )
+    from mjcbf.control.baselines import METHODS
     from mjcbf.exceptions import ScenarioError
-    from mjcbf.sim.loop import simulate
-    from mjcbf.sim.metrics import compute_metrics
 
     if scn.barrier.eps is None:
         raise ScenarioError(
@@ -105,73 +96,89 @@ def compare_scenario(
             f"(lambda_i >= barrier.eps), got '{scn.barrier.type}' (system type "
             f"'{scn.system_type}')"
         )
-    methods = list(methods or METHODS)
     eps = float(scn.barrier.eps)
-    threshold = math.sqrt(eps)
-    ends = scn.controller.reference.segment_ends
-    settings = None
     out: dict = {
         "scenario": scn.name,
         "scenario_file": str(scn.file),
         "eps": eps,
-        "threshold_sigma": threshold,
+        "threshold_sigma": math.sqrt(eps),
         "duration": scn.duration,
         "control_dt": scn.control_dt,
         "methods": {},
     }
     rollouts = {}
-    for method in methods:
-        setup = build(scn, cbf=method == "cbf")
-        system = setup.system
-        if settings is None:
-            settings = resolve_settings(scn.baselines, eps, system, scn.system.initial_state)
-            out["settings"] = settings
-            out["components"] = list(scn.system.components)
-            out["joints"] = list(system.state_names() or [])
-        reference = scn.controller.reference.build()
-        controller = TimedController(
-            make_controller(method, system, reference, scn.controller.kp, settings)
-        )
-        if log is not None:
-            print(f"compare: {method} ({METHOD_LABELS[method]})", file=log)
-        r = simulate(
-            system,
-            controller,
-            scn.duration,
-            scn.control_dt,
-            safety_filter=setup.safety_filter,
-            monitor_barriers=setup.barriers,
-        )
-        err = np.array(
-            [system.task_error(zr, z) for zr, z in zip(r.z_ref, r.z, strict=True)]
-        ).reshape(r.z.shape)
-        metrics = compute_metrics(r, scn.name, method == "cbf", ends, task_error=err)
-        step_us = np.array(controller.times[: r.steps]) * 1e6
-        if method == "cbf":
-            step_us = step_us + np.nan_to_num(r.filter_time_us[: len(step_us)])
-        entry = {
-            "label": METHOD_LABELS[method],
-            "max_abs_u": metrics["max_abs_u"],
-            "rms_task_error": metrics["rms_task_error"],
-            "final_task_error": metrics["final_task_error"],
-            "min_sigma": metrics["min_sigma"],
-            "time_below_threshold_s": float(np.sum(r.sigma_min < threshold) * r.dt),
-            "step_time_us_median": float(np.median(step_us)) if step_us.size else None,
-            "complete": bool(r.complete),
-        }
-        pos, rot = system.task_split()
-        if pos and rot and r.steps:
-            entry["rms_position_error"] = float(np.sqrt(np.mean(np.sum(err[:, pos] ** 2, axis=1))))
-            entry["rms_orientation_error"] = float(
-                np.sqrt(np.mean(np.sum(err[:, rot] ** 2, axis=1)))
-            )
-        entry["metrics"] = metrics
+    for method in methods or METHODS:
+        entry, rollout, err = _run_method(scn, method, out, log)
         out["methods"][method] = entry
-        rollouts[method] = (r, np.linalg.norm(err, axis=1) if r.steps else np.zeros(0))
+        rollouts[method] = (rollout, np.linalg.norm(err, axis=1) if rollout.steps else np.zeros(0))
     out["summary"] = summarize(out)
     out["markdown"] = markdown_table(out)
     out["_rollouts"] = rollouts
     return out
+
+
+def _run_method(
+    scn: Scenario, method: str, out: dict, log: TextIO | None
+) -> tuple[dict, Any, np.ndarray]:
+    """One method on freshly built objects: its table entry, rollout and task errors (N, d).
+    The first method resolves the baselines' settings into ``out``."""
+    from mjcbf.app.build import build
+    from mjcbf.control.baselines import (
+        METHOD_LABELS,
+        TimedController,
+        make_controller,
+        resolve_settings,
+    )
+    from mjcbf.sim.loop import simulate
+    from mjcbf.sim.metrics import compute_metrics
+
+    setup = build(scn, cbf=method == "cbf")
+    system = setup.system
+    if "settings" not in out:
+        out["settings"] = resolve_settings(
+            scn.baselines, out["eps"], system, scn.system.initial_state
+        )
+        out["components"] = list(scn.system.components)
+        out["joints"] = list(system.state_names() or [])
+    reference = scn.controller.reference.build()
+    controller = TimedController(
+        make_controller(method, system, reference, scn.controller.kp, out["settings"])
+    )
+    if log is not None:
+        print(f"compare: {method} ({METHOD_LABELS[method]})", file=log)
+    r = simulate(
+        system,
+        controller,
+        scn.duration,
+        scn.control_dt,
+        safety_filter=setup.safety_filter,
+        monitor_barriers=setup.barriers,
+    )
+    err = np.array([system.task_error(zr, z) for zr, z in zip(r.z_ref, r.z, strict=True)]).reshape(
+        r.z.shape
+    )
+    metrics = compute_metrics(
+        r, scn.name, method == "cbf", scn.controller.reference.segment_ends, task_error=err
+    )
+    step_us = np.array(controller.times[: r.steps]) * 1e6
+    if method == "cbf":
+        step_us = step_us + np.nan_to_num(r.filter_time_us[: len(step_us)])
+    entry: dict[str, Any] = {
+        "label": METHOD_LABELS[method],
+        "max_abs_u": metrics["max_abs_u"],
+        "rms_task_error": metrics["rms_task_error"],
+        "final_task_error": metrics["final_task_error"],
+        "min_sigma": metrics["min_sigma"],
+        "time_below_threshold_s": float(np.sum(r.sigma_min < out["threshold_sigma"]) * r.dt),
+        "step_time_us_median": float(np.median(step_us)) if step_us.size else None,
+        "complete": bool(r.complete),
+    }
+    pos, rot = system.task_split()
+    if pos and rot and r.steps:
+        entry["rms_position_error"] = float(np.sqrt(np.mean(np.sum(err[:, pos] ** 2, axis=1))))
+        entry["rms_orientation_error"] = float(np.sqrt(np.mean(np.sum(err[:, rot] ** 2, axis=1))))
+    entry["metrics"] = metrics
+    return entry, r, err
 
 
 def summarize(result: dict) -> dict[str, Any]:

@@ -257,44 +257,18 @@ class SafetyFilter:
             u = self._project_one_row(x, v, A[0], float(b[0]))
             if u is not None:
                 return _exact(u, h, self._active_row, "solved", t0)
-        m = self._m
         scale = self._fill(x, v, A, b)
-        Cu = self._C[:, :m]
-        reason = None
-        if not (np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()):
-            reason = "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
-        elif (
-            self.slack_penalty is None
-            and self._unreachable.any()
-            and (self._unreachable & (self._l > 1e-9)).any()
-        ):
-            # A violated row that no input can change (e.g. h < 0 where dh/dx g = 0): infeasible.
-            # Say so now: ProxSuite cannot certify it and ran to its iteration limit (~10 s).
-            reason = "row_without_input_gradient"
-        elif self.slack_penalty is None and self.has_bounds:
-            # A row that no input within the bounds can meet (its best value over the box is
-            # exact): infeasible. ProxSuite would run to its iteration limit (~10 s) to say so.
-            best = np.where(Cu > 0.0, Cu * self.upper, Cu * self.lower).sum(axis=1)
-            if (best < self._l - 1e-9).any():
-                reason = "row_unattainable_within_input_bounds"
+        reason = self._refusal(v)
         if reason is not None:
             nan = np.full(self._nvar, np.nan)
-            problem = CbfProblem(
-                self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
+            raise NoSolutionFound(
+                self._problem(h, scale, v), QpSolution(nan, False, reason, 0, 0.0)
             )
-            raise NoSolutionFound(problem, QpSolution(nan, False, reason, 0, 0.0))
+        m = self._m
+        Cu = self._C[:, :m]
         # The size of the answer: v, or a row's demand (a negative bound demands nothing).
         sigma = max(float(np.abs(v).max()), float(self._l.max(initial=0.0)))
-        l_qp, lb_qp = self._l, self._lb
-        if self._unreachable.any():
-            # A row no input changes holds or not whatever u is (violated ones were refused
-            # above, without the slack); as a row it only burdens the solver, and with the slack
-            # it is parallel to the slack's bound, where ProxSuite stalls halfway. Exactly: with
-            # the slack it becomes the slack's lower bound, s >= l_i.
-            l_qp = np.where(self._unreachable, -INF, self._l)
-            if self.slack_penalty is not None and self._lb is not None:
-                lb_qp = self._lb.copy()
-                lb_qp[m] = max(0.0, float(self._l[self._unreachable].max()))
+        l_qp, lb_qp = self._without_unreachable_rows()
         sol = self._solve(self.solver, self._H, self._g, self._C, l_qp, lb_qp, self._ub, sigma)
         slack = max(float(sol.x[m]), 0.0) if self.slack_penalty is not None else 0.0
         x = sol.x
@@ -304,14 +278,12 @@ class SafetyFilter:
             # then the input closest to v at that violation.
             found = self._fallback(Cu, sigma)
             if found is None:
-                problem = CbfProblem(
-                    self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v
-                )
                 status = sol.status if not sol.solved else "inaccurate_solution"
                 if self._least is not None and self._least > 1e-9:
                     status += f"; infeasible: the least violation of a row is {self._least:.3g}"
                 raise NoSolutionFound(
-                    problem, QpSolution(sol.x, False, status, sol.iterations, sol.solve_time_s)
+                    self._problem(h, scale, v),
+                    QpSolution(sol.x, False, status, sol.iterations, sol.solve_time_s),
                 )
             x, slack = found
             self.fallback_steps += 1
@@ -333,6 +305,40 @@ class SafetyFilter:
             iterations=sol.iterations,
             time_s=time.perf_counter() - t0,
         )
+
+    def _problem(self, h: np.ndarray, scale: np.ndarray, v: np.ndarray) -> CbfProblem:
+        return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
+
+    def _refusal(self, v: np.ndarray) -> str | None:
+        """Why the filled QP has no answer worth a solver's time, or None. Certain cases only:
+        non-finite data, and (without the slack) a violated row no input changes or no input
+        within the bounds meets (exact tests: ProxSuite would run to its iteration limit)."""
+        Cu = self._C[:, : self._m]
+        if not (np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()):
+            return "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
+        if self.slack_penalty is not None:
+            return None
+        if self._unreachable.any() and (self._unreachable & (self._l > 1e-9)).any():
+            return "row_without_input_gradient"  # e.g. h < 0 where dh/dx g = 0
+        if self.has_bounds:
+            best = np.where(Cu > 0.0, Cu * self.upper, Cu * self.lower).sum(axis=1)
+            if (best < self._l - 1e-9).any():
+                return "row_unattainable_within_input_bounds"
+        return None
+
+    def _without_unreachable_rows(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Row bounds (and box) for the solver. A row no input changes holds or not whatever u
+        is (violated ones were refused without the slack); as a row it only burdens the
+        solver, and with the slack it is parallel to the slack's bound, where ProxSuite stalls
+        halfway. Exactly: with the slack it becomes the slack's lower bound, s >= l_i."""
+        if not self._unreachable.any():
+            return self._l, self._lb
+        l_qp = np.where(self._unreachable, -INF, self._l)
+        lb_qp = self._lb
+        if self.slack_penalty is not None and self._lb is not None:
+            lb_qp = self._lb.copy()
+            lb_qp[self._m] = max(0.0, float(self._l[self._unreachable].max()))
+        return l_qp, lb_qp
 
     def _project_one_row(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
         """Exact minimizer of (u - v)^T H (u - v) s.t. a.u >= b, for a violated row:

@@ -18,120 +18,132 @@ DEFAULT_VS_FASTEST_EXACT = 2.0
 RENDER_FPS_640X480_FAST = 100.0
 
 
+def _target(what: str, limit: float, measured: Any, met: bool, note: str = "") -> dict:
+    return {"target": what, "limit": limit, "measured": measured, "met": met, "note": note}
+
+
 def evaluate_targets(results: dict) -> list[dict]:
-    """Each acceptance target of the benchmark issue: measured, met."""
+    """Each acceptance target of the benchmarks: measured, and met or not."""
     out = []
-    quick = results["quick"]
-
-    def add(what: str, target: float, measured: Any, met: bool, note: str = "") -> None:
-        out.append(
-            {"target": what, "limit": target, "measured": measured, "met": met, "note": note}
-        )
-
     for s in results["scenarios"]:
         bench = get_case(s["system_type"]).bench
-        fr = s["filter_in_rollout"]
-        med = fr["all"]["median_us"]
         if bench.filter_target_us is not None:
-            add(
-                f"{s['name']}: filter step median [us]",
-                bench.filter_target_us,
-                med,
-                med is not None and med <= bench.filter_target_us,
-                f"in the rollout (SafetyFilter.filter as recorded); solving steps "
-                f"{_fmt(fr['solving']['median_us'])} us, inactive "
-                f"{_fmt(fr['inactive']['median_us'])} us",
-            )
-        sv = s["solvers"]
-        rows = [r for r in sv["solvers"] if r.get("median_us") is not None]
-        default = next((r for r in rows if r["key"] == "mjcbf_default"), None)
-        alone = next((r for r in rows if r["key"] == "proxsuite"), None)
-        exact = [r for r in rows if r["within_tol"] and r["key"] != "mjcbf_default"]
-        if default and exact:
-            best = min(exact, key=lambda r: r["median_us"])
-            ratio = default["median_us"] / best["median_us"]
-            note = (
-                f"default path {_fmt(default['median_us'])} us, "
-                f"{'exact' if default['within_tol'] else 'NOT within tolerance'}; fastest "
-                f"exact: {best['label']} ({_fmt(best['median_us'])} us)"
-            )
-            general = [r for r in exact if not r["key"].startswith("closed_form")]
-            if general:
-                gbest = min(general, key=lambda r: r["median_us"])
-                if gbest is not best:
-                    note += (
-                        f"; fastest general QP solver: {gbest['label']} "
-                        f"({_fmt(gbest['median_us'])} us)"
-                    )
-            if alone:
-                note += (
-                    f"; ProxSuite alone {_fmt(alone['median_us'])} us = "
-                    f"{alone['median_us'] / best['median_us']:.1f}x the fastest"
-                )
-            add(
-                f"{s['name']}: default solver path median / fastest exact solver",
-                DEFAULT_VS_FASTEST_EXACT,
-                ratio,
-                bool(default["within_tol"]) and ratio <= DEFAULT_VS_FASTEST_EXACT,
-                note,
-            )
-        failing = [r["label"] for r in sv["solvers"] if r.get("within_tol") is False]
-        computed = all(
-            r["max_abs_error"] is not None or r.get("failures") or not r["applicable"]
-            for r in sv["solvers"]
-            if r["available"] and r["applicable"]
-        )
-        add(
-            f"{s['name']}: every answer within {EXACT_TOL:g} of exact, or marked failing",
-            EXACT_TOL,
-            len(failing),
-            computed,
-            ("failing: " + "; ".join(failing)) if failing else "all within tolerance",
-        )
-        limit = bench.run_with_video_target_s
-        if limit is not None:
-            rv = s["run_with_video"]
-            cli = s.get("cli_run")
-            measured = cli["wall_s"] if cli else rv["wall_s"]
-            add(
-                f"{s['name']}: whole run with video [s]"
-                + (" (quick: shortened, not the target run)" if quick else ""),
-                limit,
-                measured,
-                (not quick) and measured <= limit,
-                f"new process (mjcbf run) {_fmt(cli['wall_s'] if cli else None)} s; in-process "
-                f"run_scenario {_fmt(rv['wall_s'])} s, of which video {_fmt(rv['video_s'])} s "
-                f"({rv['video_frames']} frames), plots {_fmt(rv['plots_s'])} s, simulations "
-                f"{_fmt(rv['simulate_both_runs_s'])} s",
-            )
-    rend = results.get("render")
-    if rend:
-        short = next(
-            (
-                r
-                for r in rend["results"]
-                if r["quality"] == "fast" and (r["width"], r["height"]) == (640, 480)
-            ),
-            None,
-        )
-        assert short is not None  # the render benchmark always has this preset
-        shown = next((s for s in results["scenarios"] if s["name"] == rend["scenario"]), None)
-        whole = shown["run_with_video"] if shown else None
-        if whole and whole["video_config"] == "640x480 fast" and whole["video_render_fps"]:
-            measured, where = whole["video_render_fps"], f"the whole video of {rend['scenario']}"
-        else:
-            measured, where = short["video_render_fps"], "a short video"
-        add(
-            f"offscreen render fps, 640x480, 'fast' ({rend['scenario']} video, as mjcbf "
-            "renders it)",
-            RENDER_FPS_640X480_FAST,
-            measured,
-            measured >= RENDER_FPS_640X480_FAST,
-            f"Renderer.render in {where}; short video ({short['frames']} frames) "
-            f"{_fmt(short['video_render_fps'])} fps; the model alone "
-            f"{_fmt(short['render_fps'])} fps",
-        )
+            out.append(_filter_target(s, bench.filter_target_us))
+        default_path = _default_path_target(s)
+        if default_path is not None:
+            out.append(default_path)
+        out.append(_exactness_target(s))
+        if bench.run_with_video_target_s is not None:
+            out.append(_run_with_video_target(s, bench.run_with_video_target_s, results["quick"]))
+    if results.get("render"):
+        out.append(_render_target(results))
     return out
+
+
+def _filter_target(s: dict, limit: float) -> dict:
+    fr = s["filter_in_rollout"]
+    med = fr["all"]["median_us"]
+    return _target(
+        f"{s['name']}: filter step median [us]",
+        limit,
+        med,
+        med is not None and med <= limit,
+        f"in the rollout (SafetyFilter.filter as recorded); solving steps "
+        f"{_fmt(fr['solving']['median_us'])} us, inactive "
+        f"{_fmt(fr['inactive']['median_us'])} us",
+    )
+
+
+def _default_path_target(s: dict) -> dict | None:
+    """The default solver path against the fastest exact solver on the recorded QPs."""
+    rows = [r for r in s["solvers"]["solvers"] if r.get("median_us") is not None]
+    default = next((r for r in rows if r["key"] == "mjcbf_default"), None)
+    alone = next((r for r in rows if r["key"] == "proxsuite"), None)
+    exact = [r for r in rows if r["within_tol"] and r["key"] != "mjcbf_default"]
+    if not (default and exact):
+        return None
+    best = min(exact, key=lambda r: r["median_us"])
+    ratio = default["median_us"] / best["median_us"]
+    note = (
+        f"default path {_fmt(default['median_us'])} us, "
+        f"{'exact' if default['within_tol'] else 'NOT within tolerance'}; fastest "
+        f"exact: {best['label']} ({_fmt(best['median_us'])} us)"
+    )
+    general = [r for r in exact if not r["key"].startswith("closed_form")]
+    if general:
+        gbest = min(general, key=lambda r: r["median_us"])
+        if gbest is not best:
+            note += f"; fastest general QP solver: {gbest['label']} ({_fmt(gbest['median_us'])} us)"
+    if alone:
+        note += (
+            f"; ProxSuite alone {_fmt(alone['median_us'])} us = "
+            f"{alone['median_us'] / best['median_us']:.1f}x the fastest"
+        )
+    return _target(
+        f"{s['name']}: default solver path median / fastest exact solver",
+        DEFAULT_VS_FASTEST_EXACT,
+        ratio,
+        bool(default["within_tol"]) and ratio <= DEFAULT_VS_FASTEST_EXACT,
+        note,
+    )
+
+
+def _exactness_target(s: dict) -> dict:
+    solvers = s["solvers"]["solvers"]
+    failing = [r["label"] for r in solvers if r.get("within_tol") is False]
+    computed = all(
+        r["max_abs_error"] is not None or r.get("failures") or not r["applicable"]
+        for r in solvers
+        if r["available"] and r["applicable"]
+    )
+    return _target(
+        f"{s['name']}: every answer within {EXACT_TOL:g} of exact, or marked failing",
+        EXACT_TOL,
+        len(failing),
+        computed,
+        ("failing: " + "; ".join(failing)) if failing else "all within tolerance",
+    )
+
+
+def _run_with_video_target(s: dict, limit: float, quick: bool) -> dict:
+    rv = s["run_with_video"]
+    cli = s.get("cli_run")
+    measured = cli["wall_s"] if cli else rv["wall_s"]
+    return _target(
+        f"{s['name']}: whole run with video [s]"
+        + (" (quick: shortened, not the target run)" if quick else ""),
+        limit,
+        measured,
+        (not quick) and measured <= limit,
+        f"new process (mjcbf run) {_fmt(cli['wall_s'] if cli else None)} s; in-process "
+        f"run_scenario {_fmt(rv['wall_s'])} s, of which video {_fmt(rv['video_s'])} s "
+        f"({rv['video_frames']} frames), plots {_fmt(rv['plots_s'])} s, simulations "
+        f"{_fmt(rv['simulate_both_runs_s'])} s",
+    )
+
+
+def _render_target(results: dict) -> dict:
+    rend = results["render"]
+    short = next(
+        r
+        for r in rend["results"]
+        if r["quality"] == "fast" and (r["width"], r["height"]) == (640, 480)
+    )
+    shown = next((s for s in results["scenarios"] if s["name"] == rend["scenario"]), None)
+    whole = shown["run_with_video"] if shown else None
+    if whole and whole["video_config"] == "640x480 fast" and whole["video_render_fps"]:
+        measured, where = whole["video_render_fps"], f"the whole video of {rend['scenario']}"
+    else:
+        measured, where = short["video_render_fps"], "a short video"
+    return _target(
+        f"offscreen render fps, 640x480, 'fast' ({rend['scenario']} video, as mjcbf renders it)",
+        RENDER_FPS_640X480_FAST,
+        measured,
+        measured >= RENDER_FPS_640X480_FAST,
+        f"Renderer.render in {where}; short video ({short['frames']} frames) "
+        f"{_fmt(short['video_render_fps'])} fps; the model alone "
+        f"{_fmt(short['render_fps'])} fps",
+    )
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
