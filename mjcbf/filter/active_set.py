@@ -127,7 +127,6 @@ class ActiveSetGuess:
             rhs[n] = 1.0
             self._kkt.append((K, rhs))
         self.certified = 0  # QPs answered here
-        self.guesses_tried = 0  # KKT systems solved, certified or not
 
     def _set_bounds(self, lb: np.ndarray | None, ub: np.ndarray | None) -> None:
         """Constraint rows [C; I_lb; -I_ub] with their bounds, rewritten when the bounds change."""
@@ -192,7 +191,6 @@ class ActiveSetGuess:
             np.take(A, rows, axis=0, out=AW)
             np.negative(AW[:, :n].T, out=K[:n, n + 1 :])
             sol, info = lapack.dgesv(K, rhs)[2:]
-            self.guesses_tried += 1
             if info != 0:  # singular: dependent constraints in the guess
                 break
             margin = A @ sol[: n + 1]
