@@ -57,6 +57,8 @@ _EXPORTS = {
     "Rollout": "mjcbf.sim.rollout",
     "compute_metrics": "mjcbf.sim.metrics",
     "analyze": "mjcbf.singularity",
+    "StateLimitBarrier": "mjcbf.barriers.state_limits",
+    "menagerie_path": "mjcbf.menagerie",
     # scenarios: loading, building, running
     "Scenario": "mjcbf.scenario.model",
     "load_scenario": "mjcbf.scenario.loader",
@@ -104,6 +106,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "Setup",
+    "StateLimitBarrier",
     "TaskSpaceController",
     "TwoLinkAnalyticBarrier",
     "VideoUnavailable",
@@ -117,6 +120,7 @@ __all__ = [
     "load_scenario",
     "make_class_k",
     "make_solver",
+    "menagerie_path",
     "register_barrier_type",
     "register_case",
     "run_scenario",
@@ -157,6 +161,7 @@ if TYPE_CHECKING:
     from mjcbf.barriers.base import Barrier, BarrierValues
     from mjcbf.barriers.class_k import LinearClassK, OddQuadraticClassK, make_class_k
     from mjcbf.barriers.eigenvalue import EigenvalueBarrier
+    from mjcbf.barriers.state_limits import StateLimitBarrier
     from mjcbf.barriers.types import BarrierType
     from mjcbf.case import BenchSettings, Case
     from mjcbf.cases.arm.system import MujocoArm
@@ -175,6 +180,7 @@ if TYPE_CHECKING:
         VideoUnavailable,
     )
     from mjcbf.filter.safety_filter import CbfProblem, FilterResult, SafetyFilter
+    from mjcbf.menagerie import menagerie_path
     from mjcbf.qp import make_solver, solver_names
     from mjcbf.qp.base import QpSolution, QpSolver
     from mjcbf.registry import case_names, get_case, register_barrier_type, register_case

@@ -92,10 +92,18 @@ class Case:
         """Warnings about a scenario that runs but may not do what the user expects."""
         return []
 
+    def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
+        """What the scenario left to defaults and the case chose (printed by ``mjcbf run``)."""
+        return []
+
     # --- outputs --------------------------------------------------------------------------
     def extra_metrics(self, scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
         """Metrics of the case's own, added to metrics.json (keys in ``metric_keys``)."""
         return {}
+
+    def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:
+        """The case's metrics that a sweep of ``scn`` keeps (one column each)."""
+        return self.metric_keys
 
     def write_plots(
         self,

@@ -345,9 +345,15 @@ def test_unknown_solver_names() -> None:
         make_solver("qpsolvers:no_such_backend", 2, 1, False)
 
 
-def test_over_actuated_filter_requires_gamma() -> None:
-    with pytest.raises(ValueError, match="Gamma"):
-        SafetyFilter(StubSystem(2, 3), [StubBarrier(1, 3)])
+def test_over_actuated_filter_gets_a_default_gamma() -> None:
+    """d < m: Q = phi^T W phi alone is singular; Gamma defaults to 1e-3 of the mean gain."""
+    system = StubSystem(2, 3)
+    system.phi = np.array([[1.0, 0.0, 2.0], [0.0, 3.0, 0.0]])
+    flt = SafetyFilter(system, [StubBarrier(1, 3)])
+    np.testing.assert_allclose(flt.gamma_reg, 1e-3 * (1 + 4 + 9) / 3 * np.eye(3))
+    assert np.linalg.eigvalsh(flt.compute_cost_matrix(np.zeros(3))).min() > 0
+    given = SafetyFilter(system, [StubBarrier(1, 3)], gamma_reg=[0.1, 0.2, 0.3])
+    np.testing.assert_allclose(given.gamma_reg, np.diag([0.1, 0.2, 0.3]))
 
 
 def test_filter_describe() -> None:

@@ -285,14 +285,11 @@ def test_arbitrary_mjcf_with_orientation_rows(tmp_path: Path) -> None:
 
 
 def test_arbitrary_mjcf_errors_list_the_models_names(tmp_path: Path) -> None:
-    scn = load_scenario(_chain_scenario(tmp_path, **{"system.site": "tool"}))
-    from mjcbf.app.build import build
-
+    # Found when the scenario is read, before anything is built.
     with pytest.raises(ScenarioError, match=r"system\.site: .*'tool'.*\['gripper'\]"):
-        build(scn)
-    scn = load_scenario(_chain_scenario(tmp_path, **{"system.joints": ["yaw", "roll", "extend"]}))
+        load_scenario(_chain_scenario(tmp_path, **{"system.site": "tool"}))
     with pytest.raises(ScenarioError, match=r"system\.joints: .*'roll'.*\['yaw', 'pitch'"):
-        build(scn)
+        load_scenario(_chain_scenario(tmp_path, **{"system.joints": ["yaw", "roll", "extend"]}))
 
 
 def test_waypoint_orientation_as_quat_or_rpy(tmp_path: Path) -> None:

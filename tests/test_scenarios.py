@@ -57,7 +57,11 @@ def test_scenario_loads(path: Path) -> None:
     assert scn.duration == float(raw["simulation"]["duration"])
     assert scn.control_dt == float(raw["simulation"]["control_dt"])
     assert scn.system_type == raw["system"]["type"] and scn.barrier.type == raw["barrier"]["type"]
-    np.testing.assert_allclose(scn.system.initial_state, raw["system"]["initial_state"])
+    initial = raw["system"]["initial_state"]
+    if isinstance(initial, dict):  # a keyframe of the model: one value per chosen joint
+        assert len(scn.system.initial_state) == len(scn.system.chosen_joints)
+    else:
+        np.testing.assert_allclose(scn.system.initial_state, initial)
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)

@@ -7,7 +7,7 @@ Everything specific to a system comes from the scenario's case and barrier type
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TextIO
 
 import numpy as np
@@ -15,7 +15,7 @@ import numpy as np
 from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import make_class_k
 from mjcbf.control.controllers import TaskSpaceController
-from mjcbf.exceptions import QpError, ScenarioError
+from mjcbf.exceptions import ModelError, QpError, ScenarioError
 from mjcbf.filter.safety_filter import SafetyFilter
 from mjcbf.scenario.model import Scenario
 from mjcbf.systems.base import ControlAffineSystem
@@ -31,30 +31,29 @@ class Setup:
     barriers: list[Barrier]
     safety_filter: SafetyFilter | None
     warnings: list[str]
+    #: what the case chose where the scenario left a default (e.g. the joints)
+    notes: list[str] = field(default_factory=list)
 
 
 def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None) -> Setup:
     """Fresh objects for one run of ``scn``; ``cbf=False`` builds no filter (the barriers are
     still built, to be monitored). ``log`` receives progress (default stderr)."""
     system = scn.case.build_system(scn)
+    x0 = system.state()
     scn.barrier_type.check(scn, system)
     barriers = scn.barrier_type.build(scn, system, log=log or sys.stderr)
     flt = build_filter(scn, system, barriers) if cbf else None
     warnings = setup_warnings(scn, system, barriers)
-    system.set_state(scn.system.initial_state)  # the checks must leave no trace
-    return Setup(scn, system, build_controller(scn, system), barriers, flt, warnings)
+    system.set_state(x0)  # the checks must leave no trace
+    notes = scn.case.setup_notes(scn, system)
+    return Setup(scn, system, build_controller(scn, system), barriers, flt, warnings, notes)
 
 
 def build_filter(
     scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
 ) -> SafetyFilter:
     f = scn.filter
-    gamma_reg = None if f.gamma_reg is None else np.diag(f.gamma_reg)
-    if gamma_reg is None and system.n_task < system.n_input:
-        raise ScenarioError(
-            f"{scn.file}: filter.gamma_reg: required when the task has fewer dimensions "
-            f"({system.n_task}) than inputs ({system.n_input}): Q = phi^T W phi is singular"
-        )
+    gamma_reg = None if f.gamma_reg is None else np.diag(f.gamma_reg)  # d < m: a default
     try:
         return SafetyFilter(
             system,
@@ -69,9 +68,12 @@ def build_filter(
             regularization=f.regularization,
             single_row_closed_form=f.single_row_closed_form,
             active_set_guess=f.active_set_guess,
+            velocity_limit=f.velocity_limit,
         )
     except QpError as exc:
         raise ScenarioError(f"{scn.file}: filter.solver: {exc}") from None
+    except ModelError as exc:  # e.g. input_lower above -velocity_limit's upper side
+        raise ScenarioError(f"{scn.file}: filter: {exc}") from None
 
 
 def build_controller(scn: Scenario, system: ControlAffineSystem) -> TaskSpaceController:

@@ -106,6 +106,9 @@ def compare_scenario(
         "control_dt": scn.control_dt,
         "methods": {},
     }
+    bounds = input_bounds(scn)
+    if bounds is not None:
+        out["input_bounds"] = {"lower": bounds[0].tolist(), "upper": bounds[1].tolist()}
     rollouts = {}
     for method in methods or METHODS:
         entry, rollout, err = _run_method(scn, method, out, log)
@@ -117,6 +120,19 @@ def compare_scenario(
     return out
 
 
+def input_bounds(scn: Scenario) -> tuple[np.ndarray, np.ndarray] | None:
+    """The filter's input bounds (input_lower / upper and velocity_limit), or None."""
+    f = scn.filter
+    if f.input_lower is None and f.input_upper is None and f.velocity_limit is None:
+        return None
+    m = len(next(v for v in (f.input_lower, f.input_upper, f.velocity_limit) if v is not None))
+    lower = np.full(m, -np.inf) if f.input_lower is None else f.input_lower.copy()
+    upper = np.full(m, np.inf) if f.input_upper is None else f.input_upper.copy()
+    if f.velocity_limit is not None:
+        lower, upper = np.maximum(lower, -f.velocity_limit), np.minimum(upper, f.velocity_limit)
+    return lower, upper
+
+
 def _run_method(
     scn: Scenario, method: str, out: dict, log: TextIO | None
 ) -> tuple[dict, Any, np.ndarray]:
@@ -125,6 +141,7 @@ def _run_method(
     from mjcbf.app.build import build
     from mjcbf.control.baselines import (
         METHOD_LABELS,
+        SaturatedController,
         TimedController,
         make_controller,
         resolve_settings,
@@ -141,9 +158,11 @@ def _run_method(
         out["components"] = list(scn.system.components)
         out["joints"] = list(system.state_names() or [])
     reference = scn.controller.reference.build()
-    controller = TimedController(
-        make_controller(method, system, reference, scn.controller.kp, out["settings"])
-    )
+    nominal: Any = make_controller(method, system, reference, scn.controller.kp, out["settings"])
+    bounds = input_bounds(scn)
+    if bounds is not None and method != "cbf":  # the CBF's QP has them as a box
+        nominal = SaturatedController(nominal, *bounds)
+    controller = TimedController(nominal)
     if log is not None:
         print(f"compare: {method} ({METHOD_LABELS[method]})", file=log)
     r = simulate(
@@ -285,6 +304,15 @@ def markdown_table(result: dict) -> str:
             _fmt(e["step_time_us_median"], ".0f"),
         ]
         lines.append("| " + " | ".join(row) + " |")
+    if "input_bounds" in result:
+        b = result["input_bounds"]
+        lo, hi = (", ".join(_fmt(v) for v in b[k]) for k in ("lower", "upper"))
+        lines += [
+            "",
+            f"Every method's input is held in the same bounds [{lo}] .. [{hi}] "
+            "(filter.input_lower / input_upper / velocity_limit): the baselines' commands "
+            "saturate at them, the CBF's QP has them as a box.",
+        ]
     s = result["summary"]
     if "cbf_min_sigma" in s:
         lines += [

@@ -103,6 +103,8 @@ class _Run:
         t0 = time.perf_counter()
         self.rollout, self.metrics, self.setup = simulate_scenario(self.scn, self.cbf)
         self.phase_s["simulate_s"] += time.perf_counter() - t0
+        for note in self.setup.notes:
+            print(f"mjcbf: {note}", file=self.log)
         for warning in self.setup.warnings:
             print(f"mjcbf: warning: {warning}", file=self.log)
 

@@ -15,14 +15,19 @@ import numpy as np
 from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import CLASS_K_TYPES
 from mjcbf.barriers.eigenvalue import EigenvalueBarrier
+from mjcbf.barriers.state_limits import StateLimitBarrier
 from mjcbf.exceptions import ScenarioError
-from mjcbf.scenario.model import BarrierConfig
+from mjcbf.scenario.model import BarrierConfig, EigenvalueBarrierConfig
 from mjcbf.singularity import compute_gram
 from mjcbf.systems.base import ControlAffineSystem
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
     from mjcbf.scenario.schema import Section
+
+
+#: default margin of the joint-limit rows [rad or m]: h = q - (lo + margin), (hi - margin) - q
+JOINT_LIMIT_MARGIN = 0.05
 
 
 class BarrierType:
@@ -55,17 +60,34 @@ class BarrierType:
 
 class EigenvalueType(BarrierType):
     """``eigenvalue``: h_i = lambda_i(M) - eps on every eigenvalue of M, on any system that
-    gives d phi/dx (:class:`~mjcbf.barriers.EigenvalueBarrier`)."""
+    gives d phi/dx (:class:`~mjcbf.barriers.EigenvalueBarrier`); plus, where the system's
+    state has limits (an arm's joint ranges), their rows (``joint_limits``, default on)."""
 
     name = "eigenvalue"
 
-    def parse(self, sec: Section) -> BarrierConfig:
-        return BarrierConfig(
+    def parse(self, sec: Section) -> EigenvalueBarrierConfig:
+        return EigenvalueBarrierConfig(
             type=self.name,
             eps=sec.number("eps", min=0, strict_min=True),
             class_k=sec.choice("class_k", tuple(CLASS_K_TYPES), "linear"),
             gamma=sec.number("gamma", 1.0, min=0, strict_min=True, unit="1/s"),
+            joint_limits=sec.boolean("joint_limits", None) if sec.has("joint_limits") else None,
+            joint_limit_margin=sec.number(
+                "joint_limit_margin", JOINT_LIMIT_MARGIN, min=0, unit="rad or m"
+            ),
         )
+
+    def limit_barriers(self, scn: Scenario, system: ControlAffineSystem) -> list[Barrier]:
+        """The state-limit rows: on unless ``barrier.joint_limits: false``, where the system
+        has limits."""
+        cfg = scn.barrier
+        if not isinstance(cfg, EigenvalueBarrierConfig) or cfg.joint_limits is False:
+            return []
+        try:
+            limits = StateLimitBarrier.for_system(system, cfg.joint_limit_margin)
+        except ValueError as exc:  # a range narrower than twice the margin
+            raise ScenarioError(f"{scn.file}: barrier.joint_limit_margin: {exc}") from None
+        return [limits] if limits is not None and limits.n_rows else []
 
     def check(self, scn: Scenario, system: ControlAffineSystem) -> None:
         rng = np.random.default_rng(0)
@@ -78,7 +100,8 @@ class EigenvalueType(BarrierType):
     def build(
         self, scn: Scenario, system: ControlAffineSystem, log: TextIO | None = None
     ) -> list[Barrier]:
-        return [EigenvalueBarrier(system, eps=scn.barrier.eps)]
+        barrier = EigenvalueBarrier(system, eps=scn.barrier.eps)
+        return [barrier, *self.limit_barriers(scn, system)]
 
 
 def refuse_unsatisfiable_eps(scn: Scenario, best: float, how: str) -> None:

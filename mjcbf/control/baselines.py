@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -223,15 +224,27 @@ class VelocityScalingController(_Nominal):
 class TimedController:
     """Wraps a controller and records the wall time of each ``compute`` call [s]."""
 
-    def __init__(self, controller) -> None:
+    def __init__(self, controller: Any) -> None:
         self.controller = controller
         self.times: list[float] = []
 
-    def compute(self, t: float, x: np.ndarray):
+    def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t0 = time.perf_counter()
         out = self.controller.compute(t, x)
         self.times.append(time.perf_counter() - t0)
         return out
+
+
+class SaturatedController:
+    """Wraps a controller and clips its input into [lower, upper] (m,) each: what a robot's
+    velocity limits do to a command that exceeds them."""
+
+    def __init__(self, controller: Any, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.controller, self.lower, self.upper = controller, lower, upper
+
+    def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        u, z_ref = self.controller.compute(t, x)
+        return np.clip(u, self.lower, self.upper), z_ref
 
 
 def make_controller(

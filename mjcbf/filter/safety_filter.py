@@ -39,7 +39,7 @@ import numpy as np
 
 from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
-from mjcbf.exceptions import NoSolutionFound, QpError
+from mjcbf.exceptions import ModelError, NoSolutionFound, QpError
 from mjcbf.filter.active_set import GuessThenSolve, project_onto_row
 from mjcbf.qp import INF, QpSolution, QpSolver, make_solver
 from mjcbf.systems.base import ControlAffineSystem
@@ -97,7 +97,14 @@ def _exact(u: np.ndarray, h: np.ndarray, active: np.ndarray, status: str, t0: fl
 
 
 class SafetyFilter:
-    """Minimally modifies a nominal input so every barrier row holds."""
+    """Minimally modifies a nominal input so every barrier row holds.
+
+    Sizes come from ``system`` (d task rows, m inputs). ``weight`` W is (d,) (its diagonal) or
+    (d, d); ``gamma_reg`` Gamma is (m,) or (m, m) (default when d < m: see
+    ``default_gamma_reg``); ``input_lower`` / ``input_upper`` [input units] are (m,) or one
+    number; ``velocity_limit`` (> 0, one number or (m,)) adds the box |u_j| <= v_j. A wrong
+    shape or value raises ModelError naming the argument.
+    """
 
     def __init__(
         self,
@@ -106,27 +113,43 @@ class SafetyFilter:
         class_k: ClassK | None = None,
         weight: np.ndarray | None = None,
         gamma_reg: np.ndarray | None = None,
-        input_lower: np.ndarray | None = None,
-        input_upper: np.ndarray | None = None,
+        input_lower: np.ndarray | float | None = None,
+        input_upper: np.ndarray | float | None = None,
         solver: str = "proxsuite",
         slack_penalty: float | None = None,
         regularization: float = 1e-9,
         single_row_closed_form: bool = True,
         active_set_guess: bool = True,
         active_tolerance: float = 1e-7,
+        velocity_limit: np.ndarray | float | None = None,
     ) -> None:
+        if not isinstance(system, ControlAffineSystem):
+            raise ModelError(
+                f"system must be a mjcbf.ControlAffineSystem, got {type(system).__name__}"
+            )
         m, d = system.n_input, system.n_task
         self.system = system
         self.barriers = list(barriers)
+        for b in self.barriers:
+            if not isinstance(b, Barrier):
+                raise ModelError(f"barriers must be mjcbf.Barrier objects, got {type(b).__name__}")
         self.class_k = class_k or LinearClassK(1.0)
-        self.weight = np.eye(d) if weight is None else np.asarray(weight, dtype=float)
+        self.weight = _matrix_arg("weight", weight, d, "task units")
         self._unit_weight = bool(np.array_equal(self.weight, np.eye(d)))
         if gamma_reg is None and d < m:
-            raise ValueError("over-actuated system (d < m): a regularization Gamma is required")
-        self.gamma_reg = None if gamma_reg is None else np.asarray(gamma_reg, dtype=float)
-        self.has_bounds = input_lower is not None or input_upper is not None
-        self.lower = np.full(m, -INF) if input_lower is None else np.asarray(input_lower, float)
-        self.upper = np.full(m, INF) if input_upper is None else np.asarray(input_upper, float)
+            gamma_reg = default_gamma_reg(system, self.weight)
+        self.gamma_reg = None if gamma_reg is None else _matrix_arg("gamma_reg", gamma_reg, m, "")
+        lower = _vector_arg("input_lower", input_lower, m, -INF)
+        upper = _vector_arg("input_upper", input_upper, m, INF)
+        if velocity_limit is not None:
+            vmax = _vector_arg("velocity_limit", velocity_limit, m, INF)
+            if not (vmax > 0).all():
+                raise ModelError(f"velocity_limit must be > 0, got {np.asarray(velocity_limit)}")
+            lower, upper = np.maximum(lower, -vmax), np.minimum(upper, vmax)
+        if (lower > upper).any():
+            raise ModelError("input_lower must not exceed input_upper (or -velocity_limit)")
+        self.has_bounds = bool((lower > -INF).any() or (upper < INF).any())
+        self.lower, self.upper = lower, upper
         self.slack_penalty = slack_penalty
         self.regularization = regularization
         self.active_tolerance = active_tolerance
@@ -185,6 +208,28 @@ class SafetyFilter:
             Q += self.gamma_reg
         return Q
 
+    def task_space_input(self, x: np.ndarray, task_velocity: np.ndarray) -> np.ndarray:
+        """The input (m,) that minimizes the filter's own cost for a desired task velocity
+        zdot (d,) without the rows: (Q + reg)^-1 phi^T W (zdot - J f), in the filter's
+        normalization, so the QP with this v is exactly the task-space QP."""
+        zdot = np.asarray(task_velocity, dtype=float)
+        if zdot.shape != (self.system.n_task,):
+            raise ModelError(
+                f"task_velocity must be ({self.system.n_task},) [task units/s], got {zdot.shape}"
+            )
+        sys = self.system
+        phi = sys.compute_phi(x)
+        if not sys.driftless:
+            zdot = zdot - sys.task_jacobian(x) @ sys.drift(x)
+        rhs = phi.T @ (zdot if self._unit_weight else self.weight @ zdot)
+        Q = self.compute_cost_matrix(x)
+        q_scale = Q.trace() / self._m
+        if q_scale > 0:
+            Q /= q_scale
+            rhs /= q_scale
+        Q += self._reg_eye
+        return np.linalg.solve(Q, rhs)
+
     def evaluate_barriers(self, x: np.ndarray) -> list[BarrierValues]:
         """Every barrier's values and gradients at x."""
         return [b.evaluate(self.system, x) for b in self.barriers]
@@ -241,9 +286,22 @@ class SafetyFilter:
         scale = self._fill(x, v, A, b)
         return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
 
-    def filter(self, x: np.ndarray, v: np.ndarray) -> FilterResult:
-        """Safe input closest to v in the task-space metric Q(x)."""
+    def filter(
+        self, x: np.ndarray, v: np.ndarray | None = None, *, task_velocity: np.ndarray | None = None
+    ) -> FilterResult:
+        """The safe input at state x closest to the nominal one, in the task-space metric Q(x).
+
+        Give the nominal either as an input ``v`` (m,) [input units, e.g. rad/s], or as a
+        desired task velocity ``task_velocity`` (d,) [task units/s]: then the cost is the
+        paper's ``|phi u + J f - zdot|_W^2 + u^T Gamma u`` itself, no pseudo-inverse needed.
+        """
         t0 = time.perf_counter()
+        if task_velocity is not None:
+            if v is not None:
+                raise ModelError("give the nominal input v or task_velocity, not both")
+            v = self.task_space_input(x, task_velocity)
+        elif v is None:
+            raise ModelError("filter() needs the nominal input v or task_velocity")
         v = np.asarray(v, dtype=float)
         h, A, b = self._rows(x)
         # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
@@ -449,3 +507,48 @@ class SafetyFilter:
             "input_bounds": bool(self.has_bounds),
             "fallback_steps": self.fallback_steps,
         }
+
+
+def _matrix_arg(name: str, value: np.ndarray | None, size: int, unit: str) -> np.ndarray:
+    """A (size, size) matrix argument given as its diagonal (size,), the matrix, or None (I)."""
+    if value is None:
+        return np.eye(size)
+    a = np.asarray(value, dtype=float)
+    if a.shape == (size,):
+        a = np.diag(a)
+    if a.shape != (size, size) or not np.isfinite(a).all():
+        raise ModelError(
+            f"{name} must be ({size},) (a diagonal) or ({size}, {size}) finite numbers, got shape "
+            f"{np.shape(value)}"
+        )
+    return a
+
+
+def _vector_arg(
+    name: str, value: np.ndarray | float | None, size: int, absent: float
+) -> np.ndarray:
+    """A (size,) argument: None (``absent`` everywhere), one number, or (size,) numbers."""
+    if value is None:
+        return np.full(size, absent)
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = np.full(size, float(a))
+    if a.shape != (size,) or np.isnan(a).any():
+        raise ModelError(
+            f"{name} must be one number or ({size},) numbers, got shape {np.shape(value)}"
+        )
+    return a.copy()
+
+
+#: Gamma = GAMMA_REG_FRACTION * |phi(x0)|_F^2 / m * I when d < m and none is given
+GAMMA_REG_FRACTION = 1e-3
+
+
+def default_gamma_reg(system: ControlAffineSystem, weight: np.ndarray | None = None) -> np.ndarray:
+    """Gamma for a redundant system (d < m), where Q = phi^T W phi alone is singular: 1e-3 of
+    the mean input gain at the current state, ``1e-3 trace(phi^T W phi) / m * I`` [task units^2
+    per input unit^2] (it picks the least-effort input among the equally good ones)."""
+    phi = system.compute_phi(system.state())
+    W = np.eye(phi.shape[0]) if weight is None else weight
+    gain = float(np.trace(phi.T @ W @ phi)) / phi.shape[1]
+    return GAMMA_REG_FRACTION * max(gain, 1e-12) * np.eye(phi.shape[1])

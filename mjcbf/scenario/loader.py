@@ -178,6 +178,9 @@ def _filter(top: Section, d: int, m: int) -> FilterConfig:
         regularization=flt.number("regularization", 1e-9, min=0),
         single_row_closed_form=flt.boolean("single_row_closed_form", True),
         active_set_guess=flt.boolean("active_set_guess", True),
+        velocity_limit=flt.vector(
+            "velocity_limit", m, None, min=0, strict_min=True, unit="input units, e.g. rad/s"
+        ),
     )
     if cfg.input_lower is not None and cfg.input_upper is not None:
         if np.any(cfg.input_lower > cfg.input_upper):

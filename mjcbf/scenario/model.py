@@ -78,6 +78,14 @@ class BarrierConfig:
 
 
 @dataclass
+class EigenvalueBarrierConfig(BarrierConfig):
+    """The eigenvalue barrier types' keys: and the state-limit rows with them."""
+
+    joint_limits: bool | None = None  # None: on where the system's state has limits
+    joint_limit_margin: float = 0.05  # [rad or m]
+
+
+@dataclass
 class FilterConfig:
     solver: str
     weight: np.ndarray | None  # diagonal of W
@@ -88,6 +96,7 @@ class FilterConfig:
     regularization: float
     single_row_closed_form: bool  # exact projection instead of the solver for one row
     active_set_guess: bool  # certified active-set guess before the solver
+    velocity_limit: np.ndarray | None = None  # |u_j| <= v_j: a box, with input_lower/upper
 
 
 @dataclass

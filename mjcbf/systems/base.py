@@ -54,6 +54,11 @@ class ControlAffineSystem(ABC):
     def task_jacobian(self, x: np.ndarray) -> np.ndarray:
         """J(x) = d gamma / dx (d, n)."""
 
+    def state_limits(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lower, upper) bounds of the state (n,) each, +-inf where unbounded; None: none at
+        all. Barriers may keep the state inside them (e.g. an arm's joint ranges)."""
+        return None
+
     def state_names(self) -> list[str] | None:
         """Names of the state's entries, for figures (None: numbered)."""
         return None

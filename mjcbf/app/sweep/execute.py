@@ -70,7 +70,7 @@ def execute_run(task: dict) -> dict:
     try:
         registry.register_all(task.get("registrations", []))
         scn = load_scenario(task["base"], list(task["overrides"]))
-        case_keys = scn.case.metric_keys
+        case_keys = scn.case.sweep_metric_keys(scn)
         if task["cbf"]:
             _, filtered, _ = simulate_scenario(scn, cbf=True)
             record["filtered"] = kept_metrics(filtered, case_keys)

@@ -10,7 +10,6 @@ import numpy as np
 from mjcbf.barriers.types import BarrierType
 from mjcbf.case import BenchSettings, Case
 from mjcbf.cases.arm.two_link import TwoLinkAnalyticType
-from mjcbf.exceptions import ModelError, ScenarioError
 
 if TYPE_CHECKING:
     from mjcbf.app.build import Setup
@@ -28,8 +27,10 @@ class ArmCase(Case):
     when the case registers."""
 
     name = "mujoco_arm"
-    description = "a MuJoCo arm's joints as the inputs (qdot = u), a site's pose as the task"
+    description = "a MuJoCo arm's joints as the inputs (qdot = u), a task point's pose the task"
     barrier_types = ("two_link_analytic", "eigenvalue")
+    #: [steps], [rad or m]: every run, with or without the filter (0 where no joint is limited)
+    metric_keys = ("joint_range_violation_steps", "max_joint_range_violation")
     bench = BenchSettings(
         quick_overrides=("simulation.duration=2.0", "video.duration=0.5"),
         rollout_repeats=5,
@@ -48,14 +49,14 @@ class ArmCase(Case):
         return parse_arm(sec, base)
 
     def input_count(self, cfg: ArmConfig) -> int:
-        return len(cfg.initial_state)
+        return len(cfg.chosen_joints)
 
     def parse_reference(self, ctl: Section, cfg: ArmConfig) -> WaypointsConfig:
         from mjcbf.cases.arm.config import waypoint_target
         from mjcbf.scenario.loader import parse_waypoints
 
-        # quat / rpy for rotation rows
-        return parse_waypoints(ctl, lambda wp: waypoint_target(wp, cfg.components))
+        arm = cfg.arm()  # quat / rpy for rotation rows; joints by forward kinematics
+        return parse_waypoints(ctl, lambda wp: waypoint_target(wp, cfg.components, arm))
 
     # --- building -------------------------------------------------------------------------
     def build_system(self, scn: Scenario) -> MujocoArm:
@@ -63,29 +64,41 @@ class ArmCase(Case):
         from mjcbf.models import load_model
 
         cfg = scn.system
-        model = load_model(scn, cfg.model)
-        try:
-            system = MujocoArm(model, site=cfg.site, joints=cfg.joints, components=cfg.components)
-        except ModelError as exc:
-            text = str(exc)
-            key = "site" if "site" in text else "joints" if "joint" in text else "task_components"
-            raise ScenarioError(f"{scn.file}: system.{key}: {exc}") from None
-        if len(cfg.initial_state) != system.n_state:
-            raise ScenarioError(
-                f"{scn.file}: system.initial_state: must have {system.n_state} entries "
-                f"(one per joint {system.joint_names}), got {len(cfg.initial_state)}"
-            )
+        system = MujocoArm(  # the names were checked when the scenario was read
+            load_model(scn, cfg.model),
+            site=cfg.site,
+            joints=cfg.chosen_joints,
+            components=cfg.components,
+            body=cfg.body,
+            offset=cfg.offset,
+        )
         system.set_state(cfg.initial_state)
         return system
 
     def setup_warnings(
         self, scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
     ) -> list[str]:
-        """A waypoint beyond the arm's reach: the arm will stretch into the singularity."""
+        """A waypoint beyond the arm's reach (the arm will stretch into the singularity), and
+        parts of the model the kinematic plant does not simulate."""
         from mjcbf.cases.arm.system import MujocoArm
 
         assert isinstance(system, MujocoArm)
         warnings = []
+        m = system.model
+        ignored = [
+            f"{n} {what}"
+            for n, what in (
+                (m.nu, "actuators"),
+                (m.neq, "equality constraints"),
+                (m.ntendon, "tendons"),
+            )
+            if n
+        ]
+        if ignored:
+            warnings.append(
+                f"{scn.file}: system.model: the model's {', '.join(ignored)} are not simulated: "
+                "the arm is kinematic, qdot = u on the chosen joints (the others hold still)"
+            )
         reach = sum(system.planar_link_lengths())
         anchor = system.first_joint_anchor()
         for k, w in enumerate(scn.controller.waypoints or []):
@@ -98,7 +111,35 @@ class ArmCase(Case):
                 )
         return warnings
 
+    def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
+        from mjcbf.cases.arm.system import MujocoArm
+
+        assert isinstance(system, MujocoArm)
+        if scn.system.joints is not None:
+            return []
+        return [
+            f"system.joints: {system.joint_names} (not given: the hinge and slide joints on the "
+            f"chain from the world to {system.task_point})"
+        ]
+
     # --- outputs --------------------------------------------------------------------------
+    def extra_metrics(self, scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
+        """How often and how far the joints left their ranges (the model's, without margin)."""
+        from mjcbf.cases.arm.system import MujocoArm
+
+        assert isinstance(setup.system, MujocoArm)
+        lo, hi = setup.system.joint_limits()
+        outside = np.maximum(lo - rollout.x, rollout.x - hi) if rollout.steps else np.zeros((0, 1))
+        worst = outside.max(axis=1) if outside.size else np.zeros(0)
+        return {
+            "joint_range_violation_steps": int(np.sum(worst > 0.0)),
+            "max_joint_range_violation": float(max(worst.max(initial=0.0), 0.0)),
+        }
+
+    def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:
+        """The joint-range columns only where a chosen joint is limited (else they are 0)."""
+        return self.metric_keys if scn.system.limited else ()
+
     def render_video(
         self,
         scn: Scenario,

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,39 +15,129 @@ from mjcbf.cases.arm.orientation import (
     rpy_to_quat,
     split_components,
 )
+from mjcbf.exceptions import ModelError
 from mjcbf.scenario.schema import Section
+
+if TYPE_CHECKING:
+    from mjcbf.cases.arm.system import MujocoArm
 
 
 @dataclass
 class ArmConfig:
+    """The ``system`` section of an arm, resolved against its model while it is read (joints
+    chosen, keyframe looked up), so that everything after sees plain values."""
+
     model: Path
-    site: str
-    joints: list[str] | None
+    site: str | None
+    joints: list[str] | None  # as given (None: the chain to the task point)
     components: list[str]
-    initial_state: np.ndarray  # [rad or m], one entry per joint
+    initial_state: np.ndarray  # [rad or m], one entry per chosen joint
+    body: str | None = None
+    offset: np.ndarray | None = None  # [m] in the body frame
+    chosen_joints: list[str] = field(default_factory=list)
+    #: any chosen joint limited in the model
+    limited: bool = False
+
+    def arm(self, data: Any = None) -> MujocoArm:
+        """A MujocoArm of the model as read (the shared probe model: for kinematics only)."""
+        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.models import probe_model
+
+        return MujocoArm(
+            probe_model(self.model, "", "system.model"),
+            site=self.site,
+            joints=self.chosen_joints,
+            components=self.components,
+            body=self.body,
+            offset=self.offset,
+            data=data,
+        )
 
 
 def parse_arm(sec: Section, base: Path) -> ArmConfig:
+    from mjcbf.models import model_path, probe_model
+
     cfg = ArmConfig(
-        model=sec.path_to("model", base),
-        site=sec.string("site"),
+        model=model_path(sec, "model", base),
+        site=sec.string("site", None),
+        body=sec.string("body", None),
+        offset=sec.vector("offset", 3, None, unit="m"),
         joints=sec.strings("joints", None),
         components=sec.strings("task_components", ["x", "y"]) or ["x", "y"],
-        initial_state=sec.vector("initial_state", unit="rad"),
+        initial_state=np.zeros(0),
     )
-    if cfg.joints is not None and len(cfg.joints) != len(cfg.initial_state):
-        sec.fail("initial_state", f"must have one entry per joint ({len(cfg.joints)})")
+    if cfg.site is not None and cfg.body is not None:
+        sec.fail("body", "give exactly one of site and body (the task point), not both")
+    if cfg.site is None and cfg.body is None:
+        sec.fail("site", "is required (or body: a point fixed in a body as the task point)")
+    if cfg.offset is not None and cfg.site is not None:
+        sec.fail("offset", "applies to a body task point; a site has its own position")
+    initial = sec.raw("initial_state")
+    if not isinstance(initial, dict):
+        cfg.initial_state = sec.vector("initial_state", unit="rad")
+        if cfg.joints is not None and len(cfg.joints) != len(cfg.initial_state):
+            sec.fail("initial_state", f"must have one entry per joint ({len(cfg.joints)})")
+    sec.finish()  # unknown keys first, then what the model says
+    arm = _arm_of(sec, cfg, probe_model(cfg.model, sec.file))
+    cfg.chosen_joints = list(arm.joint_names)
+    lo, hi = arm.joint_limits()
+    cfg.limited = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+    if isinstance(initial, dict):
+        ks = Section(initial, sec.file, sec.key("initial_state"))
+        name = ks.string("keyframe")
+        ks.finish()
+        try:
+            cfg.initial_state = arm.keyframe_state(name)
+        except ModelError as exc:
+            ks.fail("keyframe", str(exc))
+    elif len(cfg.initial_state) != arm.n_state:
+        sec.fail(
+            "initial_state",
+            f"must have {arm.n_state} entries (one per joint {arm.joint_names}), got "
+            f"{len(cfg.initial_state)}",
+        )
     return cfg
 
 
-def waypoint_target(wp: Section, components: Sequence[str]) -> np.ndarray:
+def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
+    """The probe arm; a ModelError becomes the error of the key it is about."""
+    from mjcbf.cases.arm.system import MujocoArm
+
+    try:
+        return MujocoArm(
+            model,
+            site=cfg.site,
+            joints=cfg.joints,
+            components=cfg.components,
+            body=cfg.body,
+            offset=cfg.offset,
+        )
+    except ModelError as exc:
+        text = str(exc)
+        key = next(
+            (k for k in ("site", "body", "offset", "task component") if text.startswith(k)),
+            "joints",
+        )
+        sec.fail("task_components" if key == "task component" else key, text)
+
+
+def waypoint_target(
+    wp: Section, components: Sequence[str], arm: MujocoArm | None = None
+) -> np.ndarray:
     """A waypoint's target (d,) from its scenario section ``wp``.
 
     Either ``target`` lists every task component (rotational ones as rotation-vector entries
     [rad]), or, when the task has rotational rows, ``target`` lists only the position components
     (in the task's order; omitted if there are none) and ``quat: [w, x, y, z]`` or
-    ``rpy: [roll, pitch, yaw]`` [rad] gives the orientation.
+    ``rpy: [roll, pitch, yaw]`` [rad] gives the orientation; or ``joints`` gives a joint vector
+    whose task-point pose is the target (forward kinematics of ``arm``).
     """
+    if wp.has("joints") and arm is not None:
+        given = [k for k in ("target", "quat", "rpy") if wp.has(k)]
+        if given:
+            wp.fail(given[0], "give the waypoint as joints or as a target, not both")
+        q = wp.vector("joints", arm.n_state, unit="rad or m")
+        return np.array(arm.task(q), dtype=float)
     pos, rot, _ = split_components(components)
     d = len(components)
     has_quat, has_rpy = wp.has("quat"), wp.has("rpy")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -34,7 +35,15 @@ _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SL
 
 
 class MujocoArm(ControlAffineSystem):
-    """Joint-velocity-controlled arm; x = q of the actuated joints, u = qdot [rad/s or m/s]."""
+    """Joint-velocity-controlled arm; x = q of the chosen joints [rad or m], u = qdot.
+
+    The task point is a site (``site=``) or a point fixed in a body (``body=``, ``offset=`` [m] in
+    the body's frame; default its origin): exactly one of the two. ``joints`` defaults to the
+    hinge and slide joints on the chain from the world to the task point (a gripper's fingers
+    are not on it). With ``data``, the arm reads and writes that MjData (a user's own
+    simulation); otherwise it makes its own. Jacobians are computed on a private scratch copy,
+    so asking for them at any state never disturbs ``data``.
+    """
 
     driftless = True
     identity_input = True
@@ -42,37 +51,26 @@ class MujocoArm(ControlAffineSystem):
     def __init__(
         self,
         model: mujoco.MjModel,
-        site: str,
+        site: str | None = None,
         joints: Sequence[str] | None = None,
         components: Sequence[str] = ("x", "y"),
+        *,
+        body: str | None = None,
+        offset: Sequence[float] | np.ndarray | None = None,
+        data: mujoco.MjData | None = None,
     ) -> None:
+        if not isinstance(model, mujoco.MjModel):
+            raise ModelError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self.model = model
-        self.data = mujoco.MjData(model)
+        self.data = _checked_data(model, data)
         self._scratch = mujoco.MjData(model)
-
-        site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-        if site_id < 0:
-            names = [model.site(i).name for i in range(model.nsite)]
-            raise ModelError(f"site '{site}' does not exist. Available sites: {names}")
-        self.site_id = site_id
-        self.site_body = int(model.site_bodyid[site_id])
-
-        all_joints = [model.joint(i).name for i in range(model.njnt)]
-        if joints is None:
-            joints = [
-                n for i, n in enumerate(all_joints) if int(model.jnt_type[i]) in _SCALAR_JOINTS
-            ]
-        joint_ids = []
-        for name in joints:
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-            if jid < 0:
-                raise ModelError(f"joint '{name}' does not exist. Available joints: {all_joints}")
-            if int(model.jnt_type[jid]) not in _SCALAR_JOINTS:
-                raise ModelError(f"joint '{name}' is not a hinge or slide joint")
-            joint_ids.append(jid)
-        self.joint_names = list(joints)
-        self.qpos_adr = np.array([model.jnt_qposadr[j] for j in joint_ids], dtype=int)
-        self.dof_adr = np.array([model.jnt_dofadr[j] for j in joint_ids], dtype=int)
+        self.site_id, self.point_body, self._offset = _task_point(model, site, body, offset)
+        #: the task point's body (for a site, the site's body)
+        self.site_body = self.point_body
+        self.joint_ids = _joint_ids(model, joints, self.point_body)
+        self.joint_names = [model.joint(j).name for j in self.joint_ids]
+        self.qpos_adr = np.array([model.jnt_qposadr[j] for j in self.joint_ids], dtype=int)
+        self.dof_adr = np.array([model.jnt_dofadr[j] for j in self.joint_ids], dtype=int)
 
         for c in components:
             if c not in TASK_COMPONENTS:
@@ -93,22 +91,64 @@ class MujocoArm(ControlAffineSystem):
         # rotation-vector entry (0-2) of each rotation row, for the SO(3) error
         self._rot_axes = self._axes[rot] - 3
 
-        self.n_state = self.n_input = len(joint_ids)
+        self.n_state = self.n_input = len(self.joint_ids)
         self.n_task = len(self.components)
 
         # Buffers reused every call: the control loop must not allocate what it can keep.
         # jacp and jacr are contiguous row blocks of one (6, nv) array: J is one fancy index.
         self._jac = np.zeros((6, model.nv))
         self._jacp, self._jacr = self._jac[:3], self._jac[3:]
-        self._pose = np.zeros(6)  # site position and rotation vector
+        self._pose = np.zeros(6)  # task point position and rotation vector
+        self._point = np.zeros(3)  # task point position [m], world frame
         self._cached_key = b""
         self._eye = np.eye(self.n_input)
         self._zeros = np.zeros(self.n_state)
-        mujoco.mj_forward(model, self.data)
+        if data is None:
+            mujoco.mj_forward(model, self.data)
 
     @classmethod
-    def from_xml(cls, path: str | Path, **kwargs) -> MujocoArm:
+    def from_xml(cls, path: str | Path, **kwargs: Any) -> MujocoArm:
         return cls(mujoco.MjModel.from_xml_path(str(path)), **kwargs)
+
+    @property
+    def task_point(self) -> str:
+        """What the task rows follow, in words (for messages and figures)."""
+        if self.site_id >= 0:
+            return f"site '{self.model.site(self.site_id).name}'"
+        name = self.model.body(self.point_body).name
+        return f"body '{name}'" + (
+            "" if not self._offset.any() else f" + {self._offset.tolist()} m"
+        )
+
+    def point_position(self, data: mujoco.MjData) -> np.ndarray:
+        """The task point [m] (3,) in world coordinates, from ``data``'s kinematics."""
+        if self.site_id >= 0:
+            return np.array(data.site_xpos[self.site_id])
+        b = self.point_body
+        return data.xpos[b] + data.xmat[b].reshape(3, 3) @ self._offset
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) [rad or m] of the chosen joints, -inf / +inf where unlimited."""
+        m = self.model
+        lo = np.full(self.n_state, -np.inf)
+        hi = np.full(self.n_state, np.inf)
+        for k, j in enumerate(self.joint_ids):
+            if m.jnt_limited[j]:
+                lo[k], hi[k] = m.jnt_range[j]
+        return lo, hi
+
+    def state_limits(self) -> tuple[np.ndarray, np.ndarray] | None:
+        lo, hi = self.joint_limits()
+        return (lo, hi) if np.isfinite(lo).any() or np.isfinite(hi).any() else None
+
+    def keyframe_state(self, name: str) -> np.ndarray:
+        """The chosen joints' values in keyframe ``name`` of the model."""
+        m = self.model
+        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, name)
+        if key < 0:
+            names = [m.key(i).name for i in range(m.nkey)]
+            raise ModelError(f"keyframe '{name}' does not exist. Available keyframes: {names}")
+        return np.array(m.key_qpos[key][self.qpos_adr], dtype=float)
 
     # --- state -----------------------------------------------------------------------------
     def state_names(self) -> list[str]:
@@ -121,8 +161,10 @@ class MujocoArm(ControlAffineSystem):
         return self.data.qpos[self.qpos_adr].copy()
 
     def set_state(self, x: np.ndarray) -> None:
+        """Write the chosen joints' positions (their velocities to zero) and recompute the
+        forward kinematics of ``data``."""
         self.data.qpos[self.qpos_adr] = x
-        self.data.qvel[:] = 0.0
+        self.data.qvel[self.dof_adr] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, u: np.ndarray, dt: float) -> None:
@@ -154,15 +196,23 @@ class MujocoArm(ControlAffineSystem):
             mujoco.mj_kinematics(self.model, s)
             mujoco.mj_comPos(self.model, s)
             jacr = self._jacr if self._has_rotation else None
-            mujoco.mj_jacSite(self.model, s, self._jacp, jacr, self.site_id)
+            if self.site_id >= 0:
+                mujoco.mj_jacSite(self.model, s, self._jacp, jacr, self.site_id)
+                self._point[:] = s.site_xpos[self.site_id]
+                frame = s.site_xmat[self.site_id]
+            else:
+                b = self.point_body
+                frame = s.xmat[b]
+                self._point[:] = s.xpos[b] + frame.reshape(3, 3) @ self._offset
+                mujoco.mj_jac(self.model, s, self._jacp, jacr, self._point, b)
             self._J = self._jac[self._ix]  # a fresh array: earlier results stay valid
             self._J.flags.writeable = False
             if self._has_rotation:
-                self._pose[:3] = s.site_xpos[self.site_id]
-                self._pose[3:] = quat_to_rotvec(mat_to_quat(s.site_xmat[self.site_id]))
+                self._pose[:3] = self._point
+                self._pose[3:] = quat_to_rotvec(mat_to_quat(frame))
                 self._z = self._pose[self._axes]
             else:
-                self._z = s.site_xpos[self.site_id][self._rows]
+                self._z = self._point[self._rows]
             self._z.flags.writeable = False
             self._cached_key = key
         return self._scratch
@@ -202,7 +252,7 @@ class MujocoArm(ControlAffineSystem):
         """
         s = self._prepare(x)
         out = np.empty((self.n_state, self.n_task, self.n_input))
-        point = s.site_xpos[self.site_id]
+        point = self._point
         for k, dof in enumerate(self.dof_adr):
             s.qvel[:] = 0.0
             s.qvel[dof] = 1.0
@@ -217,17 +267,99 @@ class MujocoArm(ControlAffineSystem):
         (fixed for a base joint; empty for an orientation-only task)."""
         s = mujoco.MjData(self.model)
         mujoco.mj_kinematics(self.model, s)
-        j = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, self.joint_names[0])
-        return s.xanchor[j][self._rows].copy()
+        return s.xanchor[self.joint_ids[0]][self._rows].copy()
 
     def planar_link_lengths(self) -> tuple[float, ...]:
-        """Distances between consecutive joint anchors and the task site [m] (at qpos0)."""
+        """Distances between consecutive joint anchors and the task point [m] (at qpos0)."""
         s = mujoco.MjData(self.model)
         mujoco.mj_kinematics(self.model, s)
-        jids = [
-            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.joint_names
-        ]
-        anchors = [s.xanchor[j] for j in jids] + [s.site_xpos[self.site_id]]
+        if self.site_id >= 0:
+            tip = s.site_xpos[self.site_id]
+        else:
+            tip = s.xpos[self.point_body] + s.xmat[self.point_body].reshape(3, 3) @ self._offset
+        anchors = [s.xanchor[j] for j in self.joint_ids] + [tip]
         return tuple(
             float(np.linalg.norm(b - a)) for a, b in zip(anchors[:-1], anchors[1:], strict=True)
         )
+
+
+def _checked_data(model: mujoco.MjModel, data: mujoco.MjData | None) -> mujoco.MjData:
+    if data is None:
+        return mujoco.MjData(model)
+    if not isinstance(data, mujoco.MjData):
+        raise ModelError(f"data must be a mujoco.MjData, got {type(data).__name__}")
+    if data.qpos.shape != (model.nq,) or data.qvel.shape != (model.nv,):
+        raise ModelError(
+            f"data must be an MjData of this model (nq {model.nq}, nv {model.nv}), got nq "
+            f"{data.qpos.shape[0]}, nv {data.qvel.shape[0]}"
+        )
+    return data
+
+
+def _task_point(
+    model: mujoco.MjModel,
+    site: str | None,
+    body: str | None,
+    offset: Sequence[float] | np.ndarray | None,
+) -> tuple[int, int, np.ndarray]:
+    """(site id or -1, the point's body id, the offset in the body frame [m])."""
+    if (site is None) == (body is None):
+        raise ModelError(
+            "give exactly one task point: site='<name>' or body='<name>' "
+            f"(got {'both' if site is not None else 'neither'})"
+        )
+    off = np.zeros(3) if offset is None else np.asarray(offset, dtype=float).reshape(-1)
+    if off.shape != (3,) or not np.isfinite(off).all():
+        raise ModelError(f"offset must be 3 finite numbers [m] in the body frame, got {offset!r}")
+    if site is not None:
+        if offset is not None:
+            raise ModelError("offset applies to a body task point; a site has its own position")
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+        if sid < 0:
+            names = [model.site(i).name for i in range(model.nsite)]
+            raise ModelError(f"site '{site}' does not exist. Available sites: {names}")
+        return sid, int(model.site_bodyid[sid]), off
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    if bid < 1:  # 0 is the world: it does not move
+        names = [model.body(i).name for i in range(1, model.nbody)]
+        raise ModelError(f"body '{body}' does not exist. Available bodies: {names}")
+    return -1, bid, off
+
+
+def chain_joints(model: mujoco.MjModel, body: int) -> list[int]:
+    """Hinge and slide joints on the chain from the world to ``body``, root first."""
+    chain = []
+    b = body
+    while b > 0:
+        chain.append(b)
+        b = int(model.body_parentid[b])
+    return [
+        j
+        for b in reversed(chain)
+        for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b])
+        if int(model.jnt_type[j]) in _SCALAR_JOINTS
+    ]
+
+
+def _joint_ids(model: mujoco.MjModel, joints: Sequence[str] | None, body: int) -> list[int]:
+    if joints is None:
+        ids = chain_joints(model, body)
+        if not ids:
+            raise ModelError(
+                f"no hinge or slide joint moves body '{model.body(body).name}'; name the joints"
+            )
+        return ids
+    all_joints = [model.joint(i).name for i in range(model.njnt)]
+    ids = []
+    for name in joints:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            raise ModelError(f"joint '{name}' does not exist. Available joints: {all_joints}")
+        if int(model.jnt_type[jid]) not in _SCALAR_JOINTS:
+            raise ModelError(f"joint '{name}' is not a hinge or slide joint")
+        if jid in ids:
+            raise ModelError(f"joint '{name}' is given twice")
+        ids.append(jid)
+    if not ids:
+        raise ModelError("joints must name at least one joint")
+    return ids

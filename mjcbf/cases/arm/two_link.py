@@ -97,4 +97,5 @@ class TwoLinkAnalyticType(EigenvalueType):
         self, scn: Scenario, system: ControlAffineSystem, log: TextIO | None = None
     ) -> list[Barrier]:
         assert scn.barrier.eps is not None  # parse() requires it
-        return [TwoLinkAnalyticBarrier(scn.barrier.eps, *self._lengths(scn, system))]
+        barrier = TwoLinkAnalyticBarrier(scn.barrier.eps, *self._lengths(scn, system))
+        return [barrier, *self.limit_barriers(scn, system)]

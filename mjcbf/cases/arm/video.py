@@ -26,7 +26,6 @@ def render_arm_video(
     render_times_ns: list[int] | None = None,
 ) -> int:
     """Render ``rollout`` of the arm to ``path``; returns the frame count."""
-    site = system.site_id
     waypoints = scn.controller.waypoints or []
     targets = [w.target for w in waypoints]
     ends = np.array([w.until for w in waypoints])
@@ -35,7 +34,7 @@ def render_arm_video(
     trail: list[np.ndarray] = []
 
     def decorate(scene: mujoco.MjvScene, idx: int, data: Any) -> None:
-        p = data.site_xpos[site].copy()
+        p = system.point_position(data)
         trail.append(p)
         add_polyline(scene, np.array(trail), 0.012, (0.9, 0.35, 0.1, 1.0), max_segments=40)
         active = min(int(np.searchsorted(ends, rollout.t[idx], side="right")), len(targets) - 1)

@@ -88,6 +88,8 @@ def singular_set_config(scn: Scenario) -> SingularSetConfig:
 
 
 def parse_needle(sec: Section, base: Path) -> NeedleConfig:
+    from mjcbf.models import model_path
+
     pos, mom = _coils(sec.section("coils", None))
     needle = sec.section("needle", None)
     moment = needle.number("moment", 0.0383, min=0, strict_min=True, unit="A m^2")
@@ -98,7 +100,7 @@ def parse_needle(sec: Section, base: Path) -> NeedleConfig:
     drag.finish()
     radius = sec.number("workspace_radius", 0.0175, min=0, strict_min=True, unit="m")
     cfg = NeedleConfig(
-        model=sec.path_to("model", base),
+        model=model_path(sec, "model", base),
         coil_positions=pos,
         coil_moments=mom,
         needle_moment=moment,

@@ -1,0 +1,75 @@
+"""Barriers that keep state entries inside their ranges, e.g. an arm's joint limits.
+
+For each bounded entry i one row per side:  h = x_i - (lo_i + margin)  and
+h = (hi_i - margin) - x_i  [rad or m, as the state], with constant gradients +-e_i. They share
+the QP with the singularity rows, so the filter avoids both at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.exceptions import ModelError
+from mjcbf.systems.base import ControlAffineSystem
+
+
+class StateLimitBarrier(Barrier):
+    """Rows ``x_i - (lo_i + margin) >= 0`` and ``(hi_i - margin) - x_i >= 0`` for the finite
+    ``lower`` / ``upper`` entries (n,) each; ``margin`` in the state's units (>= 0, less than
+    half of every finite range)."""
+
+    def __init__(
+        self,
+        lower: Sequence[float] | np.ndarray,
+        upper: Sequence[float] | np.ndarray,
+        margin: float = 0.0,
+        names: Sequence[str] | None = None,
+    ) -> None:
+        lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        if lo.ndim != 1 or lo.shape != hi.shape:
+            raise ModelError(
+                f"lower and upper must be vectors of one length, got {lo.shape}, {hi.shape}"
+            )
+        if not margin >= 0:
+            raise ModelError(f"margin must be >= 0, got {margin}")
+        width = hi - lo
+        tight = np.isfinite(width) & (width <= 2 * margin)
+        if tight.any() or (width < 0).any():
+            i = int(np.argmax(tight | (width < 0)))
+            raise ModelError(
+                f"the range of state entry {i} [{lo[i]:g}, {hi[i]:g}] leaves no room inside a "
+                f"margin of {margin:g} on each side"
+            )
+        n = lo.size
+        names = list(names) if names is not None else [f"x{i + 1}" for i in range(n)]
+        # rows joint by joint, lower side first: h = sign * x[index] + offset, all at once
+        rows = [(i, +1) for i in range(n) if np.isfinite(lo[i])]
+        rows += [(i, -1) for i in range(n) if np.isfinite(hi[i])]
+        rows.sort(key=lambda r: (r[0], -r[1]))
+        self.n_rows = len(rows)
+        self.labels = [f"{names[i]}_{'lower' if s > 0 else 'upper'}" for i, s in rows]
+        self._index = np.array([i for i, _ in rows], dtype=int)
+        self._sign = np.array([float(s) for _, s in rows])
+        self._offset = np.array([-(lo[i] + margin) if s > 0 else hi[i] - margin for i, s in rows])
+        grad = np.zeros((self.n_rows, n))
+        grad[np.arange(self.n_rows), self._index] = self._sign
+        grad.flags.writeable = False
+        self._grad = grad
+        self.margin = float(margin)
+
+    @classmethod
+    def for_system(
+        cls, system: ControlAffineSystem, margin: float = 0.0
+    ) -> StateLimitBarrier | None:
+        """The rows of ``system.state_limits()`` (None when the system has no limits)."""
+        limits = system.state_limits()
+        if limits is None:
+            return None
+        return cls(limits[0], limits[1], margin, system.state_names())
+
+    def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
+        h = self._sign * np.asarray(x, dtype=float)[self._index] + self._offset
+        return BarrierValues(h=h, grad=self._grad)
