@@ -166,8 +166,18 @@ class ActiveSetGuess:
         rows = np.flatnonzero(margin <= 1e-7 * max(1.0, float(l.max(initial=0.0))))
         self._rows = rows if rows.size <= self.n else None
 
-    def solve(self, H, g, C, l, lb=None, ub=None) -> np.ndarray | None:
-        """The exact minimizer, or None where no guess was certified."""
+    def solve(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        C: np.ndarray,
+        l: np.ndarray,
+        lb: np.ndarray | None = None,
+        ub: np.ndarray | None = None,
+        count: bool = True,
+    ) -> np.ndarray | None:
+        """The exact minimizer, or None where no guess was certified (``count``: add a
+        certification to ``certified``)."""
         self._load(C, l, lb, ub)
         A, n = self._A, self.n
         # Scale: the gradient and the largest row demand (unused rows carry l = -INF).
@@ -198,7 +208,7 @@ class ActiveSetGuess:
             # NaN fails both comparisons, so a non-finite candidate is never certified.
             if margin.min() >= -tol and (w == 0 or lam.min() >= -tol):
                 self._rows = rows
-                self.certified += 1
+                self.certified += count
                 return sol[:n]
             # Primal-dual active-set update: keep rows with positive multipliers, add violated.
             active = margin < -tol
@@ -225,7 +235,13 @@ class GuessThenSolve(QpSolver):
         self.fallback_solves += 1
         sol = self.fallback.solve(H, g, C, l, lb, ub)
         if sol.solved and np.isfinite(sol.x).all():
+            # Polish: the KKT solution of the answer's active set, certified, is the exact
+            # optimum; the solver's own last bits depend on its buffers' memory alignment, so
+            # this also makes a run reproducible bit for bit.
             self.guess.remember(sol.x, C, l, lb, ub)
+            exact = self.guess.solve(H, g, C, l, lb, ub, count=False)
+            if exact is not None:
+                sol.x = exact
         else:
             self.guess.forget()
         sol.solve_time_s = time.perf_counter() - t0
