@@ -9,6 +9,7 @@ Mesa's software renderer where there is no GPU) and falls back to MuJoCo's defau
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 import warnings
@@ -68,7 +69,43 @@ def _context_classes() -> list[tuple[str, Any]]:
 def open_render_context(model: mujoco.MjModel, width: int, height: int) -> tuple[Any, Any]:
     """A current offscreen GL context of at least width x height and MuJoCo's render context
     on it, from the first backend that works; VideoUnavailable naming why none did."""
-    failures = []
+    failures: list[str] = []
+    with _quiet_half_made_contexts(failures):
+        found = _first_context(model, width, height, failures)
+    if found is not None:
+        return found
+    reason = GL_IMPORT_ERROR or (
+        f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}: " + "; ".join(failures or ["no backend"])
+    )
+    raise VideoUnavailable(
+        f"offscreen rendering is unavailable ({reason}); install EGL (libegl1 and Mesa, "
+        "MUJOCO_GL=egl) or OSMesa (MUJOCO_GL=osmesa), or pass --no-video to skip video"
+    )
+
+
+@contextlib.contextmanager
+def _quiet_half_made_contexts(failures: list[str]):
+    """A GL context class whose constructor failed (e.g. mujoco.osmesa without libOSMesa) still
+    runs its ``__del__``, which fails again on the missing handle: Python would print that as
+    "Exception ignored ... Traceback" after the clear error. Those are swallowed here."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        if "GLContext" not in getattr(unraisable.object, "__qualname__", ""):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        if failures:
+            gc.collect()  # the failed contexts' __del__, while the hook is in place
+        sys.unraisablehook = previous
+
+
+def _first_context(
+    model: mujoco.MjModel, width: int, height: int, failures: list[str]
+) -> tuple[Any, Any] | None:
     for name, cls in _context_classes():
         with warnings.catch_warnings(record=True) as caught:  # GLFW warns before it fails
             warnings.simplefilter("always")
@@ -84,13 +121,7 @@ def open_render_context(model: mujoco.MjModel, width: int, height: int) -> tuple
                 if ctx is not None:
                     with contextlib.suppress(Exception):
                         ctx.free()
-    reason = GL_IMPORT_ERROR or (
-        f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}: " + "; ".join(failures or ["no backend"])
-    )
-    raise VideoUnavailable(
-        f"offscreen rendering is unavailable ({reason}); install EGL (libegl1 and Mesa, "
-        "MUJOCO_GL=egl) or OSMesa (MUJOCO_GL=osmesa), or pass --no-video to skip video"
-    )
+    return None
 
 
 class OffscreenRenderer:
