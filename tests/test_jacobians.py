@@ -1,4 +1,5 @@
-"""MujocoArm kinematics: task Jacobian, its derivatives (mj_jacDot), the per-state cache."""
+"""MujocoArm kinematics: task Jacobian, its derivatives (from the Jacobian's columns, checked
+against MuJoCo's mj_jacDot), the per-state cache."""
 
 from __future__ import annotations
 
@@ -132,6 +133,50 @@ def test_phi_derivatives_on_a_three_link_model() -> None:
             np.testing.assert_allclose(D[k], fd, rtol=0, atol=1e-8)
 
 
+BRANCHED = """
+<mujoco>
+  <worldbody>
+    <body name="b1">
+      <joint name="s0" type="slide" axis="1 0 0"/>
+      <geom size=".1"/>
+      <body name="b2" pos="0 0 .5">
+        <joint name="h1" axis="0 0 1"/>
+        <joint name="h2" axis="0 1 0" pos="0 .1 0"/>
+        <geom size=".1"/>
+        <body name="b3" pos=".4 0 .2">
+          <joint name="s3" type="slide" axis="0 1 1"/>
+          <joint name="h4" axis="1 1 0"/>
+          <geom size=".1"/>
+          <site name="tip" pos=".3 .1 .2"/>
+        </body>
+      </body>
+      <body name="side" pos="1 0 0">
+        <joint name="off" axis="0 0 1"/>
+        <geom size=".1"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.mark.parametrize("components", [["x", "y", "z", "rx", "ry", "rz"], ["x", "y"], ["rz", "x"]])
+@pytest.mark.parametrize(
+    "joints",
+    [None, ["h4", "s0", "off", "h1", "h2", "s3"], ["off", "h2"]],
+    ids=["chain", "all-shuffled", "one-off-the-chain"],
+)
+@pytest.mark.parametrize("point", [{"site": "tip"}, {"body": "b3", "offset": [0.1, 0.2, 0.3]}])
+def test_phi_derivatives_equal_mj_jacdot(components, joints, point) -> None:
+    """Two joints in one body, slides, a joint off the chain, joints in any order, any rows."""
+    model = mujoco.MjModel.from_xml_string(BRANCHED)
+    arm = MujocoArm(model, joints=joints, components=components, **point)
+    for q in np.random.default_rng(7).uniform(-2, 2, (10, arm.n_state)):
+        np.testing.assert_allclose(
+            arm.compute_phi_derivatives(q), arm.compute_phi_derivatives_jacdot(q), atol=1e-13
+        )
+
+
 def test_cached_results_are_not_changed_by_later_queries(arm: MujocoArm) -> None:
     q1, q2 = np.array([0.3, 1.1]), np.array([-2.0, 0.4])
     J1 = arm.task_jacobian(q1)
@@ -139,9 +184,12 @@ def test_cached_results_are_not_changed_by_later_queries(arm: MujocoArm) -> None
     J1_copy, z1_copy = np.array(J1), np.array(z1)
     J2 = arm.task_jacobian(q2)
     arm.task(q2)
+    D1 = arm.compute_phi_derivatives(q1)
+    D1_copy = np.array(D1)
     arm.compute_phi_derivatives(q2)
-    arm.compute_phi_derivatives(q1)
+    arm.phi_svd(q2)
     arm.step(np.array([1.0, -1.0]), 0.1)
+    np.testing.assert_array_equal(D1, D1_copy)
     np.testing.assert_array_equal(J1, J1_copy)
     np.testing.assert_array_equal(z1, z1_copy)
     np.testing.assert_allclose(J2, _jacobian(q2), atol=1e-12)
@@ -151,6 +199,10 @@ def test_cached_results_are_not_changed_by_later_queries(arm: MujocoArm) -> None
         J1[0, 0] = 5.0
     with pytest.raises(ValueError):
         z1[0] = 5.0
+    with pytest.raises(ValueError):
+        D1[0, 0, 0] = 5.0
+    with pytest.raises(ValueError):
+        arm.phi_svd(q1)[1][0] = 5.0
 
 
 def test_cache_is_never_stale_for_a_mutated_argument(arm: MujocoArm) -> None:

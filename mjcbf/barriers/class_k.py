@@ -15,6 +15,10 @@ class LinearClassK:
     def __call__(self, h: Any) -> Any:
         return self.gamma * h
 
+    def negated(self, h: Any) -> Any:
+        """-alpha(h) in one product ((-gamma) h is exactly -(gamma h))."""
+        return -self.gamma * h
+
     def describe(self) -> str:
         return f"linear(gamma={self.gamma:g})"
 
@@ -31,6 +35,10 @@ class OddQuadraticClassK:
 
     def __call__(self, h: Any) -> Any:
         return self.gamma * h * abs(h)
+
+    def negated(self, h: Any) -> Any:
+        """-alpha(h)."""
+        return -(self.gamma * h * abs(h))
 
     def describe(self) -> str:
         return f"odd_quadratic(gamma={self.gamma:g})"

@@ -12,11 +12,18 @@ from mjcbf.systems.base import ControlAffineSystem
 class EigenvalueBarrier(Barrier):
     """h_i = lambda_i(M(x)) - eps for every eigenvalue of M (paper eq. for C_i), any model.
 
-    The gradient is d lambda_i / dx_k = v_i^T (dM/dx_k) v_i with dphi/dx exact from the system
-    (for MuJoCo arms, ``mj_jacDot`` with unit velocities). Where two eigenvalues cross, lambda_i
-    is not differentiable; eigh still returns an orthonormal basis of the eigenspace, so each row's
-    gradient stays bounded by ||dM/dx|| and the rows of all crossing eigenvalues are present
-    together, which constrains every direction in which the smallest one could decrease.
+    With phi = U S V^T (thin SVD, k = min(d, m) singular values) the eigenvalues of M, on
+    either side, are lambda_i = s_i^2, and their gradient is
+
+        d lambda_i / dx_j = 2 s_i u_i^T (d phi / dx_j) v_i
+
+    (the same as v_i^T (dM/dx_j) v_i with M's eigenvectors), with dphi/dx exact from the system
+    (for MuJoCo arms, from the Jacobian's own columns). One SVD serves the barrier, the nominal
+    pseudo-inverse and the recorded sigma_min (``system.phi_svd``, cached per state). Rows are
+    in ascending order, lambda_1 the smallest. Where two eigenvalues cross, lambda_i is not
+    differentiable; the SVD still returns orthonormal singular vectors, so each row's gradient
+    stays bounded by ||dphi/dx|| and the rows of all crossing eigenvalues are present together,
+    which constrains every direction in which the smallest one could decrease.
 
     ``n_task`` and ``n_input`` (d, m) may be given instead of ``system`` (the sizes of phi).
     """
@@ -46,16 +53,11 @@ class EigenvalueBarrier(Barrier):
         self.labels = [f"lambda_{i + 1}" for i in range(self.n_rows)]
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
-        phi = system.compute_phi(x)  # (d, m)
+        u, s, vt = system.phi_svd(x)  # (d, k), (k,) descending, (k, m)
         dphi = system.compute_phi_derivatives(x)  # (n, d, m)
-        if self.side == "left":
-            lam, vec = np.linalg.eigh(phi @ phi.T)  # vec (d, k)
-            a = phi.T @ vec  # (m, k): phi^T v_i
-            b = np.einsum("ndm,dk->nmk", dphi, vec)  # dphi_n^T v_i
-            grad = 2.0 * np.einsum("mk,nmk->kn", a, b)
-        else:
-            lam, vec = np.linalg.eigh(phi.T @ phi)  # vec (m, k)
-            a = phi @ vec  # (d, k): phi v_i
-            b = np.einsum("ndm,mk->ndk", dphi, vec)  # dphi_n v_i
-            grad = 2.0 * np.einsum("dk,ndk->kn", a, b)
-        return BarrierValues(h=lam - self.eps, grad=grad)
+        # s_i u_i^T dphi_j v_i for every (i, j), then ascending order
+        grad = np.einsum("jim,im->ij", (u * s).T @ dphi, vt)[::-1]
+        grad *= 2.0
+        h = np.square(s[::-1])
+        h -= self.eps
+        return BarrierValues(h=h, grad=grad)

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from mjcbf.control.references import Reference
+from mjcbf.linalg import pinv_from_svd
 from mjcbf.systems.base import ControlAffineSystem
 
 
@@ -32,6 +33,8 @@ class TaskSpaceController:
         """(u_ref (m,), z_ref (d,))."""
         z_ref, zdot_des = self.task_velocity(t, x)
         sys = self.system
-        drift = sys.task_jacobian(x) @ sys.drift(x)
-        u_ref = np.linalg.pinv(sys.compute_phi(x)) @ (zdot_des - drift)
+        if not sys.driftless:
+            zdot_des = zdot_des - sys.task_jacobian(x) @ sys.drift(x)
+        # numpy.linalg.pinv's arithmetic, from the SVD the system caches for this state
+        u_ref = pinv_from_svd(*sys.phi_svd(x)) @ zdot_des
         return u_ref, z_ref

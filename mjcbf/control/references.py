@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -24,14 +25,13 @@ class WaypointReference:
         if not waypoints:
             raise ValueError("at least one waypoint is required")
         self.waypoints = list(waypoints)
-        self._ends = np.array([w.until for w in self.waypoints])
+        self._ends = [float(w.until) for w in self.waypoints]
         self._targets = np.array([w.target for w in self.waypoints], dtype=float)
         self._zero = np.zeros(self._targets.shape[1])
 
     def segment(self, t: float) -> int:
         """Index of the active waypoint at time t [s]."""
-        k = int(np.searchsorted(self._ends, t, side="right"))
-        return min(k, len(self.waypoints) - 1)
+        return min(bisect.bisect_right(self._ends, t), len(self.waypoints) - 1)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self._targets[self.segment(t)], self._zero

@@ -116,16 +116,22 @@ class ActiveSetGuess:
         self.max_guesses = max_guesses
         self.tolerance = tolerance
         self._bounds_key: object = None  # the bounds the constraint rows were written for
-        self._A = np.zeros((0, n + 1))  # the constraint rows [A | -b], see _set_bounds
+        # The constraint rows [A | -b]: the n_rows rows of C, then one per finite bound (at most
+        # 2 n); only the first _p are in use (see _set_bounds).
+        self._store = np.zeros((n_rows + 2 * n, n + 1))
+        self._p = n_rows
+        self._A = self._store[:n_rows]
         self._rows: np.ndarray | None = None  # last certified active set (indices), or None
-        # One KKT matrix per guess size w, and its constant right-hand side e_n.
-        self._kkt: list[tuple[np.ndarray, np.ndarray]] = []
-        for w in range(n + 1):
-            K = np.zeros((n + 1 + w, n + 1 + w))
-            K[n, n] = 1.0
-            rhs = np.zeros(n + 1 + w)
-            rhs[n] = 1.0
-            self._kkt.append((K, rhs))
+        # One KKT matrix for every guess size w: its leading (n + 1 + w) block, with the
+        # constant right-hand side e_n.
+        self._K = np.zeros((2 * n + 1, 2 * n + 1))
+        self._K[n, n] = 1.0
+        self._rhs = np.zeros(2 * n + 1)
+        self._rhs[n] = 1.0
+        #: The cost matrix and the rows' variable part where this solver keeps them. A caller
+        #: that builds its problem in these arrays (and passes them) saves their copies.
+        self.H = self._K[:n, :n]
+        self.C = self._store[:n_rows, :n]
         self.certified = 0  # QPs answered here
 
     def _set_bounds(self, lb: np.ndarray | None, ub: np.ndarray | None) -> None:
@@ -138,22 +144,24 @@ class ActiveSetGuess:
         hi = np.zeros(n, dtype=bool) if ub is None else ub < INF
         ilo, ihi = np.flatnonzero(lo), np.flatnonzero(hi)
         p = k + ilo.size + ihi.size
-        A = np.zeros((p, n + 1))
-        A[k + np.arange(ilo.size), ilo] = 1.0
-        A[k + ilo.size + np.arange(ihi.size), ihi] = -1.0
+        bounds = self._store[k:]
+        bounds[:] = 0.0
+        bounds[np.arange(ilo.size), ilo] = 1.0
+        bounds[ilo.size + np.arange(ihi.size), ihi] = -1.0
         if lb is not None and ub is not None:
-            A[k : k + ilo.size, n] = -lb[ilo]
-            A[k + ilo.size :, n] = ub[ihi]
-        if self._bounds_key is None or A.shape != self._A.shape:
+            bounds[: ilo.size, n] = -lb[ilo]
+            bounds[ilo.size : ilo.size + ihi.size, n] = ub[ihi]
+        if self._bounds_key is None or p != self._p:
             self._rows = None  # constraint numbering changed
-        self._A = A
+        self._p = p
+        self._A = self._store[:p]
         self._bounds_key = key
 
     def _load(self, C, l, lb, ub) -> None:
         self._set_bounds(lb, ub)
-        k, A = self.n_rows, self._A
-        A[:k, : self.n] = C
-        np.negative(l, out=A[:k, self.n])
+        if C is not self.C:
+            self.C[...] = C
+        np.negative(l, out=self._store[: self.n_rows, self.n])
 
     def forget(self) -> None:
         """Drop the remembered active set (the next QP starts its guesses from scratch)."""
@@ -179,14 +187,17 @@ class ActiveSetGuess:
         """The exact minimizer, or None where no guess was certified (``count``: add a
         certification to ``certified``)."""
         self._load(C, l, lb, ub)
-        A, n = self._A, self.n
+        A, n, K = self._A, self.n, self._K
+        if H is not self.H:
+            self.H[...] = H
+        K[:n, n] = g
         # Scale: the gradient and the largest row demand (unused rows carry l = -INF).
         gl = g.tolist()
         tol = self.tolerance * max(1.0, max(gl), -min(gl), float(l.max(initial=0.0)))
         rows = self._rows
         if rows is None:
             # No history: start from the constraints the unconstrained minimizer violates.
-            x0, info = lapack.dposv(H, -g)[1:]
+            x0, info = lapack.dposv(self.H, -g)[1:]
             if info != 0:  # H not positive definite: the KKT conditions would not certify
                 return None
             rows = np.flatnonzero(A @ np.append(x0, 1.0) < -tol)
@@ -194,13 +205,11 @@ class ActiveSetGuess:
             w = rows.size
             if w > n:  # more tight constraints than variables: not a regular guess
                 break
-            K, rhs = self._kkt[w]
-            K[:n, :n] = H
-            K[:n, n] = g
-            AW = K[n + 1 :, : n + 1]
+            size = n + 1 + w
+            AW = K[n + 1 : size, : n + 1]
             np.take(A, rows, axis=0, out=AW)
-            np.negative(AW[:, :n].T, out=K[:n, n + 1 :])
-            sol, info = lapack.dgesv(K, rhs)[2:]
+            np.negative(AW[:, :n].T, out=K[:n, n + 1 : size])
+            sol, info = lapack.dgesv(K[:size, :size], self._rhs[:size])[2:]
             if info != 0:  # singular: dependent constraints in the guess
                 break
             margin = A @ sol[: n + 1]

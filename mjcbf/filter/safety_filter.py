@@ -150,6 +150,7 @@ class SafetyFilter:
             raise ModelError("input_lower must not exceed input_upper (or -velocity_limit)")
         self.has_bounds = bool((lower > -INF).any() or (upper < INF).any())
         self.lower, self.upper = lower, upper
+        self._lower_list, self._upper_list = lower.tolist(), upper.tolist()
         self.slack_penalty = slack_penalty
         self.regularization = regularization
         self.active_tolerance = active_tolerance
@@ -157,6 +158,7 @@ class SafetyFilter:
         self._reg_eye = regularization * np.eye(m)
         self._no_rows = np.zeros(sum(b.n_rows for b in self.barriers), dtype=bool)
         self._no_rows.flags.writeable = False
+        self._unreachable, self._any_unreachable = self._no_rows, False
         # One row, no bounds, no slack (the 2-link arm): the QP's exact solution is a projection
         # in the cost's metric; the solver is needed only where that does not apply.
         n_rows = sum(b.n_rows for b in self.barriers)
@@ -181,10 +183,14 @@ class SafetyFilter:
         self._least: float | None = None  # the fallback's least violation (failure message)
         #: steps answered by the fallback after a failed solve (see ``_fallback``)
         self.fallback_steps = 0
-        # Buffers for the solver-form problem, reused every step.
-        self._H = np.zeros((self._nvar, self._nvar))
+        # Buffers for the solver-form problem, reused every step. With the active-set guess,
+        # the cost matrix and the rows are built where the guess keeps them (no copies).
+        if isinstance(self.solver, GuessThenSolve):
+            self._H, self._C = self.solver.guess.H, self.solver.guess.C
+        else:
+            self._H = np.zeros((self._nvar, self._nvar))
+            self._C = np.zeros((self.n_rows, self._nvar))
         self._g = np.zeros(self._nvar)
-        self._C = np.zeros((self.n_rows, self._nvar))
         self._l = np.zeros(self.n_rows)
         self._lb: np.ndarray | None = None
         self._ub: np.ndarray | None = None
@@ -251,7 +257,7 @@ class SafetyFilter:
             h = np.concatenate([bv.h for bv in values])
             grad = np.concatenate([bv.grad for bv in values])
         A = grad if sys.identity_input else grad @ sys.input_matrix(x)  # L_g h (k, m)
-        b = -self.class_k(h)  # -alpha(h) - L_f h
+        b = self.class_k.negated(h)  # -alpha(h) - L_f h
         if not sys.driftless:
             b -= grad @ sys.drift(x)
         return h, A, b
@@ -260,20 +266,25 @@ class SafetyFilter:
         """Write the normalized QP into the reused buffers; returns the row scales (k,)."""
         m = self._m
         scale = np.sqrt((A * A).sum(axis=1))
-        self._unreachable = scale < 1e-12  # rows no input can change
-        scale[self._unreachable] = 1.0
+        # rows no input can change (rare: the mask is made only when there is one)
+        self._any_unreachable = bool(scale.min() < 1e-12)
+        if self._any_unreachable:
+            self._unreachable = scale < 1e-12
+            scale[self._unreachable] = 1.0
+        else:
+            self._unreachable = self._no_rows
         np.divide(A, scale[:, None], out=self._C[:, :m])
         np.divide(b, scale, out=self._l)
         np.maximum(self._l, -INF, out=self._l)  # unused rows (h = +inf) are always satisfied
         Q = self.compute_cost_matrix(x)
         q_scale = Q.trace() / m
+        H = self._H[:m, :m]
         if q_scale > 0:
-            Q /= q_scale
+            np.divide(Q, q_scale, out=H)
         else:  # Q = 0 (phi = 0): every input is as close to v; take the Euclidean closest
-            Q = np.eye(m)
-        Q += self._reg_eye
-        self._H[:m, :m] = Q
-        np.matmul(Q, -v, out=self._g[:m])
+            H[...] = np.eye(m)
+        H += self._reg_eye
+        np.matmul(H, -v, out=self._g[:m])
         return scale
 
     def build_problem(
@@ -307,16 +318,17 @@ class SafetyFilter:
         # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
         # Checked on the raw rows, before the cost is even formed (positive row scaling does not
         # change which rows hold).
-        if (A @ v - b).min() >= 0.0 and (
-            not self.has_bounds or ((v >= self.lower).all() and (v <= self.upper).all())
-        ):
+        margin = A @ v
+        margin -= b
+        least = float(margin.min())
+        if least >= 0.0 and (not self.has_bounds or self._within_bounds(v)):
             return _exact(v.copy(), h, self._no_rows, "inactive", t0)
         if self._one_row:
             u = self._project_one_row(x, v, A[0], float(b[0]))
             if u is not None:
                 return _exact(u, h, self._active_row, "solved", t0)
         scale = self._fill(x, v, A, b)
-        reason = self._refusal(v)
+        reason = self._refusal(v, least)
         if reason is not None:
             nan = np.full(self._nvar, np.nan)
             raise NoSolutionFound(
@@ -325,12 +337,12 @@ class SafetyFilter:
         m = self._m
         Cu = self._C[:, :m]
         # The size of the answer: v, or a row's demand (a negative bound demands nothing).
-        sigma = max(float(np.abs(v).max()), float(self._l.max(initial=0.0)))
+        sigma = max(max(map(abs, v.tolist())), float(self._l.max(initial=0.0)))
         l_qp, lb_qp = self._without_unreachable_rows()
         sol = self._solve(self.solver, self._H, self._g, self._C, l_qp, lb_qp, self._ub, sigma)
         slack = max(float(sol.x[m]), 0.0) if self.slack_penalty is not None else 0.0
-        x = sol.x
-        if not (sol.solved and self._meets_rows(sol.x, slack, Cu, sigma)):
+        checked = self._clipped_margins(sol.x, Cu) if sol.solved else None
+        if checked is None or -float(checked[1].min()) > slack + ACCURACY * max(1.0, sigma):
             # The solver failed, or its answer fails a row: never applied. The fallback
             # (counted): the least violation any input within the bounds can reach, by an LP,
             # then the input closest to v at that violation.
@@ -345,11 +357,9 @@ class SafetyFilter:
                 )
             x, slack = found
             self.fallback_steps += 1
-        u = x[:m].copy()
-        if self.has_bounds:  # the solver meets the bounds to its tolerance; make them exact
-            np.clip(u, self.lower, self.upper, out=u)
-        margin = Cu @ u
-        margin -= self._l
+            checked = self._clipped_margins(x, Cu)
+            assert checked is not None  # the fallback's answers are finite
+        u, margin = checked
         worst = float(margin.min())
         relaxed = slack > self.active_tolerance
         return FilterResult(
@@ -364,19 +374,45 @@ class SafetyFilter:
             time_s=time.perf_counter() - t0,
         )
 
+    def _within_bounds(self, v: np.ndarray) -> bool:
+        """lower <= v <= upper (False for NaN), in plain floats: cheaper than four array ops."""
+        return all(
+            lo <= a <= hi
+            for lo, a, hi in zip(self._lower_list, v.tolist(), self._upper_list, strict=True)
+        )
+
+    def _clipped_margins(
+        self, x: np.ndarray, Cu: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(u, C u - l): the input part of a solver's answer clipped into the bounds (the solver
+        meets them only to its tolerance) and its normalized row margins; None if not finite."""
+        u = x[: self._m]
+        if not _all_finite(u):
+            return None
+        u = np.minimum(np.maximum(u, self.lower), self.upper) if self.has_bounds else u.copy()
+        margin = Cu @ u
+        margin -= self._l
+        return u, margin
+
     def _problem(self, h: np.ndarray, scale: np.ndarray, v: np.ndarray) -> CbfProblem:
         return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
 
-    def _refusal(self, v: np.ndarray) -> str | None:
+    def _refusal(self, v: np.ndarray, least_margin: float = math.nan) -> str | None:
         """Why the filled QP has no answer worth a solver's time, or None. Certain cases only:
         non-finite data, and (without the slack) a violated row no input changes or no input
         within the bounds meets (exact tests: ProxSuite would run to its iteration limit)."""
         Cu = self._C[:, : self._m]
-        if not (np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()):
+        # Cheap first: a finite least margin of the raw rows at v (A v - b) means v, A and b hold
+        # no NaN and no inf that reaches a row; a finite sum of the normalized rows, none in
+        # them (nor so in l = b / scale). The exact checks run only when that fails.
+        cheap = math.isfinite(least_margin) and math.isfinite(Cu.sum())
+        if not cheap and not (
+            np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()
+        ):
             return "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
         if self.slack_penalty is not None:
             return None
-        if self._unreachable.any() and (self._unreachable & (self._l > 1e-9)).any():
+        if self._any_unreachable and (self._unreachable & (self._l > 1e-9)).any():
             return "row_without_input_gradient"  # e.g. h < 0 where dh/dx g = 0
         if self.has_bounds:
             best = np.where(Cu > 0.0, Cu * self.upper, Cu * self.lower).sum(axis=1)
@@ -389,7 +425,7 @@ class SafetyFilter:
         is (violated ones were refused without the slack); as a row it only burdens the
         solver, and with the slack it is parallel to the slack's bound, where ProxSuite stalls
         halfway. Exactly: with the slack it becomes the slack's lower bound, s >= l_i."""
-        if not self._unreachable.any():
+        if not self._any_unreachable:
             return self._l, self._lb
         l_qp = np.where(self._unreachable, -INF, self._l)
         lb_qp = self._lb
@@ -420,10 +456,10 @@ class SafetyFilter:
         """x finite and (clipped into the bounds) no row failing by more than the slack plus
         ACCURACY * max(1, sigma)."""
         u = x[: self._m]
-        if not np.isfinite(u).all():
+        if not _all_finite(u):
             return False
         if self.has_bounds:
-            u = np.clip(u, self.lower, self.upper)
+            u = np.minimum(np.maximum(u, self.lower), self.upper)
         worst = float((self._l - Cu @ u).max(initial=-np.inf))
         return worst <= slack + ACCURACY * max(1.0, sigma)
 
@@ -507,6 +543,11 @@ class SafetyFilter:
             "input_bounds": bool(self.has_bounds),
             "fallback_steps": self.fallback_steps,
         }
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """No inf or NaN in a: one sum first, the exact check only when the sum overflows."""
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
 
 
 def _matrix_arg(name: str, value: np.ndarray | None, size: int, unit: str) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -11,6 +12,7 @@ from mjcbf.barriers.base import Barrier
 from mjcbf.exceptions import NoSolutionFound
 from mjcbf.filter.safety_filter import SafetyFilter
 from mjcbf.io import checkpoint, interrupt_handled
+from mjcbf.linalg import singular_values
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -74,6 +76,12 @@ def simulate(
     return r
 
 
+def _all_finite(a: np.ndarray) -> bool:
+    """No inf or NaN in a: one sum (NaN or inf when any entry is), exact check only when the
+    sum itself overflows."""
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+
+
 def _step(
     r: Rollout,
     i: int,
@@ -88,16 +96,16 @@ def _step(
     r.x[i] = x
     if system.data is not None:
         r.qpos[i] = system.data.qpos
-    if not np.all(np.isfinite(x)):
+    if not _all_finite(x):
         return f"non-finite state at t = {t:.4f} s: {x.tolist()}"
     u_ref, z_ref = controller.compute(t, x)
     r.u_ref[i], r.z_ref[i] = u_ref, z_ref
     r.z[i] = system.task(x)
-    if not np.all(np.isfinite(z_ref)):
+    if not _all_finite(z_ref):
         return f"non-finite reference at t = {t:.4f} s"
-    if not np.all(np.isfinite(u_ref)):
+    if not _all_finite(u_ref):
         return f"non-finite nominal input at t = {t:.4f} s"
-    r.sigma_min[i] = np.linalg.svd(system.compute_phi(x), compute_uv=False)[-1]
+    r.sigma_min[i] = singular_values(system.compute_phi(x))[-1]
     u: Any
     if safety_filter is not None:
         try:

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from mjcbf.linalg import svd_thin
+
 
 class ControlAffineSystem(ABC):
     """A system the safety filter can reason about.
@@ -75,6 +77,12 @@ class ControlAffineSystem(ABC):
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
         """phi(x) = J(x) g(x) (d, m), the input-to-task-velocity map."""
         return self.task_jacobian(x) @ self.input_matrix(x)
+
+    def phi_svd(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Thin SVD (U (d, k), s (k,) descending, Vt (k, m)) of phi(x), k = min(d, m); systems
+        that can cache it per state do (the barrier, the nominal controller and the recorder
+        all ask at the same x)."""
+        return svd_thin(self.compute_phi(x))
 
     def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
         """d phi / d x_k stacked as (n, d, m). Needed by the generic eigenvalue barrier."""

@@ -31,25 +31,35 @@ TASK_COMPONENTS = (*POSITION_COMPONENTS, *ROTATION_COMPONENTS)
 def quat_to_rotvec(quat: Sequence[float] | np.ndarray) -> np.ndarray:
     """Rotation vector (3,) [rad] of a unit quaternion (w, x, y, z); angle in [0, pi]."""
     w, x, y, z = (float(v) for v in quat)
+    return np.array(_rotvec_of(w, x, y, z))
+
+
+def _rotvec_of(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """quat_to_rotvec in plain floats (the control loop's path: no small arrays)."""
     if w < 0.0:  # q and -q are the same rotation: take the one with angle <= pi
         w, x, y, z = -w, -x, -y, -z
     s = math.sqrt(x * x + y * y + z * z)
     if s < 1e-12:
         # angle ~ 2 s: first order, exact to machine precision at this size
-        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+        return 2.0 * x, 2.0 * y, 2.0 * z
     angle = 2.0 * math.atan2(s, w)
     k = angle / s
-    return np.array([k * x, k * y, k * z])
+    return k * x, k * y, k * z
 
 
 def rotvec_to_quat(r: Sequence[float] | np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation vector [rad]."""
     x, y, z = (float(v) for v in r)
+    return np.array(_quat_of(x, y, z))
+
+
+def _quat_of(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """rotvec_to_quat in plain floats."""
     angle = math.sqrt(x * x + y * y + z * z)
     if angle < 1e-12:
-        return np.array([1.0, 0.5 * x, 0.5 * y, 0.5 * z])
+        return 1.0, 0.5 * x, 0.5 * y, 0.5 * z
     k = math.sin(0.5 * angle) / angle
-    return np.array([math.cos(0.5 * angle), k * x, k * y, k * z])
+    return math.cos(0.5 * angle), k * x, k * y, k * z
 
 
 def quat_multiply(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -90,8 +100,25 @@ def orientation_error(
     r_ref: Sequence[float] | np.ndarray, r: Sequence[float] | np.ndarray
 ) -> np.ndarray:
     """World-frame rotation vector of R_ref R^T (3,) [rad], from two rotation vectors."""
-    q = quat_multiply(rotvec_to_quat(r_ref), quat_conjugate(rotvec_to_quat(r)))
-    return quat_to_rotvec(q)
+    return np.array(orientation_error_of(*(float(v) for v in r_ref), *(float(v) for v in r)))
+
+
+def orientation_error_of(
+    rx: float, ry: float, rz: float, x: float, y: float, z: float
+) -> tuple[float, float, float]:
+    """orientation_error in plain floats: R_ref from (rx, ry, rz), R from (x, y, z).
+
+    The same operations as quat_multiply(q_ref, conj(q)) then quat_to_rotvec, so both give the
+    same bits."""
+    aw, ax, ay, az = _quat_of(rx, ry, rz)
+    bw, bx, by, bz = _quat_of(x, y, z)
+    bx, by, bz = -bx, -by, -bz
+    return _rotvec_of(
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 def split_components(components: Sequence[str]) -> tuple[list[int], list[int], list[int]]:

@@ -23,12 +23,12 @@ import numpy as np
 from mjcbf.cases.arm.orientation import (
     POSITION_COMPONENTS,
     TASK_COMPONENTS,
-    mat_to_quat,
-    orientation_error,
-    quat_to_rotvec,
+    _rotvec_of,
+    orientation_error_of,
     split_components,
 )
 from mjcbf.exceptions import ModelError
+from mjcbf.linalg import svd_thin
 from mjcbf.systems.base import ControlAffineSystem
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
@@ -100,9 +100,15 @@ class MujocoArm(ControlAffineSystem):
         self._jacp, self._jacr = self._jac[:3], self._jac[3:]
         self._pose = np.zeros(6)  # task point position and rotation vector
         self._point = np.zeros(3)  # task point position [m], world frame
+        self._quat = np.zeros(4)  # task frame orientation (w, x, y, z)
         self._cached_key = b""
+        self._svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._dphi: np.ndarray | None = None
         self._eye = np.eye(self.n_input)
         self._zeros = np.zeros(self.n_state)
+        # qvel = u in one assignment when the chosen joints are all the model's dofs, in order
+        self._all_dofs = bool(np.array_equal(self.dof_adr, np.arange(model.nv)))
+        self._derivatives = JacobianDerivatives(model, self.dof_adr, self._axes)
         if data is None:
             mujoco.mj_forward(model, self.data)
 
@@ -170,8 +176,11 @@ class MujocoArm(ControlAffineSystem):
     def step(self, u: np.ndarray, dt: float) -> None:
         """Exact zero-order-hold integration of qdot = u over dt [s]."""
         d = self.data
-        d.qvel[:] = 0.0
-        d.qvel[self.dof_adr] = u
+        if self._all_dofs:
+            d.qvel[:] = u
+        else:
+            d.qvel[:] = 0.0
+            d.qvel[self.dof_adr] = u
         mujoco.mj_integratePos(self.model, d.qpos, d.qvel, dt)
         d.time += dt
         mujoco.mj_kinematics(self.model, d)
@@ -188,6 +197,7 @@ class MujocoArm(ControlAffineSystem):
 
         The key is the exact bytes of the whole state: cheap (np.array_equal costs ~5 us here)
         and never stale. The controller, the filter and the recorder all ask at the same x.
+        What is derived from the Jacobian (its SVD, its derivatives) is made on first use.
         """
         key = np.asarray(x, dtype=float).tobytes()
         if key != self._cached_key:
@@ -195,25 +205,27 @@ class MujocoArm(ControlAffineSystem):
             s.qpos[self.qpos_adr] = x
             mujoco.mj_kinematics(self.model, s)
             mujoco.mj_comPos(self.model, s)
-            jacr = self._jacr if self._has_rotation else None
+            # jacr always: the Jacobian's derivatives need the angular rows
             if self.site_id >= 0:
-                mujoco.mj_jacSite(self.model, s, self._jacp, jacr, self.site_id)
+                mujoco.mj_jacSite(self.model, s, self._jacp, self._jacr, self.site_id)
                 self._point[:] = s.site_xpos[self.site_id]
                 frame = s.site_xmat[self.site_id]
             else:
                 b = self.point_body
                 frame = s.xmat[b]
                 self._point[:] = s.xpos[b] + frame.reshape(3, 3) @ self._offset
-                mujoco.mj_jac(self.model, s, self._jacp, jacr, self._point, b)
+                mujoco.mj_jac(self.model, s, self._jacp, self._jacr, self._point, b)
             self._J = self._jac[self._ix]  # a fresh array: earlier results stay valid
             self._J.flags.writeable = False
             if self._has_rotation:
                 self._pose[:3] = self._point
-                self._pose[3:] = quat_to_rotvec(mat_to_quat(frame))
+                mujoco.mju_mat2Quat(self._quat, frame)
+                self._pose[3:] = _rotvec_of(*self._quat.tolist())
                 self._z = self._pose[self._axes]
             else:
                 self._z = self._point[self._rows]
             self._z.flags.writeable = False
+            self._svd = self._dphi = None
             self._cached_key = key
         return self._scratch
 
@@ -236,29 +248,46 @@ class MujocoArm(ControlAffineSystem):
             return z_ref - z
         err = np.asarray(z_ref, dtype=float) - z
         rot = self.rotation_index
-        r_ref, r = np.zeros(3), np.zeros(3)
-        r_ref[self._rot_axes] = np.asarray(z_ref)[rot]
-        r[self._rot_axes] = np.asarray(z)[rot]
-        err[rot] = orientation_error(r_ref, r)[self._rot_axes]
+        r_ref, r = [0.0] * 3, [0.0] * 3
+        for a, i in zip(self._rot_axes.tolist(), rot, strict=True):
+            r_ref[a], r[a] = float(z_ref[i]), float(z[i])
+        e = orientation_error_of(*r_ref, *r)
+        for a, i in zip(self._rot_axes.tolist(), rot, strict=True):
+            err[i] = e[a]
         return err
 
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
         return self.task_jacobian(x)  # g = I
 
-    def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
-        """dJ/dq_k (n, d, n), exact: mj_jacDot with a unit joint velocity along q_k.
+    def phi_svd(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Thin SVD (U, s, Vt) of phi(x) = J(x), cached per state (read-only)."""
+        self._prepare(x)
+        if self._svd is None:
+            self._svd = svd_thin(self._J)
+            for a in self._svd:
+                a.flags.writeable = False
+        return self._svd
 
-        Position rows from its ``jacp`` output, rotation rows from its ``jacr`` output.
-        """
+    def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
+        """dJ/dq_k (n, d, n), exact, cached per state (read-only); see JacobianDerivatives."""
+        self._prepare(x)
+        if self._dphi is None:
+            self._dphi = self._derivatives(self._jac)
+            self._dphi.flags.writeable = False
+        return self._dphi
+
+    def compute_phi_derivatives_jacdot(self, x: np.ndarray) -> np.ndarray:
+        """dJ/dq_k (n, d, n) from MuJoCo's ``mj_jacDot`` with a unit joint velocity along each
+        q_k: slower, the reference ``compute_phi_derivatives`` is tested against."""
         s = self._prepare(x)
         out = np.empty((self.n_state, self.n_task, self.n_input))
-        point = self._point
+        jac = np.zeros((6, self.model.nv))
         for k, dof in enumerate(self.dof_adr):
             s.qvel[:] = 0.0
             s.qvel[dof] = 1.0
             mujoco.mj_comVel(self.model, s)
-            mujoco.mj_jacDot(self.model, s, self._jacp, self._jacr, point, self.site_body)
-            out[k] = self._jac[self._ix]
+            mujoco.mj_jacDot(self.model, s, jac[:3], jac[3:], self._point, self.site_body)
+            out[k] = jac[self._ix]
         s.qvel[:] = 0.0
         return out
 
@@ -363,3 +392,65 @@ def _joint_ids(model: mujoco.MjModel, joints: Sequence[str] | None, body: int) -
     if not ids:
         raise ModelError("joints must name at least one joint")
     return ids
+
+
+class JacobianDerivatives:
+    """dJ/dq_k of a point's Jacobian for hinge and slide joints, from the Jacobian itself.
+
+    With J_i = (v_i, w_i) the point's linear and angular velocity per unit qdot_i (world
+    frame), a joint k before joint i on the chain (or k = i) turns joint i's whole twist, and a
+    joint after it moves only the point:
+
+        dJ_i/dq_k = (w_k x v_i, w_k x w_i)   k ancestor of i, or k = i
+        dJ_i/dq_k = (w_i x v_k, 0)           k descendant of i
+        dJ_i/dq_k = 0                        otherwise (one of the two is off the chain: J = 0)
+
+    Exact (what ``mj_jacDot`` computes with qvel = e_k), and one batched 3x3 product instead of
+    a MuJoCo call per joint. Ancestry comes from the model's dof tree (``dof_parentid``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, rows: np.ndarray) -> None:
+        n = len(dofs)
+        self.dofs, self.rows, self.n = np.asarray(dofs, dtype=int), np.asarray(rows, dtype=int), n
+        ancestors = []
+        for dof in self.dofs:
+            chain, p = set(), int(dof)
+            while p >= 0:
+                chain.add(p)
+                p = int(model.dof_parentid[p])
+            ancestors.append(chain)
+        # turns[k, :, i]: k is i or before it on the chain. For any other pair, k after i or one
+        # of the two off the chain (its Jacobian column, and so every cross product, is 0).
+        turns = np.array([[int(self.dofs[k]) in ancestors[i] for i in range(n)] for k in range(n)])
+        self._turns = np.repeat(turns[:, None, :], 3, axis=1)  # (n, 3, n) bool
+        # (-v_k, w_k) -> ([-v_k]x, [w_k]x): one product with a block-diagonal map
+        self._skew = np.zeros((6, 18))
+        self._skew[:3, :9], self._skew[3:, 9:] = -_SKEW.T, _SKEW.T
+        self._all_rows = bool(np.array_equal(self.rows, np.arange(6)))
+
+    def __call__(self, jac: np.ndarray) -> np.ndarray:
+        """dJ/dq_k (n, d, n) of the task rows (a new array), from the point's full Jacobian
+        ``jac`` (6, nv): linear rows first."""
+        n = self.n
+        cols = jac[:, self.dofs]  # (6, n): v_i over w_i
+        skew = (cols.T @ self._skew).reshape(6 * n, 3)  # rows (k, a, c): [-v_k]x, [w_k]x
+        both = np.concatenate((cols[:3], cols[3:]), axis=1)  # (3, 2n): v_1..v_n w_1..w_n
+        cross = (skew @ both).reshape(n, 2, 3, 2, n)  # [k, 0, :, b, i] = -v_k x b_i; [k, 1] w_k x
+        out = np.empty((n, 6, n))
+        np.copyto(out[:, :3], cross[:, 0, :, 1])  # -v_k x w_i = w_i x v_k
+        np.copyto(out[:, :3], cross[:, 1, :, 0], where=self._turns)  # w_k x v_i
+        np.multiply(self._turns, cross[:, 1, :, 1], out=out[:, 3:])  # w_k x w_i
+        return out if self._all_rows else out[:, self.rows, :]
+
+
+#: [a]x as a linear map of a: _SKEW (9, 3) @ a = the 9 entries of [a]x, row-major
+_SKEW = np.zeros((9, 3))
+for _row, _col, _axis, _sign in (
+    (0, 1, 2, -1),
+    (0, 2, 1, 1),
+    (1, 0, 2, 1),
+    (1, 2, 0, -1),
+    (2, 0, 1, -1),
+    (2, 1, 0, 1),
+):
+    _SKEW[3 * _row + _col, _axis] = _sign
