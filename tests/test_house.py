@@ -172,9 +172,11 @@ def _is_case_module(name: str) -> bool:
 
 def test_general_modules_never_import_a_case_module() -> None:
     """Exempt: the package root, which re-exports the case studies' systems for users'
-    scripts (by name, on first use), and the old paths' compatibility layer."""
+    scripts (by name, on first use), the old paths' compatibility layer, and the bridges to
+    other tools (mjcbf.integrations: each one is built on one case's system, e.g. mink's
+    limit on the MuJoCo arm)."""
     modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
-    exempt = {"mjcbf", "mjcbf._legacy"}
+    exempt = {"mjcbf", "mjcbf._legacy"} | {m for m in modules if m.startswith("mjcbf.integrations")}
     general = [m for m in modules if not _is_case_module(m) and m not in exempt]
     assert len(general) > 40 and "mjcbf.app.runner" in general
     offenders = {m: sorted(i for i in _imports(modules[m]) if _is_case_module(i)) for m in general}

@@ -1,0 +1,5 @@
+"""Bridges to the tools users already run their robots with (each an optional extra).
+
+- :mod:`mjcbf.integrations.mink`: the singularity barrier as a mink ``Limit`` for
+  ``mink.solve_ik`` (``pip install 'mjcbf[mink]'``).
+"""
