@@ -54,7 +54,7 @@ def test_certified_answers_are_exact_and_fallback_answers_the_rest(box) -> None:
     certified = uncertified = 0
     for n, k in [(2, 1), (3, 2), (5, 4), (6, 3)]:
         guess = ActiveSetGuess(n, k)
-        solver = GuessThenSolve(ProxsuiteSolver(n, k, box))
+        solver = GuessThenSolve(ProxsuiteSolver(n, k, box), first=None)  # the guess first
         base = random_qp(rng, n, k, box)
         for _ in range(60):
             # A slowly drifting sequence (like control steps), with an occasional jump.
@@ -73,11 +73,26 @@ def test_certified_answers_are_exact_and_fallback_answers_the_rest(box) -> None:
                 assert np.abs(x - ref).max() <= 1e-8 * max(1.0, np.abs(ref).max())
             sol = solver.solve(*qp)
             assert sol.solved and np.abs(sol.x - ref).max() <= 1e-6
-        certified += solver.guess.certified
+        certified += solver.first_solves
         uncertified += solver.fallback_solves
     # Seeded by the fallback's answers, the guess answers most of a drifting sequence (else it
     # would only be overhead): 232 of 240 with bounds, 239 without, on this seed.
     assert certified > 10 * uncertified
+
+
+@pytest.mark.parametrize("box", [False, True])
+def test_daqp_first_answers_exactly(box) -> None:
+    """The default first stage: native DAQP, exact on its final working set."""
+    rng = np.random.default_rng(11)
+    for n, k in [(2, 1), (3, 2), (5, 4), (6, 5)]:
+        solver = GuessThenSolve(ProxsuiteSolver(n, k, box))
+        assert solver.first is not None and solver.first.name == "daqp"
+        for _ in range(40):
+            qp = random_qp(rng, n, k, box)
+            ref = exact(*qp)
+            sol = solver.solve(*qp)
+            assert sol.solved and np.abs(sol.x - ref).max() <= 1e-9 * max(1.0, np.abs(ref).max())
+        assert solver.fallback_solves == 0 and solver.first_solves == 40
 
 
 def test_a_wrong_remembered_active_set_is_never_certified() -> None:

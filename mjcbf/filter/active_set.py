@@ -227,26 +227,44 @@ class ActiveSetGuess:
 
 
 class GuessThenSolve(QpSolver):
-    """A certified active-set guess first; the wrapped solver for the QPs it does not certify."""
+    """An exact active-set answer first; the wrapped solver for the QPs it leaves.
 
-    def __init__(self, fallback: QpSolver, max_guesses: int = 3) -> None:
+    The first answer is DAQP's (native, ~5 us on these QPs: a dual active-set method whose
+    answer is the exact solution of its final working set, accepted when DAQP reports its KKT
+    conditions met), or, where DAQP is not installed (``first=None``), the certified active-set
+    guess of :class:`ActiveSetGuess`. A QP neither answers goes to ``fallback``, whose answer
+    is then polished: the KKT solution of its active set, certified, is the exact optimum (the
+    solver's own last bits depend on its buffers' memory alignment, so this also makes a run
+    reproducible bit for bit).
+    """
+
+    def __init__(
+        self, fallback: QpSolver, max_guesses: int = 3, first: QpSolver | None | str = "daqp"
+    ) -> None:
         super().__init__(fallback.n, fallback.n_rows, fallback.box)
         self.fallback = fallback
         self.name = fallback.name
         self.guess = ActiveSetGuess(fallback.n, fallback.n_rows, max_guesses)
+        self.first = _daqp_or_none(fallback) if first == "daqp" else first
+        assert self.first is None or isinstance(self.first, QpSolver)
+        self.first_solves = 0  # QPs the first stage answered
         self.fallback_solves = 0
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
         t0 = time.perf_counter()
-        x = self.guess.solve(H, g, C, l, lb, ub)
-        if x is not None:
-            return QpSolution(x, True, "solved", 0, time.perf_counter() - t0)
+        if self.first is not None:
+            sol = self.first.solve(H, g, C, l, lb, ub)
+            if sol.solved:
+                self.first_solves += 1
+                return sol
+        else:
+            x = self.guess.solve(H, g, C, l, lb, ub)
+            if x is not None:
+                self.first_solves += 1
+                return QpSolution(x, True, "solved", 0, time.perf_counter() - t0)
         self.fallback_solves += 1
         sol = self.fallback.solve(H, g, C, l, lb, ub)
         if sol.solved and np.isfinite(sol.x).all():
-            # Polish: the KKT solution of the answer's active set, certified, is the exact
-            # optimum; the solver's own last bits depend on its buffers' memory alignment, so
-            # this also makes a run reproducible bit for bit.
             self.guess.remember(sol.x, C, l, lb, ub)
             exact = self.guess.solve(H, g, C, l, lb, ub, count=False)
             if exact is not None:
@@ -257,12 +275,24 @@ class GuessThenSolve(QpSolver):
         return sol
 
     def settings_summary(self) -> dict:
+        first = self.first.settings_summary() if self.first is not None else "certified guess"
         return {
             **self.fallback.settings_summary(),
             "active_set_guess": {
+                "first": first,
                 "max_guesses": self.guess.max_guesses,
                 "tolerance": self.guess.tolerance,
-                "certified_solves": self.guess.certified,
+                "certified_solves": self.first_solves,
                 "fallback_solves": self.fallback_solves,
             },
         }
+
+
+def _daqp_or_none(like: QpSolver) -> QpSolver | None:
+    """Native DAQP for problems of ``like``'s shape, or None where DAQP is not installed."""
+    try:
+        from mjcbf.qp.daqp_backend import DaqpSolver
+
+        return DaqpSolver(like.n, like.n_rows, like.box)
+    except ImportError:
+        return None

@@ -134,6 +134,8 @@ class SafetyFilter:
             if not isinstance(b, Barrier):
                 raise ModelError(f"barriers must be mjcbf.Barrier objects, got {type(b).__name__}")
         self.class_k = class_k or LinearClassK(1.0)
+        negated = getattr(self.class_k, "negated", None)  # -alpha(h) in one product, if offered
+        self._negated_alpha = negated if negated is not None else (lambda h: -self.class_k(h))
         self.weight = _matrix_arg("weight", weight, d, "task units")
         self._unit_weight = bool(np.array_equal(self.weight, np.eye(d)))
         if gamma_reg is None and d < m:
@@ -183,14 +185,11 @@ class SafetyFilter:
         self._least: float | None = None  # the fallback's least violation (failure message)
         #: steps answered by the fallback after a failed solve (see ``_fallback``)
         self.fallback_steps = 0
-        # Buffers for the solver-form problem, reused every step. With the active-set guess,
-        # the cost matrix and the rows are built where the guess keeps them (no copies).
-        if isinstance(self.solver, GuessThenSolve):
-            self._H, self._C = self.solver.guess.H, self.solver.guess.C
-        else:
-            self._H = np.zeros((self._nvar, self._nvar))
-            self._C = np.zeros((self.n_rows, self._nvar))
+        # Buffers for the solver-form problem, reused every step (C-contiguous: DAQP reads them
+        # as such).
+        self._H = np.zeros((self._nvar, self._nvar))
         self._g = np.zeros(self._nvar)
+        self._C = np.zeros((self.n_rows, self._nvar))
         self._l = np.zeros(self.n_rows)
         self._lb: np.ndarray | None = None
         self._ub: np.ndarray | None = None
@@ -257,7 +256,7 @@ class SafetyFilter:
             h = np.concatenate([bv.h for bv in values])
             grad = np.concatenate([bv.grad for bv in values])
         A = grad if sys.identity_input else grad @ sys.input_matrix(x)  # L_g h (k, m)
-        b = self.class_k.negated(h)  # -alpha(h) - L_f h
+        b = self._negated_alpha(h)  # -alpha(h) - L_f h
         if not sys.driftless:
             b -= grad @ sys.drift(x)
         return h, A, b
@@ -265,7 +264,7 @@ class SafetyFilter:
     def _fill(self, x: np.ndarray, v: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Write the normalized QP into the reused buffers; returns the row scales (k,)."""
         m = self._m
-        scale = np.sqrt((A * A).sum(axis=1))
+        scale = np.sqrt(np.einsum("ij,ij->i", A, A))
         # rows no input can change (rare: the mask is made only when there is one)
         self._any_unreachable = bool(scale.min() < 1e-12)
         if self._any_unreachable:
@@ -278,13 +277,15 @@ class SafetyFilter:
         np.maximum(self._l, -INF, out=self._l)  # unused rows (h = +inf) are always satisfied
         Q = self.compute_cost_matrix(x)
         q_scale = Q.trace() / m
-        H = self._H[:m, :m]
         if q_scale > 0:
-            np.divide(Q, q_scale, out=H)
+            Q /= q_scale
         else:  # Q = 0 (phi = 0): every input is as close to v; take the Euclidean closest
-            H[...] = np.eye(m)
-        H += self._reg_eye
-        np.matmul(H, -v, out=self._g[:m])
+            Q = np.eye(m)
+        Q += self._reg_eye
+        self._H[:m, :m] = Q
+        g = self._g[:m]
+        np.matmul(Q, v, out=g)
+        np.negative(g, out=g)
         return scale
 
     def build_problem(

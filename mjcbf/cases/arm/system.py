@@ -405,8 +405,8 @@ class JacobianDerivatives:
         dJ_i/dq_k = (w_i x v_k, 0)           k descendant of i
         dJ_i/dq_k = 0                        otherwise (one of the two is off the chain: J = 0)
 
-    Exact (what ``mj_jacDot`` computes with qvel = e_k), and one batched 3x3 product instead of
-    a MuJoCo call per joint. Ancestry comes from the model's dof tree (``dof_parentid``).
+    Exact (what ``mj_jacDot`` computes with qvel = e_k), and two array products instead of a
+    MuJoCo call per joint. Ancestry comes from the model's dof tree (``dof_parentid``).
     """
 
     def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, rows: np.ndarray) -> None:
@@ -419,28 +419,40 @@ class JacobianDerivatives:
                 chain.add(p)
                 p = int(model.dof_parentid[p])
             ancestors.append(chain)
-        # turns[k, :, i]: k is i or before it on the chain. For any other pair, k after i or one
+        # turns[k, 0, i]: k is i or before it on the chain. For any other pair, k after i or one
         # of the two off the chain (its Jacobian column, and so every cross product, is 0).
         turns = np.array([[int(self.dofs[k]) in ancestors[i] for i in range(n)] for k in range(n)])
-        self._turns = np.repeat(turns[:, None, :], 3, axis=1)  # (n, 3, n) bool
-        # (-v_k, w_k) -> ([-v_k]x, [w_k]x): one product with a block-diagonal map
-        self._skew = np.zeros((6, 18))
-        self._skew[:3, :9], self._skew[3:, 9:] = -_SKEW.T, _SKEW.T
+        self._turns = turns[:, None, :]  # (n, 1, n) bool
+        self._cols = (
+            slice(0, n) if np.array_equal(self.dofs, np.arange(n)) else self.dofs
+        )  # the chosen dofs' Jacobian columns: a view when they are the first n
+        self._blocks = _twist_blocks()
         self._all_rows = bool(np.array_equal(self.rows, np.arange(6)))
 
     def __call__(self, jac: np.ndarray) -> np.ndarray:
         """dJ/dq_k (n, d, n) of the task rows (a new array), from the point's full Jacobian
         ``jac`` (6, nv): linear rows first."""
         n = self.n
-        cols = jac[:, self.dofs]  # (6, n): v_i over w_i
-        skew = (cols.T @ self._skew).reshape(6 * n, 3)  # rows (k, a, c): [-v_k]x, [w_k]x
-        both = np.concatenate((cols[:3], cols[3:]), axis=1)  # (3, 2n): v_1..v_n w_1..w_n
-        cross = (skew @ both).reshape(n, 2, 3, 2, n)  # [k, 0, :, b, i] = -v_k x b_i; [k, 1] w_k x
-        out = np.empty((n, 6, n))
-        np.copyto(out[:, :3], cross[:, 0, :, 1])  # -v_k x w_i = w_i x v_k
-        np.copyto(out[:, :3], cross[:, 1, :, 0], where=self._turns)  # w_k x v_i
-        np.multiply(self._turns, cross[:, 1, :, 1], out=out[:, 3:])  # w_k x w_i
+        cols = jac[:, self._cols]  # (6, n): v_i over w_i
+        # per joint k: X_k = diag([w_k]x, [w_k]x) and Y_k = [[0, [-v_k]x], [0, 0]], so that
+        # X_k J_i = (w_k x v_i, w_k x w_i) and Y_k J_i = (w_i x v_k, 0)
+        blocks = (cols.T @ self._blocks).reshape(12 * n, 6)
+        products = (blocks @ cols).reshape(n, 2, 6, n)  # [k, 0] X_k J, [k, 1] Y_k J
+        out = np.where(self._turns, products[:, 0], products[:, 1])
         return out if self._all_rows else out[:, self.rows, :]
+
+
+def _twist_blocks() -> np.ndarray:
+    """The linear map (6, 72) from a twist column (v, w) to its two (6, 6) blocks X, Y (see
+    JacobianDerivatives), flattened row-major."""
+    blocks = np.zeros((6, 2, 6, 6))
+    for r in range(3):
+        for c in range(3):
+            for axis in range(3):
+                k = _SKEW[3 * r + c, axis]
+                blocks[3 + axis, 0, r, c] = blocks[3 + axis, 0, 3 + r, 3 + c] = k  # [w]x twice
+                blocks[axis, 1, r, 3 + c] = -k  # [-v]x, top right
+    return blocks.reshape(6, 72)
 
 
 #: [a]x as a linear map of a: _SKEW (9, 3) @ a = the 9 entries of [a]x, row-major
