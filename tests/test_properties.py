@@ -178,7 +178,8 @@ def test_needle_overrides_load_or_give_a_user_error(overrides) -> None:
         ("barrier.eps=!!float abc", "--set barrier.eps: cannot parse value"),
         ("system.model=" + "a" * 5000, "system.model: cannot access"),
         ("simulation.duration=1.0e6", "simulation.duration: gives 100,000,000 control steps"),
-        ("barrier.eps=&a [*a]", "barrier.eps: must be a number"),
+        # a recursive alias: refused by the reader (it once loaded as a list that holds itself)
+        ("barrier.eps=&a [*a]", "--set barrier.eps: cannot parse value '&a [*a]': invalid YAML"),
     ],
     ids=lambda v: v[:24],
 )

@@ -26,8 +26,8 @@ from mjcbf.scenario.model import (
     WaypointConfig,
     WaypointsConfig,
 )
-from mjcbf.scenario.schema import Section
-from mjcbf.scenario.yaml_reader import parse_yaml_value, read_yaml
+from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
+from mjcbf.scenario.yaml_reader import parse_yaml_value, read_yaml, yaml_problem
 
 if TYPE_CHECKING:
     from mjcbf.case import Case
@@ -42,13 +42,16 @@ def apply_overrides(data: dict, overrides: list[str], file: Path) -> dict:
     for item in overrides:
         if "=" not in item:
             raise ScenarioError(
-                f"{file}: --set {item!r}: expected KEY=VALUE (e.g. barrier.eps=0.02)"
+                f"{file}: --set {short_repr(item)}: expected KEY=VALUE (e.g. barrier.eps=0.02)"
             )
         key, _, text = item.partition("=")
         try:
             value = parse_yaml_value(text) if text else None
-        except yaml.YAMLError:
-            raise ScenarioError(f"{file}: --set {key}: cannot parse value {text!r}") from None
+        except yaml.YAMLError as exc:
+            raise ScenarioError(
+                f"{file}: --set {short_text(key)}: cannot parse value {short_repr(text)}: "
+                f"{yaml_problem(exc)}"
+            ) from None
         node = data
         parts = key.split(".")
         for part in parts[:-1]:
@@ -56,7 +59,9 @@ def apply_overrides(data: dict, overrides: list[str], file: Path) -> dict:
             if nxt is None:
                 nxt = node[part] = {}
             if not isinstance(nxt, dict):
-                raise ScenarioError(f"{file}: --set {key}: '{part}' is not a mapping")
+                raise ScenarioError(
+                    f"{file}: --set {short_text(key)}: {short_repr(part)} is not a mapping"
+                )
             node = nxt
         node[parts[-1]] = value
     return data
@@ -118,7 +123,7 @@ def _simulation(top: Section, case: Case, sys_sec: Section, system: Any) -> tupl
     if not ratio <= MAX_STEPS:  # also inf: the arrays of a run are allocated up front
         sim.fail(
             "duration",
-            f"gives {ratio:,.0f} control steps of control_dt ({control_dt:g} s); at most "
+            f"gives {short_number(ratio)} control steps of control_dt ({control_dt:g} s); at most "
             f"{MAX_STEPS:,} are allowed",
         )
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):

@@ -11,10 +11,21 @@ from typing import Any, NoReturn
 import numpy as np
 
 from mjcbf.exceptions import ScenarioError
+from mjcbf.files import not_regular
 
 _REQUIRED: Any = object()
 
-__all__ = ["ScenarioError", "Section"]
+QUOTE_CHARS = 200
+"""Most characters of a value an error message quotes (then '...' and what the value is)."""
+
+__all__ = [
+    "QUOTE_CHARS",
+    "ScenarioError",
+    "Section",
+    "short_number",
+    "short_repr",
+    "short_text",
+]
 
 
 class Section:
@@ -34,6 +45,8 @@ class Section:
 
     def fail(self, name: str, message: str) -> NoReturn:
         where = self.key(name) if name else (self.path or "<top level>")
+        if len(where) > QUOTE_CHARS:  # a key as long as a file
+            where = short_text(where)
         raise ScenarioError(f"{self.file}: {where}: {message}")
 
     def has(self, name: str) -> bool:
@@ -65,11 +78,11 @@ class Section:
         if value is None:
             return None
         if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(name, f"must be a number{_unit(unit)}, got {value!r}")
+            self.fail(name, f"must be a number{_unit(unit)}, got {short_repr(value)}")
         try:
             value = float(value)
         except OverflowError:  # an integer beyond the float range
-            self.fail(name, f"must be finite, got an integer of {len(str(value))} digits")
+            self.fail(name, f"must be finite, got {_integer_size(value)}")
         if not math.isfinite(value):
             self.fail(name, f"must be finite, got {value!r}")
         if min is not None and (value <= min if strict_min else value < min):
@@ -87,17 +100,17 @@ class Section:
         if value is None:
             return None
         if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(name, f"must be an integer, got {value!r}")
+            self.fail(name, f"must be an integer, got {short_repr(value)}")
         if min is not None and value < min:
-            self.fail(name, f"must be >= {min}, got {value}")
+            self.fail(name, f"must be >= {min}, got {short_repr(value)}")
         if max is not None and value > max:
-            self.fail(name, f"must be <= {max}, got {value}")
+            self.fail(name, f"must be <= {max}, got {short_repr(value)}")
         return int(value)
 
     def boolean(self, name: str, default: Any = _REQUIRED) -> bool:
         value = self.raw(name, default)
         if not isinstance(value, bool):
-            self.fail(name, f"must be true or false, got {value!r}")
+            self.fail(name, f"must be true or false, got {short_repr(value)}")
         return value
 
     def string(self, name: str, default: Any = _REQUIRED) -> Any:
@@ -105,15 +118,14 @@ class Section:
         if self.data.get(name) is None:
             return value  # absent: the default (a required key failed in raw)
         if not isinstance(value, str) or not value:
-            self.fail(name, f"must be a non-empty string, got {value!r}")
+            self.fail(name, f"must be a non-empty string, got {short_repr(value)}")
         return value
 
     def choice(self, name: str, allowed: Sequence[str], default: Any = _REQUIRED) -> Any:
         value = self.raw(name, default)
         if value not in allowed:
-            self.fail(
-                name, f"must be one of {list(allowed)}, got {value!r}{_suggest(value, allowed)}"
-            )
+            got = f"{short_repr(value)}{_suggest(value, allowed)}"
+            self.fail(name, f"must be one of {list(allowed)}, got {got}")
         return value
 
     def vector(
@@ -134,7 +146,7 @@ class Section:
         if not isinstance(value, list | tuple) or not all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value
         ):
-            self.fail(name, f"must be a list of numbers{_unit(unit)}, got {value!r}")
+            self.fail(name, f"must be a list of numbers{_unit(unit)}, got {short_repr(value)}")
         if length is not None and len(value) != length:
             self.fail(name, f"must have {length} entries{_unit(unit)}, got {len(value)}")
         try:
@@ -142,9 +154,12 @@ class Section:
         except OverflowError:  # an integer beyond the float range
             self.fail(name, "must be finite, got an integer too large for a float")
         if not np.all(np.isfinite(arr)):
-            self.fail(name, f"must be finite, got {value!r}")
+            self.fail(name, f"must be finite, got {short_repr(value)}")
         if min is not None and np.any(arr <= min if strict_min else arr < min):
-            self.fail(name, f"entries must be {'>' if strict_min else '>='} {min:g}, got {value!r}")
+            self.fail(
+                name,
+                f"entries must be {'>' if strict_min else '>='} {min:g}, got {short_repr(value)}",
+            )
         return arr
 
     def matrix(self, name: str, cols: int, unit: str) -> np.ndarray:
@@ -164,7 +179,7 @@ class Section:
         if value is None:
             return None
         if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-            self.fail(name, f"must be a non-empty list of strings, got {value!r}")
+            self.fail(name, f"must be a non-empty list of strings, got {short_repr(value)}")
         return list(value)
 
     def section(self, name: str, default: Any = _REQUIRED) -> Section:
@@ -183,12 +198,12 @@ class Section:
             return None
         try:
             p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
-            found = p.is_file()
+            why = not_regular(p)  # a FIFO or a device would block or never end the reader
         except (OSError, ValueError) as exc:  # e.g. a name too long, a NUL byte
             reason = getattr(exc, "strerror", None) or str(exc)
-            self.fail(name, f"cannot access {value[:80]!r}: {reason}")
-        if not found:
-            self.fail(name, f"file not found: {p}")
+            self.fail(name, f"cannot access {short_repr(value[:80])}: {reason}")
+        if why is not None:
+            self.fail(name, f"{why}: {short_text(str(p))}")
         return p
 
     def finish(self) -> None:
@@ -206,7 +221,102 @@ def _unit(unit: str) -> str:
 
 
 def _suggest(value: Any, allowed: Iterable[str]) -> str:
-    if not isinstance(value, str):
+    if not isinstance(value, str) or len(value) > QUOTE_CHARS:  # no name is that long
         return ""
     close = difflib.get_close_matches(value, list(allowed), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def short_repr(value: Any, limit: int = QUOTE_CHARS) -> str:
+    """``repr(value)`` when it has at most ``limit`` characters; else its first characters,
+    '...' and what the value is ('a list of 3,000 items'). An integer of more than 20 digits is
+    'an integer of N digits'. Only as much of the value is walked as is printed, so a list that
+    aliases repeat a million times costs no more than a short one."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        return _integer_size(value)
+    parts: list[str] = []
+    _emit(value, parts, [limit + 1], set())
+    text = "".join(parts)
+    if len(text) <= limit:
+        return text
+    note = f"... ({_what(value)})"
+    return text[: max(limit - len(note), 20)] + note
+
+
+def short_text(text: str, limit: int = QUOTE_CHARS) -> str:
+    """``text`` itself (a path, an expression) when it has at most ``limit`` characters; else
+    its start, '...' and its length."""
+    if len(text) <= limit:
+        return text
+    note = f"... ({len(text):,} characters)"
+    return text[: max(limit - len(note), 20)] + note
+
+
+def short_number(x: float) -> str:
+    """A count or size for a message: '100,000,000' up to 10^15, else '1e+300'; never the
+    hundreds of digits ``f'{x:,.0f}'`` would print."""
+    if math.isfinite(x) and abs(x) < 1e15:
+        return f"{x:,.0f}"
+    return f"{x:.3g}"
+
+
+def _emit(value: Any, parts: list[str], budget: list[int], open_ids: set[int]) -> None:
+    """Append repr(value) in pieces to ``parts`` until ``budget[0]`` characters are spent."""
+    if budget[0] <= 0:
+        return
+    if isinstance(value, list | tuple | dict):
+        if id(value) in open_ids:  # a value that contains itself
+            _put("[...]" if isinstance(value, list) else "{...}", parts, budget)
+            return
+        open_ids.add(id(value))
+        brackets = "{}" if isinstance(value, dict) else "()" if isinstance(value, tuple) else "[]"
+        opening, closing = brackets[0], brackets[1]
+        _put(opening, parts, budget)
+        items = list(value.items()) if isinstance(value, dict) else value
+        for i, item in enumerate(items):
+            if budget[0] <= 0:
+                break
+            if i:
+                _put(", ", parts, budget)
+            if isinstance(value, dict):
+                _emit(item[0], parts, budget, open_ids)
+                _put(": ", parts, budget)
+                _emit(item[1], parts, budget, open_ids)
+            else:
+                _emit(item, parts, budget, open_ids)
+        if isinstance(value, tuple) and len(value) == 1:
+            _put(",", parts, budget)
+        _put(closing, parts, budget)
+        open_ids.discard(id(value))
+    elif isinstance(value, str):
+        _put(repr(value[: budget[0]]), parts, budget)
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        _put(_integer_size(value), parts, budget)
+    else:
+        _put(repr(value), parts, budget)
+
+
+def _put(text: str, parts: list[str], budget: list[int]) -> None:
+    parts.append(text[: max(budget[0], 0)])
+    budget[0] -= len(text)
+
+
+def _what(value: Any) -> str:
+    """'a list of 3 items', 'a str of 10 characters', ... (for a cut quotation)."""
+    if isinstance(value, str):
+        return f"a str of {len(value):,} characters"
+    if isinstance(value, dict):
+        return f"a mapping of {len(value):,} keys"
+    if isinstance(value, list | tuple):
+        return f"a {type(value).__name__} of {len(value):,} items"
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape}"
+    return f"a {type(value).__name__}"
+
+
+def _integer_size(value: int) -> str:
+    """'an integer of 401 digits' (exact up to ~4,000 digits, Python's str limit for ints)."""
+    magnitude = abs(value)
+    if magnitude.bit_length() <= 13_000:
+        return f"an integer of {len(str(magnitude)):,} digits"
+    return f"an integer of about {int(magnitude.bit_length() * math.log10(2)) + 1:,} digits"

@@ -18,10 +18,11 @@ import numpy as np
 
 from mjcbf.app.sweep.expressions import evaluate_template, names_in, plain
 from mjcbf.scenario.loader import apply_overrides
-from mjcbf.scenario.schema import Section
-from mjcbf.scenario.yaml_reader import read_yaml
+from mjcbf.scenario.schema import Section, short_number, short_repr
+from mjcbf.scenario.yaml_reader import parse_yaml_file, read_yaml, read_yaml_bytes
 
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
+MAX_RUNS = 1_000_000  # runs of one sweep (grid points times random samples), as for samples
 _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -79,7 +80,8 @@ def load_sweep(path: str | Path) -> Sweep:
     name = top.string("name")
     if not _NAME.match(name):
         top.fail(
-            "name", f"must be a plain file name (letters, digits, '_', '-', '.'), got {name!r}"
+            "name",
+            f"must be a plain file name (letters, digits, '_', '-', '.'), got {short_repr(name)}",
         )
     description = top.string("description", "")
     base = top.path_to("base", path.resolve().parent)
@@ -90,9 +92,9 @@ def load_sweep(path: str | Path) -> Sweep:
     top.finish()
     _check_keys(top, keys)
 
-    base_text = base.read_bytes()
+    base_text = read_yaml_bytes(base)  # the bytes parsed are the bytes hashed
     fixed_overrides = [f"{k}={_dump(v)}" for k, v in keys.fixed.items()]
-    base_data = apply_overrides(read_yaml(base), list(fixed_overrides), base)
+    base_data = apply_overrides(parse_yaml_file(base_text, base), list(fixed_overrides), base)
     digest = hashlib.sha256(base_text).hexdigest()
     runs = _plan_runs(top, keys, fixed_overrides, base_data, digest, cbf, path)
     value_columns = _value_columns(runs)
@@ -142,7 +144,7 @@ def _read_keys(top: Section, path: Path) -> _Keys:
     grid: dict[str, list] = {}
     for k, values in grid_sec.items():
         if not isinstance(values, list) or not values:
-            top.fail(f"grid.{k}", f"must be a non-empty list of values, got {values!r}")
+            top.fail(f"grid.{k}", f"must be a non-empty list of values, got {short_repr(values)}")
         grid[k] = values
     random: dict[str, Distribution] = {}
     samples = seed = None
@@ -199,6 +201,12 @@ def _plan_runs(
     """Every grid point (last key fastest) times every random sample (drawn sample-major, so
     more samples with the same seed keep the first ones); identical runs are refused."""
     grid = keys.grid
+    total = math.prod(len(v) for v in grid.values()) * (keys.samples or 1)
+    if total > MAX_RUNS:  # before listing them: aliases can make a short file's grid huge
+        top.fail(
+            "grid" if grid else "random",
+            f"gives {short_number(total)} runs; at most {MAX_RUNS:,} are allowed",
+        )
     combos = list(itertools.product(*grid.values())) if grid else [()]
     draws: list[dict] = [{}]
     if keys.random:
@@ -220,7 +228,8 @@ def _plan_runs(
         if run_id in seen:
             top.fail(
                 "grid" if grid else "random",
-                f"runs {seen[run_id]} and {index} are identical (overrides {overrides}); "
+                f"runs {seen[run_id]} and {index} are identical (overrides "
+                f"{short_repr(overrides)}); "
                 "remove the duplicate values",
             )
         seen[run_id] = index
@@ -269,14 +278,14 @@ def _distribution(sec: Section) -> Distribution:
         sec.fail(
             "",
             f"must give exactly one distribution of {list(DISTRIBUTIONS)} "
-            "(e.g. {uniform: [0.01, 0.1]}), got " + (str(kinds) if kinds else repr(sec.data)),
+            "(e.g. {uniform: [0.01, 0.1]}), got " + (str(kinds) if kinds else short_repr(sec.data)),
         )
     kind = kinds[0]
     rounding = sec.integer("round", None, min=0, max=15)
     if kind == "choice":
         options = sec.raw("choice", None)
         if not isinstance(options, list) or not options:
-            sec.fail("choice", f"must be a non-empty list of values, got {options!r}")
+            sec.fail("choice", f"must be a non-empty list of values, got {short_repr(options)}")
         sec.finish()
         return Distribution(kind, options=options, round=rounding)
     raw = sec.raw(kind, None)
@@ -295,11 +304,11 @@ def _distribution(sec: Section) -> Distribution:
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in r)
             or not all(math.isfinite(v) for v in r)
         ):
-            sec.fail(where, f"must be [low, high] (finite numbers), got {r!r}")
+            sec.fail(where, f"must be [low, high] (finite numbers), got {short_repr(r)}")
         if r[0] > r[1]:
-            sec.fail(where, f"low must not exceed high, got {r!r}")
+            sec.fail(where, f"low must not exceed high, got {short_repr(r)}")
         if kind == "log_uniform" and r[0] <= 0:
-            sec.fail(where, f"log_uniform needs low > 0, got {r!r}")
+            sec.fail(where, f"log_uniform needs low > 0, got {short_repr(r)}")
         lows.append(float(r[0]))
         highs.append(float(r[1]))
     sec.finish()
