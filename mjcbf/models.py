@@ -1,21 +1,41 @@
-"""Loading the MJCF model a scenario names, with user errors that say what is wrong."""
+"""Loading the MJCF model a scenario names, with user errors that say what is wrong.
+
+Before MuJoCo opens anything, every file the model names (``<include>``, meshes, height
+fields, skins, textures, ``<model>``; the includes followed, at most :data:`MAX_MJCF_FILES`
+files) is checked to be a regular file wherever MuJoCo may look for it (the compiler's
+``meshdir``, ``texturedir``, ``assetdir``, the model's folder, the including file's folder):
+MuJoCo would block forever on a FIFO and read ``/dev/zero`` without end. A missing file is left
+to MuJoCo's own message.
+"""
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import mujoco
 
 from mjcbf.exceptions import ScenarioError
+from mjcbf.files import not_regular
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
+
+MAX_MJCF_FILES = 100
+"""Most MJCF files (the model and its includes) scanned for the files they name."""
+
+# Elements whose file attributes MuJoCo resolves against a compiler directory.
+_DIR_OF_TAG = {"mesh": "meshdir", "hfield": "meshdir", "skin": "meshdir", "texture": "texturedir"}
 
 
 def load_model(scn: Scenario, path: Path, key: str = "system.model") -> mujoco.MjModel:
     """The MjModel of ``path`` (named by the scenario's ``key``), and the scenario's video
     camera checked to exist in it."""
+    refused = unreadable_model_file(path)
+    if refused is not None:
+        raise ScenarioError(f"{scn.file}: {key}: {path}: {refused}")
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
@@ -29,3 +49,90 @@ def load_model(scn: Scenario, path: Path, key: str = "system.model") -> mujoco.M
             f"available cameras: {names}"
         )
     return model
+
+
+@dataclass
+class _Reference:
+    """A file attribute of an MJCF element: ``<tag attr="value">`` in ``xml``."""
+
+    xml: Path
+    tag: str
+    attr: str
+    value: str
+
+    def __str__(self) -> str:
+        return f'{self.xml.name} <{self.tag} {self.attr}="{self.value[:80]}">'
+
+
+@dataclass
+class _Compiler:
+    """What ``<compiler>`` says about where files are (directories relative to the main
+    file's folder; ``strippath``: only the names' last parts count)."""
+
+    dirs: dict[str, list[Path]]
+    strippath: bool = False
+
+
+def unreadable_model_file(path: Path) -> str | None:
+    """The first file the MJCF ``path`` names (through its includes) that exists where MuJoCo
+    may look but is not a regular file, as 'FILE <tag attr="v">: why: where'; None if there is
+    none. A file the XML parser cannot read is left to MuJoCo (it reports its own error)."""
+    why = not_regular(path)
+    if why is not None and why != "file not found":
+        return why
+    compiler = _Compiler({"meshdir": [], "texturedir": [], "assetdir": []})
+    refs: list[_Reference] = []
+    todo, seen = [path], set[Path]()
+    while todo and len(seen) < MAX_MJCF_FILES:
+        xml = todo.pop()
+        if xml.resolve() in seen:
+            continue
+        seen.add(xml.resolve())
+        found = _file_references(xml, compiler)
+        refs += found
+        for ref in found:  # includes are scanned too (each is checked below with the rest)
+            if ref.tag == "include":
+                todo += [p for p in _candidates(ref, path.parent, compiler) if p.is_file()]
+    for ref in refs:
+        for where in _candidates(ref, path.parent, compiler):
+            why = not_regular(where)
+            if why is not None and why != "file not found":
+                return f"{ref}: {why}: {where}"
+    return None
+
+
+def _file_references(xml: Path, compiler: _Compiler) -> list[_Reference]:
+    """The file attributes of ``xml``; its ``<compiler>`` settings go into ``compiler``."""
+    refs: list[_Reference] = []
+    try:
+        for event, elem in ET.iterparse(xml, events=("start", "end")):
+            if event == "end":
+                elem.clear()  # bounded memory for a large model
+                continue
+            tag = str(elem.tag)
+            for attr, value in elem.attrib.items():
+                if tag == "compiler" and attr in compiler.dirs:
+                    compiler.dirs[attr].append(Path(value))
+                elif tag == "compiler" and attr == "strippath":
+                    compiler.strippath = value.strip().lower() == "true"
+                elif attr.startswith("file") and value.strip():
+                    refs.append(_Reference(xml, tag, attr, value.strip()))
+    except (ET.ParseError, OSError, ValueError):
+        pass  # MuJoCo's parser says what is wrong
+    return refs
+
+
+def _candidates(ref: _Reference, main_dir: Path, compiler: _Compiler) -> list[Path]:
+    """Every path MuJoCo may open for ``ref`` (over-approximated: all are checked)."""
+    name = Path(Path(ref.value).name if compiler.strippath else ref.value)
+    if name.is_absolute():
+        return [name]
+    bases = [main_dir, ref.xml.parent]
+    kind = _DIR_OF_TAG.get(ref.tag)
+    if kind is not None:
+        bases += [main_dir / d for d in compiler.dirs[kind] + compiler.dirs["assetdir"]]
+    out: list[Path] = []
+    for base in bases:
+        if base / name not in out:
+            out.append(base / name)
+    return out
