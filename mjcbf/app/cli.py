@@ -20,6 +20,7 @@ import numpy as np
 from mjcbf.exceptions import ScenarioError, VideoUnavailable
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+ERROR_CHARS = 900  # of an error line: with 'mjcbf: error: ', within 1 kB whatever the input
 
 Command = Callable[[argparse.Namespace], int]
 
@@ -137,7 +138,7 @@ def _print_summary(m: dict, case_keys: tuple[tuple[str, str], ...]) -> None:
         return "n/a" if v is None else format(v, fmt)
 
     print(
-        f"  steps {m['steps']}, max |u| {np.round(m['max_abs_u'], 4).tolist()}, "
+        f"  steps {m['steps']}, max |u| {_rounded(m['max_abs_u'], 4)}, "
         f"min sigma {num(m['min_sigma'])}, min barrier {num(m['min_barrier'])}, "
         f"final task error {num(m['final_task_error'], '.3g')}"
     )
@@ -145,10 +146,16 @@ def _print_summary(m: dict, case_keys: tuple[tuple[str, str], ...]) -> None:
         if key in m:
             print(f"  {label} {num(m[key])}")
     if "comparison" in m:
-        print(
-            "  spike ratio (without / with CBF) "
-            f"{np.round(m['comparison']['spike_ratio'], 1).tolist()}"
-        )
+        print(f"  spike ratio (without / with CBF) {_rounded(m['comparison']['spike_ratio'], 1)}")
+
+
+def _rounded(values: list[float], decimals: int) -> list[float]:
+    """np.round(values, decimals), except that a value too large to round (|v| near the float
+    limit, where np.round's scaling overflows to inf) is shown as it is."""
+    a = np.asarray(values, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = np.round(a, decimals)
+    return np.where(np.isfinite(r) | ~np.isfinite(a), r, a).tolist()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -186,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         if args.debug:
             raise
-        print(f"mjcbf: error: {exc}", file=sys.stderr)
+        print(f"mjcbf: error: {_bounded(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         interrupt_handled()
@@ -196,8 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(
-            f"mjcbf: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
-            "traceback)",
+            f"mjcbf: internal error: {type(exc).__name__}: {_bounded(exc)} (rerun with --debug "
+            "for the traceback)",
             file=sys.stderr,
         )
         return EXIT_INTERNAL
@@ -205,6 +212,15 @@ def main(argv: list[str] | None = None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         sys.unraisablehook = previous_hook
+
+
+def _bounded(exc: BaseException) -> str:
+    """An error's message on one line of at most ERROR_CHARS characters. Messages quote values
+    short already (mjcbf.scenario.schema.short_repr); this bounds the rest, e.g. the list of a
+    model's 100,000 joint names, or an exception from a dependency."""
+    from mjcbf.scenario.schema import short_text
+
+    return short_text(" ".join(str(exc).splitlines()), ERROR_CHARS)
 
 
 if __name__ == "__main__":

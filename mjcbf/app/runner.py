@@ -152,9 +152,12 @@ class _Run:
             return
         t0 = time.perf_counter()
         try:
-            out.files += self.scn.case.write_plots(
-                self.scn, self.setup, base, filtered, out.out_dir
-            )
+            # Data near the float limit (a run stopped at non-finite values, reported as such)
+            # overflows matplotlib's tick arithmetic; its RuntimeWarnings would say nothing more.
+            with np.errstate(over="ignore", invalid="ignore"):
+                out.files += self.scn.case.write_plots(
+                    self.scn, self.setup, base, filtered, out.out_dir
+                )
             checkpoint()  # an interrupt lost in matplotlib's finalizers is taken here
         except KeyboardInterrupt:  # each figure is written atomically: the finished ones stay
             interrupt_handled()

@@ -54,14 +54,18 @@ def simulate(
     every = max(1, steps // 50)
     done, i = steps, 0
     try:
-        for i in range(steps):
-            checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-            reason = _step(r, i, system, controller, safety_filter, barriers)
-            if reason is not None:
-                done, r.stop_reason = i, reason
-                break
-            if progress is not None and i % every == 0:
-                progress((i + 1) / steps)
+        # An overflow, 0/0 or x/0 gives inf or NaN, which _step stops at and reports (one
+        # line); numpy's RuntimeWarning lines would only repeat it. One errstate for the whole
+        # loop: entering one costs microseconds, per step that would show in the timings.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            for i in range(steps):
+                checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
+                reason = _step(r, i, system, controller, safety_filter, barriers)
+                if reason is not None:
+                    done, r.stop_reason = i, reason
+                    break
+                if progress is not None and i % every == 0:
+                    progress((i + 1) / steps)
     except KeyboardInterrupt:
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
         interrupt_handled()
