@@ -84,7 +84,7 @@ def read_capped(path: Path, max_bytes: int, what: str = "files") -> bytes:
         if not stat.S_ISREG(st.st_mode):
             raise FileRefused(f"is {describe_kind(st.st_mode)}, not a regular file")
         if st.st_size > max_bytes:
-            raise FileRefused(_too_large(_size(st.st_size), max_bytes, what))
+            raise FileRefused(_too_large(f"{st.st_size:,} bytes", max_bytes, what))
         try:
             data = fh.read(max_bytes + 1)
         except OSError as exc:
@@ -95,11 +95,7 @@ def read_capped(path: Path, max_bytes: int, what: str = "files") -> bytes:
 
 
 def _too_large(size: str, max_bytes: int, what: str) -> str:
-    return f"file too large ({size}); mjcbf reads {what} of at most {_size(max_bytes)}"
-
-
-def _size(n: int) -> str:
-    """A byte count in short form: '1 MiB (1,048,576 bytes)' for whole MiB, else bytes."""
-    if n >= 1 << 20 and n % (1 << 20) == 0:
-        return f"{n >> 20} MiB ({n:,} bytes)"
-    return f"{n:,} bytes"
+    cap = f"{max_bytes:,} bytes"
+    if max_bytes >= 1 << 20 and max_bytes % (1 << 20) == 0:
+        cap += f" ({max_bytes >> 20} MiB)"
+    return f"file too large ({size}); mjcbf reads {what} of at most {cap}"

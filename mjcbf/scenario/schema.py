@@ -315,8 +315,9 @@ def _what(value: Any) -> str:
 
 
 def _integer_size(value: int) -> str:
-    """'an integer of 401 digits' (exact up to ~4,000 digits, Python's str limit for ints)."""
+    """'an integer of 401 digits' (exact up to ~4,200 digits, within Python's str limit for
+    ints; estimated from the bit length beyond)."""
     magnitude = abs(value)
-    if magnitude.bit_length() <= 13_000:
+    if magnitude.bit_length() <= 14_000:
         return f"an integer of {len(str(magnitude)):,} digits"
     return f"an integer of about {int(magnitude.bit_length() * math.log10(2)) + 1:,} digits"

@@ -177,7 +177,6 @@ def _power(a: Any, b: Any) -> Any:
             raise _ExprError(
                 f"{short_repr(a)} ** {short_repr(b)} has more than {MAX_INT_BITS:,} bits"
             )
-    _check_broadcast(a, b)
     return a**b
 
 
@@ -189,14 +188,12 @@ def _multiply(a: Any, b: Any) -> Any:
             raise _ExprError(
                 f"{short_repr(seq, 40)} * {short_repr(n)} would have more than {MAX_ITEMS:,} {unit}"
             )
-    _check_broadcast(a, b)
     return a * b
 
 
 def _modulo(a: Any, b: Any) -> Any:
     if isinstance(a, str):  # '%0999999999d' % 1 would build a gigabyte
         raise _ExprError("'%' takes numbers; string formatting is not supported")
-    _check_broadcast(a, b)
     return a % b
 
 
@@ -270,7 +267,9 @@ class _Evaluator:
             known = sorted(self.env) + sorted(_CONSTANTS)
             raise _ExprError(f"unknown name '{n.id}' (sweep parameters and constants: {known})")
         if isinstance(n, ast.BinOp) and type(n.op) in _BINOPS:
-            return _BINOPS[type(n.op)](self.eval(n.left), self.eval(n.right))
+            left, right = self.eval(n.left), self.eval(n.right)
+            _check_broadcast(left, right)
+            return _BINOPS[type(n.op)](left, right)
         if isinstance(n, ast.UnaryOp) and isinstance(n.op, ast.USub | ast.UAdd):
             v = self.eval(n.operand)
             return -v if isinstance(n.op, ast.USub) else +v
