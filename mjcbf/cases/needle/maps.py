@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -56,7 +57,19 @@ def scenario_singular_map(
         map_threshold(scn),
         cache_dir=cache_dir or default_cache_dir(),
         progress=progress,
+        warn=_warn_once,
     )
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(message: str) -> None:
+    """A cache warning, as the CLI prints warnings: one line, once per process (the map is
+    read again for the plots and the nominal run; an unwritable cache would say it each time)."""
+    if message not in _WARNED:
+        _WARNED.add(message)
+        print(f"mjcbf: warning: {message}", file=sys.stderr)
 
 
 def scenario_obstacles(

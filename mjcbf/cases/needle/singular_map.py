@@ -4,6 +4,12 @@ The smallest singular value sigma_min of the velocity map diag(1/c_t, 1/c_t, 1/c
 evaluated on a grid of planar poses; the poses where it falls below a threshold form the
 point cloud of (near-)singular configurations. Maps are cached on disk under a key that hashes
 every input, so a changed parameter can never reuse a stale map.
+
+A cache entry heals itself: one that cannot be read or does not hold what it should (a
+truncated or foreign file, missing keys, wrong shapes or dtypes, another key, a failed SHA-256
+check of its arrays) is rebuilt and overwritten, with one warning line through ``warn``. Each
+writer writes a temp file of its own and renames it over the entry, so processes filling the
+same entry at once all succeed and a reader never sees a partial file.
 """
 
 from __future__ import annotations
@@ -11,7 +17,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import stat
 import tempfile
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,9 +29,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix
+from mjcbf.files import describe_kind
 
 __all__ = [
     "MAP_FORMAT_VERSION",
+    "BadMapFile",
     "MapGrid",
     "SingularMap",
     "compute_sigma_min",
@@ -32,8 +42,9 @@ __all__ = [
     "plot_singular_map",
 ]
 
-MAP_FORMAT_VERSION = 1
-"""Bumped whenever the map's computation or file layout changes (invalidates caches)."""
+MAP_FORMAT_VERSION = 2
+"""Bumped whenever the map's computation or file layout changes (invalidates caches).
+2: the file holds a ``checksum`` of its arrays."""
 
 ProgressCallback = Callable[[float], None]
 
@@ -194,28 +205,34 @@ class SingularMap:
     parameters: dict[str, Any] = field(default_factory=dict)
     key: str = ""
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays an .npz of the map holds (without its checksum)."""
+        return {
+            "points": np.asarray(self.points, dtype=np.float64),
+            "sigma": np.asarray(self.sigma, dtype=np.float64),
+            "threshold": np.array(self.threshold, dtype=np.float64),
+            "workspace_radius": np.array(self.grid.workspace_radius, dtype=np.float64),
+            "nx": np.array(self.grid.nx, dtype=np.int64),
+            "ny": np.array(self.grid.ny, dtype=np.int64),
+            "ntheta": np.array(self.grid.ntheta, dtype=np.int64),
+            "grid_sigma_min": np.array(self.grid_sigma_min, dtype=np.float64),
+            "grid_sigma_max": np.array(self.grid_sigma_max, dtype=np.float64),
+            "grid_size": np.array(self.grid_size, dtype=np.int64),
+            "parameters": np.array(json.dumps(self.parameters, sort_keys=True)),
+            "key": np.array(self.key),
+            "format_version": np.array(MAP_FORMAT_VERSION, dtype=np.int64),
+        }
+
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write an .npz atomically (temp file in the same directory, then os.replace)."""
+        """Write an .npz atomically (a temp file of this writer's own in the same directory,
+        then os.replace), with a SHA-256 ``checksum`` of the arrays."""
         target = Path(path)
+        arrays = self.arrays()
         fd, tmp = _atomic_temp(target, ".npz")
         try:
             with os.fdopen(fd, "wb") as fh:
-                np.savez(
-                    fh,
-                    points=np.asarray(self.points, dtype=np.float64),
-                    sigma=np.asarray(self.sigma, dtype=np.float64),
-                    threshold=np.float64(self.threshold),
-                    workspace_radius=np.float64(self.grid.workspace_radius),
-                    nx=np.int64(self.grid.nx),
-                    ny=np.int64(self.grid.ny),
-                    ntheta=np.int64(self.grid.ntheta),
-                    grid_sigma_min=np.float64(self.grid_sigma_min),
-                    grid_sigma_max=np.float64(self.grid_sigma_max),
-                    grid_size=np.int64(self.grid_size),
-                    parameters=np.str_(json.dumps(self.parameters, sort_keys=True)),
-                    key=np.str_(self.key),
-                    format_version=np.int64(MAP_FORMAT_VERSION),
-                )
+                members: dict[str, Any] = {**arrays, "checksum": np.array(_checksum(arrays))}
+                np.savez(fh, **members)
             os.replace(tmp, target)
         except BaseException:
             if os.path.exists(tmp):
@@ -225,25 +242,107 @@ class SingularMap:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SingularMap:
-        """Read a map written by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            grid = MapGrid(
-                workspace_radius=float(data["workspace_radius"]),
-                nx=int(data["nx"]),
-                ny=int(data["ny"]),
-                ntheta=int(data["ntheta"]),
-            )
-            return cls(
-                points=np.array(data["points"], dtype=np.float64),
-                sigma=np.array(data["sigma"], dtype=np.float64),
-                threshold=float(data["threshold"]),
-                grid=grid,
-                grid_sigma_min=float(data["grid_sigma_min"]),
-                grid_sigma_max=float(data["grid_sigma_max"]),
-                grid_size=int(data["grid_size"]),
-                parameters=json.loads(str(data["parameters"])),
-                key=str(data["key"]),
-            )
+        """Read a map written by :meth:`save`; :class:`BadMapFile` (a ValueError) says why a
+        file is not one."""
+        try:
+            arrays = _read_npz(Path(path))
+            return cls._from_arrays(arrays)
+        except BadMapFile:
+            raise
+        except (OSError, EOFError, ValueError, KeyError, TypeError, OverflowError) as exc:
+            raise BadMapFile(f"unreadable ({type(exc).__name__}: {exc})") from None
+        except zipfile.BadZipFile as exc:
+            raise BadMapFile(f"not a complete .npz file ({exc})") from None
+
+    @classmethod
+    def _from_arrays(cls, a: dict[str, np.ndarray]) -> SingularMap:
+        for name, (dtype, ndim) in _LAYOUT.items():
+            if name not in a:
+                raise BadMapFile(f"has no '{name}'")
+            if a[name].dtype.kind != dtype or a[name].ndim != ndim:
+                raise BadMapFile(
+                    f"'{name}' is {a[name].dtype} of shape {a[name].shape}, not the layout's"
+                )
+        if int(a["format_version"]) != MAP_FORMAT_VERSION:
+            raise BadMapFile(f"has format {int(a['format_version'])}, not {MAP_FORMAT_VERSION}")
+        stored = str(a["checksum"])
+        if stored != _checksum({k: v for k, v in a.items() if k != "checksum"}):
+            raise BadMapFile("fails its integrity check (SHA-256 of the arrays)")
+        points, sigma = a["points"], a["sigma"]
+        if points.shape[1:] != (3,) or sigma.shape != points.shape[:1]:
+            raise BadMapFile(f"points {points.shape} and sigma {sigma.shape} do not match")
+        grid = MapGrid(
+            workspace_radius=float(a["workspace_radius"]),
+            nx=int(a["nx"]),
+            ny=int(a["ny"]),
+            ntheta=int(a["ntheta"]),
+        )
+        return cls(
+            points=np.array(points, dtype=np.float64),
+            sigma=np.array(sigma, dtype=np.float64),
+            threshold=float(a["threshold"]),
+            grid=grid,
+            grid_sigma_min=float(a["grid_sigma_min"]),
+            grid_sigma_max=float(a["grid_sigma_max"]),
+            grid_size=int(a["grid_size"]),
+            parameters=json.loads(str(a["parameters"])),
+            key=str(a["key"]),
+        )
+
+
+class BadMapFile(ValueError):
+    """A file that is not a complete, consistent singular map (the message says why)."""
+
+
+# name -> (dtype kind, ndim) of every array of a map file
+_LAYOUT = {
+    "points": ("f", 2),
+    "sigma": ("f", 1),
+    "threshold": ("f", 0),
+    "workspace_radius": ("f", 0),
+    "nx": ("i", 0),
+    "ny": ("i", 0),
+    "ntheta": ("i", 0),
+    "grid_sigma_min": ("f", 0),
+    "grid_sigma_max": ("f", 0),
+    "grid_size": ("i", 0),
+    "parameters": ("U", 0),
+    "key": ("U", 0),
+    "format_version": ("i", 0),
+    "checksum": ("U", 0),
+}
+_MAX_MAP_BYTES = 1 << 30  # a map file's arrays, uncompressed: above any grid's (sanity bound)
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 of every array's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        arr = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}:{arr.dtype.str}:{arr.shape}:".encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of an .npz written by np.savez: a regular file (a FIFO would block the
+    reader), stored members only (np.savez compresses none, so a compressed one is foreign
+    and could be a decompression bomb), of bounded total size."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # returns at once even for a FIFO
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise BadMapFile(f"is {describe_kind(mode)}, not a regular file")
+    with os.fdopen(fd, "rb") as fh:
+        with zipfile.ZipFile(fh) as zf:
+            infos = zf.infolist()
+        if any(i.compress_type != zipfile.ZIP_STORED for i in infos):
+            raise BadMapFile("has compressed members (np.savez writes none)")
+        if sum(i.file_size for i in infos) > _MAX_MAP_BYTES:
+            raise BadMapFile(f"holds more than {_MAX_MAP_BYTES >> 20} MiB")
+        fh.seek(0)
+        with np.load(fh, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
 
 
 def _cache_path(cache_dir: str | os.PathLike[str], key: str) -> Path:
@@ -259,22 +358,27 @@ def build_singular_map(
     threshold: float,
     cache_dir: str | os.PathLike[str] | None = None,
     progress: ProgressCallback | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> SingularMap:
     """Grid poses whose sigma_min is below ``threshold`` (velocity-map units).
 
     ``needle_moment`` [A m^2], ``c_t`` [N s / m], ``c_r`` [N m s]. With ``cache_dir`` the map
     is read from ``singular_map-<key[:16]>.npz`` there when its full key matches, otherwise
-    computed and written.
+    computed and written; ``warn`` receives one line when a bad entry is rebuilt or the entry
+    cannot be written (module docstring).
     """
     key = map_cache_key(coils, needle_moment, c_t, c_r, grid, threshold)
     cache_file = _cache_path(cache_dir, key) if cache_dir is not None else None
-    if cache_file is not None and cache_file.is_file():
+    if cache_file is not None and os.path.lexists(cache_file):
         try:
             cached = SingularMap.load(cache_file)
-        except (OSError, ValueError, KeyError):
-            cached = None  # unreadable or partial file: recompute and overwrite it
-        # The file name holds only a key prefix; the stored full key rules out collisions.
-        if cached is not None and cached.key == key:
+            # The file name holds only a key prefix; the stored full key rules out collisions.
+            if cached.key != key:
+                raise BadMapFile("holds the map of other inputs (its stored key differs)")
+        except BadMapFile as exc:
+            if warn is not None:
+                warn(f"{cache_file}: {exc}; rebuilt")
+        else:
             if progress is not None:
                 progress(1.0)
             return cached
@@ -301,7 +405,11 @@ def build_singular_map(
         key=key,
     )
     if cache_file is not None:
-        smap.save(cache_file)
+        try:
+            smap.save(cache_file)
+        except OSError as exc:  # e.g. a read-only or full cache: the map is still good
+            if warn is not None:
+                warn(f"{cache_file}: cannot write ({exc.strerror or exc}); the map is not cached")
     return smap
 
 
