@@ -311,11 +311,14 @@ class SafetyFilter:
 
     def _refusal(self, v: np.ndarray) -> str | None:
         """Why the filled QP has no answer worth a solver's time, or None. Certain cases only:
-        non-finite data, and (without the slack) a violated row no input changes or no input
-        within the bounds meets (exact tests: ProxSuite would run to its iteration limit)."""
+        non-finite data (input, rows or cost), and (without the slack) a violated row no input
+        changes or no input within the bounds meets (exact tests: ProxSuite would run to its
+        iteration limit)."""
         Cu = self._C[:, : self._m]
         if not (np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()):
             return "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
+        if not np.isfinite(self._H).all():  # e.g. phi^T W phi overflowed: ProxSuite never returns
+            return "non_finite_cost"
         if self.slack_penalty is not None:
             return None
         if self._unreachable.any() and (self._unreachable & (self._l > 1e-9)).any():

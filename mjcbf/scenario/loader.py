@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 
 QUALITY_PRESETS = ("fast", "high")
 MAX_STEPS = 10_000_000  # control steps of one run (duration / control_dt)
+MAX_REGULARIZATION = 1e6  # filter.regularization, relative to the normalized cost
 CLASS_K_NAMES = tuple(CLASS_K_TYPES)
 
 
@@ -180,7 +181,9 @@ def _filter(top: Section, d: int, m: int) -> FilterConfig:
         input_lower=flt.vector("input_lower", m, None),
         input_upper=flt.vector("input_upper", m, None),
         slack_penalty=flt.number("slack_penalty", None, min=0, strict_min=True),
-        regularization=flt.number("regularization", 1e-9, min=0),
+        # relative to the normalized cost (trace m); far above it the task-space metric no
+        # longer counts, and from ~1e200 ProxSuite's arithmetic overflows and never returns
+        regularization=flt.number("regularization", 1e-9, min=0, max=MAX_REGULARIZATION),
         single_row_closed_form=flt.boolean("single_row_closed_form", True),
         active_set_guess=flt.boolean("active_set_guess", True),
     )
