@@ -113,7 +113,36 @@ def parse_needle(sec: Section, base: Path) -> NeedleConfig:
         sec.fail(
             "initial_state", f"position lies outside the workspace disk of radius {radius:g} m"
         )
+    _check_representable(sec, cfg)
     return cfg
+
+
+def _check_representable(sec: Section, cfg: NeedleConfig) -> None:
+    """The rig's numbers must keep the magnetic model within the float range. The velocity map
+    is computed at the disk's centre, rim and the initial state with numpy's floating-point
+    errors raised: an overflow (a needle moment of 1e308 A m^2, a drag of 5e-324) is refused
+    here, not printed as numpy warnings over a map of inf and NaN."""
+    from mjcbf.cases.needle.magnetics import compute_actuation_matrix, compute_velocity_map
+
+    r, half_pi = cfg.workspace_radius, np.pi / 2
+    poses = np.array(
+        [[0.0, 0.0, 0.0], [r, 0.0, half_pi], [-r, 0.0, 0.0], [0.0, r, 0.0], [0.0, -r, half_pi]]
+    )
+    try:
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            np.linspace(-r, r, 3)  # the map's grid spans the disk
+            G = compute_actuation_matrix(
+                cfg.coils, np.vstack([poses, cfg.initial_state]), cfg.needle_moment
+            )
+            finite = bool(np.isfinite(compute_velocity_map(G, cfg.c_t, cfg.c_r)).all())
+    except FloatingPointError:
+        finite = False
+    if not finite:
+        sec.fail(
+            "",
+            "the rig's numbers overflow the magnetic model (coils, needle.moment, drag, "
+            "workspace_radius): give them in SI units of a physical rig",
+        )
 
 
 def _coils(coils: Section) -> tuple[np.ndarray, np.ndarray]:
@@ -127,14 +156,14 @@ def _coils(coils: Section) -> tuple[np.ndarray, np.ndarray]:
         from mjcbf.cases.needle.magnetics import CoilArray
 
         count = coils.integer("count", 4, min=3, max=16)
-        ring = CoilArray.planar_ring(
-            count=count,
-            radius=coils.number("radius", 0.08, min=0, strict_min=True, unit="m"),
-            moment_per_amp=coils.number(
-                "moment_per_amp", 4.26, min=0, strict_min=True, unit="A m^2 per A"
-            ),
-            angles_deg=coils.vector("angles_deg", count, None, unit="deg"),
-        )
+        radius = coils.number("radius", 0.08, min=0, strict_min=True, unit="m")
+        moment = coils.number("moment_per_amp", 4.26, min=0, strict_min=True, unit="A m^2 per A")
+        angles = coils.vector("angles_deg", count, None, unit="deg")
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                ring = CoilArray.planar_ring(count, radius, moment, angles_deg=angles)
+        except FloatingPointError:  # e.g. a radius of 1e308 m: |centre| overflows
+            coils.fail("radius", f"{radius:g} m overflows the coil geometry; give it in metres")
         pos, mom = np.array(ring.positions), np.array(ring.moments_per_amp)
     coils.finish()
     return pos, mom
