@@ -92,7 +92,7 @@ class _SafeLoader(yaml.SafeLoader):
                     "has no end and is refused",
                     mark,
                 )
-            return super().compose_node(parent, index)  # an undefined alias: PyYAML's error
+            return super().compose_node(parent, index)  # the anchored node (or PyYAML's error)
         self._count(1, event.start_mark)
         collection = isinstance(event, yaml.CollectionStartEvent)
         nodes_before, reached_outside = self._nodes - 1, self._reached

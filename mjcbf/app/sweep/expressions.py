@@ -113,15 +113,16 @@ def evaluate_template(template: Any, env: dict, base: dict, file: Path, where: s
         with np.errstate(all="ignore"):
             value = _Evaluator(env, base).run(expr)
             return plain(value)
-    except (_ExprError, SyntaxError, ValueError, TypeError, IndexError, KeyError) as exc:
-        msg = exc.msg if isinstance(exc, SyntaxError) else str(exc)
+    except (SyntaxError, ValueError, TypeError, IndexError, KeyError, ArithmeticError) as exc:
+        # ArithmeticError: 1 / 0, 10.0 ** 400, int(inf); _ExprError is a ValueError
+        if isinstance(exc, SyntaxError):
+            msg = exc.msg
+        elif isinstance(exc, OverflowError):
+            msg = "the result is too large"
+        else:
+            msg = str(exc)
         raise ScenarioError(
             f"{file}: {short_text(where)}: cannot evaluate '{short_text(expr)}': {short_text(msg)}"
-        ) from None
-    except ArithmeticError as exc:  # 1 / 0, 10.0 ** 400, int(inf)
-        msg = "the result is too large" if isinstance(exc, OverflowError) else str(exc)
-        raise ScenarioError(
-            f"{file}: {short_text(where)}: cannot evaluate '{short_text(expr)}': {msg}"
         ) from None
 
 
