@@ -241,12 +241,13 @@ class GuessThenSolve(QpSolver):
     def __init__(
         self, fallback: QpSolver, max_guesses: int = 3, first: QpSolver | None | str = "daqp"
     ) -> None:
+        """``first``: "daqp" (native DAQP where installed), a solver of the same shape, or None
+        (the certified guess)."""
         super().__init__(fallback.n, fallback.n_rows, fallback.box)
         self.fallback = fallback
         self.name = fallback.name
         self.guess = ActiveSetGuess(fallback.n, fallback.n_rows, max_guesses)
-        self.first = _daqp_or_none(fallback) if first == "daqp" else first
-        assert self.first is None or isinstance(self.first, QpSolver)
+        self.first: QpSolver | None = _daqp_or_none(fallback) if isinstance(first, str) else first
         self.first_solves = 0  # QPs the first stage answered
         self.fallback_solves = 0
 

@@ -400,8 +400,9 @@ class SafetyFilter:
 
     def _refusal(self, v: np.ndarray, least_margin: float = math.nan) -> str | None:
         """Why the filled QP has no answer worth a solver's time, or None. Certain cases only:
-        non-finite data, and (without the slack) a violated row no input changes or no input
-        within the bounds meets (exact tests: ProxSuite would run to its iteration limit)."""
+        non-finite data (input, rows or cost), and (without the slack) a violated row no input
+        changes or no input within the bounds meets (exact tests: ProxSuite would run to its
+        iteration limit)."""
         Cu = self._C[:, : self._m]
         # Cheap first: a finite least margin of the raw rows at v (A v - b) means v, A and b hold
         # no NaN and no inf that reaches a row; a finite sum of the normalized rows, none in
@@ -411,6 +412,9 @@ class SafetyFilter:
             np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()
         ):
             return "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
+        # e.g. phi^T W phi overflowed: ProxSuite never returns (one sum first, as above)
+        if not math.isfinite(self._H.sum()) and not np.isfinite(self._H).all():
+            return "non_finite_cost"
         if self.slack_penalty is not None:
             return None
         if self._any_unreachable and (self._unreachable & (self._l > 1e-9)).any():
