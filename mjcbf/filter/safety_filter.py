@@ -444,11 +444,10 @@ class SafetyFilter:
         u = v + (b - a.v) / (a.H^-1 a) H^-1 a, with H the same normalized, regularized cost the
         solver would get. None where it does not apply (non-finite data, a row no input
         changes): the general path then reports it."""
-        if not (
-            math.isfinite(b) and math.isfinite(float(a.sum())) and math.isfinite(float(v.sum()))
-        ):
+        aa = float(a @ a)  # finite only if a is
+        if not (math.isfinite(b) and math.isfinite(aa) and math.isfinite(float(v.sum()))):
             return None
-        if float(a @ a) < 1e-24:
+        if aa < 1e-24:
             return None
         Q = self.compute_cost_matrix(x)
         q_scale = Q.trace() / self._m

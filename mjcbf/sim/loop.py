@@ -43,18 +43,10 @@ def simulate(
     steps = int(round(duration / dt))
     barriers = list(safety_filter.barriers) if safety_filter else list(monitor_barriers)
     labels = [label for b in barriers for label in b.labels]
-    qpos = system.data.qpos if system.data is not None else None
-    r = Rollout.allocate(
-        steps,
-        system.n_state,
-        system.n_input,
-        system.n_task,
-        labels,
-        0 if qpos is None else qpos.size,
-        dt,
-    )
+    rec = _Record(safety_filter is not None, system.data is not None)
     every = max(1, steps // 50)
     done, i = steps, 0
+    stop_reason, interrupted = "", False
     try:
         # An overflow, 0/0 or x/0 gives inf or NaN, which _step stops at and reports (one
         # line); numpy's RuntimeWarning lines would only repeat it. One errstate for the whole
@@ -62,19 +54,18 @@ def simulate(
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             for i in range(steps):
                 checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-                reason = _step(r, i, system, controller, safety_filter, barriers)
+                reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
                 if reason is not None:
-                    done, r.stop_reason = i, reason
+                    done, stop_reason = i, reason
                     break
                 if progress is not None and i % every == 0:
                     progress((i + 1) / steps)
     except KeyboardInterrupt:
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
         interrupt_handled()
-        done, r.stop_reason, r.interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
-    if done < steps:
-        r.complete = False
-        r.truncate(done)
+        done, stop_reason, interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
+    r = rec.rollout(system, labels, dt, done)
+    r.complete, r.stop_reason, r.interrupted = done == steps, stop_reason, interrupted
     if progress is not None:
         progress(1.0)
     return r
@@ -86,46 +77,119 @@ def _all_finite(a: np.ndarray) -> bool:
     return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
 
 
+def _kept(a: np.ndarray) -> np.ndarray:
+    """``a`` as the record keeps it: a read-only array is a cache entry that never changes (the
+    systems' convention), anything else is copied."""
+    return a if not a.flags.writeable else a.copy()
+
+
+class _Record:
+    """A run's per-step values as lists (an append costs less than a row write into
+    preallocated arrays), stacked into a Rollout at the end. sigma_min is computed then too,
+    for all steps at once from the recorded phi (the same LAPACK call per matrix, so the same
+    values)."""
+
+    def __init__(self, filtered: bool, mujoco: bool) -> None:
+        self.filtered, self.mujoco = filtered, mujoco
+        self.x: list = []
+        self.qpos: list = []
+        self.u: list = []
+        self.u_ref: list = []
+        self.z: list = []
+        self.z_ref: list = []
+        self.phi: list = []
+        self.h: list = []
+        self.active: list = []
+        self.status: list = []
+        self.time_us: list = []
+        self.slack: list = []
+        self.violation: list = []
+
+    def rollout(self, system: ControlAffineSystem, labels: list[str], dt: float, steps: int):
+        """The first ``steps`` steps as a Rollout (a step stopped half-way is not kept)."""
+        n, m, d, k = system.n_state, system.n_input, system.n_task, len(labels)
+        nq = system.data.qpos.size if self.mujoco else 0
+
+        def stack(values: list, shape: tuple, dtype: type = float) -> np.ndarray:
+            out = np.empty((steps, *shape), dtype=dtype)
+            if steps:
+                out[...] = values[:steps] if values else 0
+            return out
+
+        r = Rollout(
+            t=np.arange(steps) * dt,
+            x=stack(self.x, (n,)),
+            u=stack(self.u, (m,)),
+            u_ref=stack(self.u_ref, (m,)),
+            z=stack(self.z, (d,)),
+            z_ref=stack(self.z_ref, (d,)),
+            h=stack(self.h, (k,)),
+            sigma_min=_smallest_singular_values(stack(self.phi, (d, m))),
+            qpos=stack(self.qpos, (nq,)),
+            filter_status=stack(self.status, (), np.int8),
+            filter_time_us=stack(self.time_us, ()) if self.filtered else np.full(steps, np.nan),
+            active=stack(self.active, (k,), bool),
+            slack=stack(self.slack, ()),
+            max_violation=stack(self.violation, ()),
+            dt=dt,
+            barrier_labels=list(labels),
+        )
+        return r
+
+
+def _smallest_singular_values(phis: np.ndarray) -> np.ndarray:
+    """sigma_min of every (d, m) matrix in ``phis`` (N, d, m); NaN where one is not finite."""
+    out = np.full(len(phis), np.nan)
+    if phis.size:
+        finite = np.isfinite(phis).all(axis=(1, 2))
+        if finite.any():
+            out[finite] = singular_values(phis[finite])[:, -1]
+    return out
+
+
 def _step(
-    r: Rollout,
-    i: int,
+    rec: _Record,
+    t: float,
+    dt: float,
     system: ControlAffineSystem,
     controller: NominalController,
     safety_filter: SafetyFilter | None,
     barriers: list[Barrier],
 ) -> str | None:
-    """Control step i, recorded into r; the stop reason, or None to go on."""
-    t = i * r.dt
+    """The control step at time t [s], recorded into rec; the stop reason, or None to go on."""
     x = system.state()
-    r.x[i] = x
-    if system.data is not None:
-        r.qpos[i] = system.data.qpos
     if not _all_finite(x):
         return f"non-finite state at t = {t:.4f} s: {x.tolist()}"
     u_ref, z_ref = controller.compute(t, x)
-    r.u_ref[i], r.z_ref[i] = u_ref, z_ref
-    r.z[i] = system.task(x)
-    if not _all_finite(z_ref):
-        return f"non-finite reference at t = {t:.4f} s"
-    if not _all_finite(u_ref):
-        return f"non-finite nominal input at t = {t:.4f} s"
-    r.sigma_min[i] = singular_values(system.compute_phi(x))[-1]
+    if not math.isfinite(z_ref.sum() + u_ref.sum()):  # one test for both, then which one
+        if not _all_finite(z_ref):
+            return f"non-finite reference at t = {t:.4f} s"
+        if not _all_finite(u_ref):
+            return f"non-finite nominal input at t = {t:.4f} s"
     u: Any
     if safety_filter is not None:
         try:
             res = safety_filter.filter(x, u_ref)
         except NoSolutionFound as exc:
-            r.filter_status[i] = STATUS_CODES["failed"]
             return f"QP failed at t = {t:.4f} s: {exc}"
         u = res.u
-        r.h[i], r.active[i] = res.h, res.active
-        r.filter_status[i] = STATUS_CODES[res.status]
-        r.filter_time_us[i] = res.time_s * 1e6
-        r.slack[i], r.max_violation[i] = res.slack, res.max_violation
+        rec.h.append(res.h)
+        rec.active.append(res.active)
+        rec.status.append(STATUS_CODES[res.status])
+        rec.time_us.append(res.time_s * 1e6)
+        rec.slack.append(res.slack)
+        rec.violation.append(res.max_violation)
     else:
         u = u_ref
         if barriers:
-            r.h[i] = np.concatenate([b.evaluate(system, x).h for b in barriers])
-    r.u[i] = u
-    system.step(u, r.dt)
+            rec.h.append(np.concatenate([b.evaluate(system, x).h for b in barriers]))
+    rec.x.append(x)
+    if rec.mujoco:
+        rec.qpos.append(system.data.qpos.copy())
+    rec.u_ref.append(_kept(u_ref))
+    rec.z_ref.append(_kept(z_ref))
+    rec.z.append(_kept(system.task(x)))
+    rec.phi.append(_kept(system.compute_phi(x)))
+    rec.u.append(u if u is not u_ref else rec.u_ref[-1])
+    system.step(u, dt)
     return None

@@ -88,6 +88,21 @@ class MujocoArm(ControlAffineSystem):
         self._rows = np.array([POSITION_COMPONENTS[self.components[i]] for i in pos], dtype=int)
         self._axes = np.array(axes, dtype=int)  # 0-2 position, 3-5 rotation, per task row
         self._ix = np.ix_(self._axes, self.dof_adr)  # precomputed: np.ix_ per call is slow
+        # J as a plain slice of the (6, nv) Jacobian where the task rows and the dofs are leading
+        # ranges (the planar arm: x, y of the first two dofs; a 6-D task on the first n dofs)
+        rows_first = np.array_equal(self._axes, np.arange(len(self._axes)))
+        dofs_first = np.array_equal(self.dof_adr, np.arange(len(self.dof_adr)))
+        self._J_slice = (
+            (slice(0, len(self._axes)), slice(0, len(self.dof_adr)))
+            if rows_first and dofs_first
+            else None
+        )
+        # the joints' qpos as a leading slice of qpos, where they are
+        self._q_slice = (
+            slice(0, len(self.qpos_adr))
+            if np.array_equal(self.qpos_adr, np.arange(len(self.qpos_adr)))
+            else self.qpos_adr
+        )
         # rotation-vector entry (0-2) of each rotation row, for the SO(3) error
         self._rot_axes = self._axes[rot] - 3
 
@@ -164,7 +179,7 @@ class MujocoArm(ControlAffineSystem):
         return list(self.position_index), list(self.rotation_index)
 
     def state(self) -> np.ndarray:
-        return self.data.qpos[self.qpos_adr].copy()
+        return self.data.qpos[self._q_slice].copy()
 
     def set_state(self, x: np.ndarray) -> None:
         """Write the chosen joints' positions (their velocities to zero) and recompute the
@@ -202,28 +217,30 @@ class MujocoArm(ControlAffineSystem):
         key = np.asarray(x, dtype=float).tobytes()
         if key != self._cached_key:
             s = self._scratch
-            s.qpos[self.qpos_adr] = x
+            s.qpos[self._q_slice] = x
             mujoco.mj_kinematics(self.model, s)
             mujoco.mj_comPos(self.model, s)
             # jacr always: the Jacobian's derivatives need the angular rows
             if self.site_id >= 0:
                 mujoco.mj_jacSite(self.model, s, self._jacp, self._jacr, self.site_id)
-                self._point[:] = s.site_xpos[self.site_id]
+                point = s.site_xpos[self.site_id]  # a view of the scratch data
                 frame = s.site_xmat[self.site_id]
             else:
                 b = self.point_body
                 frame = s.xmat[b]
-                self._point[:] = s.xpos[b] + frame.reshape(3, 3) @ self._offset
-                mujoco.mj_jac(self.model, s, self._jacp, self._jacr, self._point, b)
-            self._J = self._jac[self._ix]  # a fresh array: earlier results stay valid
+                point = self._point
+                point[:] = s.xpos[b] + frame.reshape(3, 3) @ self._offset
+                mujoco.mj_jac(self.model, s, self._jacp, self._jacr, point, b)
+            # a fresh array: earlier results stay valid
+            self._J = self._jac[self._J_slice].copy() if self._J_slice else self._jac[self._ix]
             self._J.flags.writeable = False
             if self._has_rotation:
-                self._pose[:3] = self._point
+                self._pose[:3] = point
                 mujoco.mju_mat2Quat(self._quat, frame)
                 self._pose[3:] = _rotvec_of(*self._quat.tolist())
                 self._z = self._pose[self._axes]
             else:
-                self._z = self._point[self._rows]
+                self._z = point[self._rows]
             self._z.flags.writeable = False
             self._svd = self._dphi = None
             self._cached_key = key
@@ -286,7 +303,8 @@ class MujocoArm(ControlAffineSystem):
             s.qvel[:] = 0.0
             s.qvel[dof] = 1.0
             mujoco.mj_comVel(self.model, s)
-            mujoco.mj_jacDot(self.model, s, jac[:3], jac[3:], self._point, self.site_body)
+            point = s.site_xpos[self.site_id] if self.site_id >= 0 else self._point
+            mujoco.mj_jacDot(self.model, s, jac[:3], jac[3:], point, self.site_body)
             out[k] = jac[self._ix]
         s.qvel[:] = 0.0
         return out
