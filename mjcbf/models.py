@@ -11,6 +11,7 @@ to MuJoCo's own message.
 
 from __future__ import annotations
 
+import copy
 import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -76,8 +77,9 @@ _DIR_OF_TAG = {"mesh": "meshdir", "hfield": "meshdir", "skin": "meshdir", "textu
 
 def load_model(scn: Scenario, path: Path, key: str = "system.model") -> mujoco.MjModel:
     """A fresh MjModel of ``path`` (named by the scenario's ``key``), and the scenario's video
-    camera checked to exist in it."""
-    model = load_mjcf(path, scn.file, key)
+    camera checked to exist in it: a copy of the model compiled when the scenario was read (a
+    copy costs a fraction of compiling the XML again, e.g. 4 of 30 ms for the UR5e)."""
+    model = copy.copy(probe_model(path, scn.file, key))
     camera = scn.video.camera
     if camera is not None and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         names = [model.camera(i).name for i in range(model.ncam)]

@@ -16,6 +16,8 @@ any file under a few seconds; the largest shipped file is ~3 kB.
 
 from __future__ import annotations
 
+import copy
+import functools
 import re
 from pathlib import Path
 from typing import Any
@@ -175,8 +177,27 @@ def parse_yaml_value(text: str) -> Any:
 
 
 def read_yaml(path: Path) -> dict:
-    """A YAML file whose top level is a mapping (ScenarioError otherwise)."""
-    return parse_yaml_file(read_yaml_bytes(path), path)
+    """A YAML file whose top level is a mapping (ScenarioError otherwise). The file is read
+    every time; the same bytes are parsed once per process (a sweep reads its base file once
+    per run) and each caller gets its own copy."""
+    data = read_yaml_bytes(path)
+    try:
+        return copy.deepcopy(_parsed_mapping(data))
+    except _NotAMapping:
+        return parse_yaml_file(data, path)  # raises the error naming ``path``
+
+
+class _NotAMapping(Exception):
+    pass
+
+
+@functools.lru_cache(maxsize=32)
+def _parsed_mapping(data: bytes) -> dict:
+    try:
+        value = parse_yaml_file(data, Path("<yaml>"))
+    except ScenarioError:
+        raise _NotAMapping from None
+    return value
 
 
 def read_yaml_bytes(path: Path) -> bytes:

@@ -181,7 +181,9 @@ def _step(
         rec.violation.append(res.max_violation)
     else:
         u = u_ref
-        if barriers:
+        if len(barriers) == 1:
+            rec.h.append(barriers[0].evaluate(system, x).h)
+        elif barriers:
             rec.h.append(np.concatenate([b.evaluate(system, x).h for b in barriers]))
     rec.x.append(x)
     if rec.mujoco:

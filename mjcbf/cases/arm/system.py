@@ -117,6 +117,7 @@ class MujocoArm(ControlAffineSystem):
         self._point = np.zeros(3)  # task point position [m], world frame
         self._quat = np.zeros(4)  # task frame orientation (w, x, y, z)
         self._cached_key = b""
+        self._qpos0_data: mujoco.MjData | None = None
         self._svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._dphi: np.ndarray | None = None
         self._eye = np.eye(self.n_input)
@@ -309,17 +310,22 @@ class MujocoArm(ControlAffineSystem):
         s.qvel[:] = 0.0
         return out
 
+    def _at_qpos0(self) -> mujoco.MjData:
+        """Kinematics at the model's qpos0, made once (the arm's geometry is read from it)."""
+        if self._qpos0_data is None:
+            s = mujoco.MjData(self.model)
+            mujoco.mj_kinematics(self.model, s)
+            self._qpos0_data = s
+        return self._qpos0_data
+
     def first_joint_anchor(self) -> np.ndarray:
         """The first actuated joint's anchor [m] in the task's position components, in task order
         (fixed for a base joint; empty for an orientation-only task)."""
-        s = mujoco.MjData(self.model)
-        mujoco.mj_kinematics(self.model, s)
-        return s.xanchor[self.joint_ids[0]][self._rows].copy()
+        return self._at_qpos0().xanchor[self.joint_ids[0]][self._rows].copy()
 
     def planar_link_lengths(self) -> tuple[float, ...]:
         """Distances between consecutive joint anchors and the task point [m] (at qpos0)."""
-        s = mujoco.MjData(self.model)
-        mujoco.mj_kinematics(self.model, s)
+        s = self._at_qpos0()
         if self.site_id >= 0:
             tip = s.site_xpos[self.site_id]
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING, Any, TextIO
 
@@ -71,6 +72,12 @@ class TwoLinkAnalyticBarrier(Barrier):
         return BarrierValues(h=h, grad=grad)
 
 
+@functools.lru_cache(maxsize=64)
+def _largest_lambda1(l1: float, l2: float) -> float:
+    """max over q2 of lambda_1, on a grid of 20001 angles (a sweep asks once per process)."""
+    return float(np.max(two_link_eigenvalues(np.linspace(-np.pi, np.pi, 20001), l1, l2)[0]))
+
+
 class TwoLinkAnalyticType(EigenvalueType):
     """``two_link_analytic``: the paper's closed form, on a planar arm of 2 joints and a 2-D
     task (link lengths read from the model)."""
@@ -90,8 +97,7 @@ class TwoLinkAnalyticType(EigenvalueType):
 
     def check(self, scn: Scenario, system: ControlAffineSystem) -> None:
         l1, l2 = self._lengths(scn, system)
-        best = float(np.max(two_link_eigenvalues(np.linspace(-np.pi, np.pi, 20001), l1, l2)[0]))
-        refuse_unsatisfiable_eps(scn, best, "its largest value over q2")
+        refuse_unsatisfiable_eps(scn, _largest_lambda1(l1, l2), "its largest value over q2")
 
     def build(
         self, scn: Scenario, system: ControlAffineSystem, log: TextIO | None = None
