@@ -46,6 +46,20 @@ class BenchSettings:
     render_benchmark: bool = False
     #: pieces of the filter step the case times itself (``Case.bench_pieces``): name -> label
     piece_labels: tuple[tuple[str, str], ...] = ()
+    #: targets of named scenarios, replacing the case-wide ones above: 'filter_us',
+    #: 'run_with_video_s', 'loop_over_filter' (whole loop step / filter step, means) and
+    #: 'real_time_factor' (the simulation alone)
+    scenario_targets: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
+
+    def target(self, scenario: str, key: str) -> float | None:
+        """The target ``key`` of scenario ``scenario`` (None: no target)."""
+        for name, targets in self.scenario_targets:
+            if name == scenario:
+                return dict(targets).get(key)
+        return {
+            "filter_us": self.filter_target_us,
+            "run_with_video_s": self.run_with_video_target_s,
+        }.get(key)
 
 
 class Case:
@@ -146,6 +160,11 @@ class Case:
         """Parts of the filter step at state x that ``mjcbf bench`` times one by one, beyond
         the generic ones (names as in ``bench.piece_labels``)."""
         return {}
+
+    def bench_peers(self, scn: Scenario, repeats: int) -> dict[str, Any] | None:
+        """Other tools' control step on the same model and path, for ``mjcbf bench``'s peer
+        section (None: the case has none)."""
+        return None
 
     def add_commands(self, subparsers: Any) -> dict[str, Command]:
         """Subcommands of the case's own (e.g. ``map``): add parsers, return their handlers."""

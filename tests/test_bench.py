@@ -46,7 +46,13 @@ def test_meta(quick) -> None:
 def test_every_scenario_section(quick) -> None:
     results, _ = quick
     names = [s["name"] for s in results["scenarios"]]
-    assert names == ["two_link_singularity", "needle_suture"]
+    # the Menagerie arms too: their models come with the test extras
+    assert names == [
+        "two_link_singularity",
+        "needle_suture",
+        "ur5e_singularities",
+        "panda_singularities",
+    ]
     for s in results["scenarios"]:
         fr = s["filter_in_rollout"]
         assert fr["solver_calls"] > 0
@@ -63,6 +69,25 @@ def test_every_scenario_section(quick) -> None:
         for key in ("simulation", "run_with_video"):
             assert _finite(s[key]["real_time_factor"]) and s[key]["real_time_factor"] > 0
         assert s["run_with_video"]["video_frames"] > 0
+        step = s["control_step"]
+        assert _finite(step["median_us"]) and step["steps"] > 0 and step["runs"] >= 1
+
+
+def test_peer_tools_on_the_6d_arms(quick) -> None:
+    """mink's step on the UR5e and Panda paths, alone and with SingularityLimit."""
+    results, md = quick
+    by_name = {s["name"]: s for s in results["scenarios"]}
+    for name in ("two_link_singularity", "needle_suture"):
+        assert by_name[name]["peers"] is None  # no 6-D pose task: no peer
+    for name in ("ur5e_singularities", "panda_singularities"):
+        peers = by_name[name]["peers"]
+        for key in ("mink", "mink_singularity_limit"):
+            assert _finite(peers[key]["median_us"]) and _finite(peers[key]["min_sigma"])
+        assert "SingularityLimit" in peers["mink_singularity_limit"]["limits"]
+        assert "VelocityLimit" in peers["mink"]["limits"]
+    targets = [t for t in results["targets"] if "mink step median" in t["target"]]
+    assert len(targets) == 2 and all(_finite(t["measured"]) for t in targets)
+    assert "### Control step, and peer tools on the same path" in md
 
 
 def test_every_solver_answer_is_checked(quick) -> None:
@@ -88,8 +113,8 @@ def test_every_solver_answer_is_checked(quick) -> None:
                 assert _finite(r["max_abs_error"])  # the error is computed where it answered
             if r["within_tol"]:
                 assert r["failures"] == 0 and r["max_abs_error"] <= qp_replay.EXACT_TOL
-        closed = rows["closed_form"]
-        assert closed["applicable"] == (s["system_type"] == "mujoco_arm")
+        closed = rows["closed_form"]  # one row, no bounds, no slack: the 2-link arm
+        assert closed["applicable"] == (s["name"] == "two_link_singularity")
 
 
 def test_render_and_targets(quick) -> None:

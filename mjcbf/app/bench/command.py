@@ -28,14 +28,33 @@ from mjcbf.app.bench.timing import machine_info
 
 REPO = Path(__file__).resolve().parents[3]
 SHIPPED = ("two_link_singularity.yaml", "needle_suture.yaml")
+#: Menagerie arms, benchmarked against mink where their model files are installed
+MENAGERIE = ("ur5e_singularities.yaml", "panda_singularities.yaml")
 
 
-def default_scenarios() -> list[Path]:
-    """The shipped case studies (repository's scenarios/, else ./scenarios/)."""
-    for root in (REPO / "scenarios", Path("scenarios")):
-        if all((root / n).is_file() for n in SHIPPED):
-            return [root / n for n in SHIPPED]
-    return [Path("scenarios") / n for n in SHIPPED]
+def default_scenarios(log: TextIO = sys.stderr) -> list[Path]:
+    """The shipped case studies and the Menagerie arms whose models are installed
+    (repository's scenarios/, else ./scenarios/)."""
+    from mjcbf.exceptions import ScenarioError
+    from mjcbf.scenario import load_scenario
+
+    root = next(
+        (
+            r
+            for r in (REPO / "scenarios", Path("scenarios"))
+            if all((r / n).is_file() for n in SHIPPED)
+        ),
+        Path("scenarios"),
+    )
+    found = [root / n for n in SHIPPED]
+    for name in MENAGERIE:
+        try:
+            load_scenario(root / name)
+        except ScenarioError as exc:
+            print(f"[bench] skipping {name}: {exc}", file=log)
+            continue
+        found.append(root / name)
+    return found
 
 
 def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stderr) -> dict:
@@ -95,7 +114,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         nargs="+",
         default=None,
         metavar="YAML",
-        help="scenario files (default: the shipped two_link_singularity and needle_suture)",
+        help="scenario files (default: the shipped two_link_singularity and needle_suture, and "
+        "the UR5e and Panda scenarios where their Menagerie models are installed)",
     )
     return b
 

@@ -27,14 +27,22 @@ def evaluate_targets(results: dict) -> list[dict]:
     out = []
     for s in results["scenarios"]:
         bench = get_case(s["system_type"]).bench
-        if bench.filter_target_us is not None:
-            out.append(_filter_target(s, bench.filter_target_us))
+        target = lambda key, s=s, bench=bench: bench.target(s["name"], key)  # noqa: E731
+        if target("filter_us") is not None:
+            out.append(_filter_target(s, target("filter_us")))
+        if target("loop_over_filter") is not None:
+            out.append(_loop_target(s, target("loop_over_filter")))
+        if target("real_time_factor") is not None:
+            out.append(_real_time_target(s, target("real_time_factor")))
+        peers = s.get("peers") or {}
+        if "mink" in peers:
+            out.append(_peer_target(s))
         default_path = _default_path_target(s)
         if default_path is not None:
             out.append(default_path)
         out.append(_exactness_target(s))
-        if bench.run_with_video_target_s is not None:
-            out.append(_run_with_video_target(s, bench.run_with_video_target_s, results["quick"]))
+        if target("run_with_video_s") is not None:
+            out.append(_run_with_video_target(s, target("run_with_video_s"), results["quick"]))
     if results.get("render"):
         out.append(_render_target(results))
     return out
@@ -51,6 +59,49 @@ def _filter_target(s: dict, limit: float) -> dict:
         f"in the rollout (SafetyFilter.filter as recorded); solving steps "
         f"{_fmt(fr['solving']['median_us'])} us, inactive "
         f"{_fmt(fr['inactive']['median_us'])} us",
+    )
+
+
+def _loop_target(s: dict, limit: float) -> dict:
+    sim, fr = s["simulation"], s["filter_in_rollout"]
+    loop, flt = sim["mean_loop_step_us"], fr.get("mean_us")
+    ratio = loop / flt if loop and flt else None
+    return _target(
+        f"{s['name']}: whole loop step / filter step (means)",
+        limit,
+        ratio,
+        ratio is not None and ratio <= limit,
+        f"loop {_fmt(loop)} us (simulate: nominal, filter, logging, physics), filter "
+        f"{_fmt(flt)} us; the rest of the loop = {_fmt(ratio - 1 if ratio else None)} x the filter",
+    )
+
+
+def _real_time_target(s: dict, limit: float) -> dict:
+    sim = s["simulation"]
+    rtf = sim["real_time_factor"]
+    return _target(
+        f"{s['name']}: simulation real-time factor (at least)",
+        limit,
+        rtf,
+        rtf >= limit,
+        f"simulate_scenario with the filter, {_fmt(sim['mean_loop_step_us'])} us per "
+        f"{s.get('control_dt_ms', 'n/a')} ms step",
+    )
+
+
+def _peer_target(s: dict) -> dict:
+    step, mink = s["control_step"], s["peers"]["mink"]
+    ratio = step["median_us"] / mink["median_us"]
+    with_limit = s["peers"].get("mink_singularity_limit") or {}
+    return _target(
+        f"{s['name']}: mjcbf step median / mink step median (at most)",
+        1.0,
+        ratio,
+        ratio <= 1.0,
+        f"mjcbf {_fmt(step['median_us'])} us (min sigma kept by the filter), mink "
+        f"{' + '.join(mink['limits'])} {_fmt(mink['median_us'])} us (min sigma "
+        f"{_fmt(mink['min_sigma'])}); mink + SingularityLimit {_fmt(with_limit.get('median_us'))}"
+        f" us (min sigma {_fmt(with_limit.get('min_sigma'))})",
     )
 
 
@@ -165,6 +216,7 @@ def to_markdown(results: dict) -> str:
     L = _header(results)
     L += _filter_tables(results)
     L += _run_table(results)
+    L += _step_table(results)
     L += _solver_tables(results)
     L += _render_table(results)
     return "\n".join(L) + "\n"
@@ -298,6 +350,48 @@ def _run_table(results: dict) -> list[str]:
             f"({rv['video_config']}) | {_fmt(rv['video_render_fps'])} | "
             f"{_fmt(cli['wall_s']) if cli else 'n/a'} |"
         )
+    L.append("")
+    return L
+
+
+def _step_table(results: dict) -> list[str]:
+    """The control step, mjcbf's and the peer tools' on the same path."""
+    rows = [s for s in results["scenarios"] if s.get("control_step")]
+    if not rows:
+        return []
+    L = ["### Control step, and peer tools on the same path", ""]
+    L.append(
+        f"mjcbf: {rows[0]['control_step']['definition']}. mink: `set_target` at a new "
+        "waypoint, `solve_ik` (FrameTask toward the waypoint's pose, gain kp dt; DAQP) and "
+        "`integrate_inplace`, with its ConfigurationLimit and VelocityLimit (the scenario's "
+        "velocity box), then also with `mjcbf.integrations.mink.SingularityLimit`. Medians over "
+        "every step of every run; sigma_min is the least over the path."
+    )
+    L.append("")
+    L.append(
+        "| scenario | step | median [us] | p90 [us] | runs (their medians [us]) | min sigma | "
+        "ratio to mjcbf |"
+    )
+    L.append("| --- | --- | --- | --- | --- | --- | --- |")
+    for s in rows:
+        st = s["control_step"]
+        items = [("mjcbf (nominal + filter + integrate)", st, None)]
+        peers = s.get("peers") or {}
+        if "skipped" in peers:
+            L.append(f"| {s['name']} | peers skipped: {peers['skipped']} | | | | | |")
+        for key, label in (
+            ("mink", "mink, joint + velocity limits"),
+            ("mink_singularity_limit", "mink + SingularityLimit"),
+        ):
+            if key in peers:
+                items.append((label, peers[key], peers[key].get("min_sigma")))
+        for label, d, sigma in items:
+            per = ", ".join(_fmt(v) for v in d["per_run_median_us"])
+            L.append(
+                f"| {s['name']} | {label} | {_fmt(d['median_us'])} | {_fmt(d['p90_us'])} | "
+                f"{d['runs']} ({per}) | {_fmt(sigma) if sigma is not None else 'see filter'} | "
+                f"{_fmt(d['median_us'] / st['median_us'])} |"
+            )
     L.append("")
     return L
 

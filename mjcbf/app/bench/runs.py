@@ -17,6 +17,7 @@ import numpy as np
 
 from mjcbf.app.bench.pieces import time_pieces
 from mjcbf.app.bench.qp_replay import compare_solvers, record_qps
+from mjcbf.app.bench.step import time_control_step
 from mjcbf.app.bench.timing import Phases, ns, quiet, stats, stats_us
 
 if TYPE_CHECKING:
@@ -45,6 +46,13 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log: TextIO, sections: li
     repeats = 1 if quick else case.bench.rollout_repeats
     in_rollout, sim, rollout = time_rollouts(scn, repeats, warm_up=not quick)
 
+    phase("control step")
+    with quiet():
+        step = time_control_step(scn, repeats)
+    phase("peer tools")
+    with quiet():
+        peers = case.bench_peers(scn, repeats)
+
     phase("recording QPs")
     with quiet():
         problems, solve_ns, _ = record_qps(scn)
@@ -66,15 +74,18 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log: TextIO, sections: li
         "name": scn.name,
         "file": str(path),
         "system_type": scn.system_type,
+        "control_dt_ms": scn.control_dt * 1e3,
         "overrides": overrides,
         "setup_s": setup_s,
         "filter_in_rollout": in_rollout,
         "filter_breakdown": breakdown,
         "simulation": sim,
+        "control_step": step,
+        "peers": peers,
         "run_with_video": with_video,
         "solvers": solvers,
     }
-    if not quick and case.bench.run_with_video_target_s is not None:
+    if not quick and case.bench.target(scn.name, "run_with_video_s") is not None:
         phase("mjcbf run in a new process")
         out["cli_run"] = time_cli_run(path, tmp / "cli")
     phase.close()
@@ -99,6 +110,7 @@ def time_rollouts(scn: Scenario, repeats: int, warm_up: bool) -> tuple[dict, dic
     walls = [m["wall_time_s"] for _, m in runs]
     in_rollout = {
         "all": stats_us(ft),
+        "mean_us": float(ft.mean()) if ft.size else None,
         "solving": stats_us(ft[called_all]),
         "inactive": stats_us(ft[~called_all]),
         "per_rollout_median_us": [float(np.median(r.filter_time_us)) for r, _ in runs],

@@ -34,10 +34,24 @@ class ArmCase(Case):
     bench = BenchSettings(
         quick_overrides=("simulation.duration=2.0", "video.duration=0.5"),
         rollout_repeats=5,
-        filter_target_us=30.0,
-        run_with_video_target_s=10.0,
         render_benchmark=True,
+        scenario_targets=(
+            (
+                "two_link_singularity",
+                (
+                    ("filter_us", 30.0),
+                    ("run_with_video_s", 10.0),
+                    ("loop_over_filter", 2.0),
+                    ("real_time_factor", 300.0),
+                ),
+            ),
+        ),
     )
+
+    def bench_peers(self, scn: Scenario, repeats: int) -> dict | None:
+        from mjcbf.cases.arm.peers import bench_peers
+
+        return bench_peers(scn, repeats)
 
     def own_barrier_types(self) -> list[BarrierType]:
         return [TwoLinkAnalyticType()]
