@@ -161,10 +161,11 @@ class Case:
         the generic ones (names as in ``bench.piece_labels``)."""
         return {}
 
-    def bench_peers(self, scn: Scenario, repeats: int) -> dict[str, Any] | None:
-        """Other tools' control step on the same model and path, for ``mjcbf bench``'s peer
-        section (None: the case has none)."""
-        return None
+    def bench_peers(self, scn: Scenario) -> list[Any] | dict[str, str]:
+        """Other tools' control loops on the same model and path, for ``mjcbf bench``'s peer
+        section: steppers (``mjcbf.app.bench.step.Stepper``), timed in lockstep with mjcbf's
+        step; ``{"skipped": why}`` where the peer tool is not installed; [] for none."""
+        return []
 
     def add_commands(self, subparsers: Any) -> dict[str, Command]:
         """Subcommands of the case's own (e.g. ``map``): add parsers, return their handlers."""

@@ -46,12 +46,13 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log: TextIO, sections: li
     repeats = 1 if quick else case.bench.rollout_repeats
     in_rollout, sim, rollout = time_rollouts(scn, repeats, warm_up=not quick)
 
-    phase("control step")
+    phase("control step, and peer tools in lockstep")
     with quiet():
-        step = time_control_step(scn, repeats)
-    phase("peer tools")
-    with quiet():
-        peers = case.bench_peers(scn, repeats)
+        found = case.bench_peers(scn)
+        steppers = found if isinstance(found, list) else []
+        timed = time_control_step(scn, repeats, steppers)
+    step = timed.pop("mjcbf")
+    peers: dict | None = timed or (found if isinstance(found, dict) else None)
 
     phase("recording QPs")
     with quiet():

@@ -48,10 +48,10 @@ class ArmCase(Case):
         ),
     )
 
-    def bench_peers(self, scn: Scenario, repeats: int) -> dict | None:
+    def bench_peers(self, scn: Scenario) -> list | dict:
         from mjcbf.cases.arm.peers import bench_peers
 
-        return bench_peers(scn, repeats)
+        return bench_peers(scn)
 
     def own_barrier_types(self) -> list[BarrierType]:
         return [TwoLinkAnalyticType()]

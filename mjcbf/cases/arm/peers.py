@@ -12,14 +12,12 @@ after each step, outside the timing. Needs a 6-D pose task (x, y, z, rx, ry, rz)
 
 from __future__ import annotations
 
-import gc
+import bisect
 import importlib.util
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
-
-from mjcbf.app.bench.timing import ns
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
@@ -29,18 +27,18 @@ POSE = ("x", "y", "z", "rx", "ry", "rz")
 POINT_SITE = "mjcbf_task_point"
 
 
-def bench_peers(scn: Scenario, repeats: int) -> dict[str, Any] | None:
-    """mink's step, alone and with SingularityLimit, on the scenario's path; None when mink is
-    not installed or the task is not the full pose (the reason under 'skipped')."""
+def bench_peers(scn: Scenario) -> list[Any] | dict[str, str]:
+    """mink's steppers (alone, and with SingularityLimit) on the scenario's path; [] when the
+    task is not the full pose; {'skipped': why} when mink is not installed."""
     if importlib.util.find_spec("mink") is None or importlib.util.find_spec("daqp") is None:
         return {"skipped": "mink is not installed (pip install 'mjcbf[mink]')"}
     if sorted(scn.system.components) != sorted(POSE):
-        return None
+        return []
     model, frame = _model_with_frame(scn)
-    out: dict[str, Any] = {"frame": frame, "solver": "daqp"}
-    out["mink"] = _time_mink(scn, model, frame, repeats, with_barrier=False)
-    out["mink_singularity_limit"] = _time_mink(scn, model, frame, repeats, with_barrier=True)
-    return out
+    return [
+        MinkStepper(scn, model, frame, with_barrier=False),
+        MinkStepper(scn, model, frame, with_barrier=True),
+    ]
 
 
 def _model_with_frame(scn: Scenario) -> tuple[mujoco.MjModel, str]:
@@ -54,69 +52,66 @@ def _model_with_frame(scn: Scenario) -> tuple[mujoco.MjModel, str]:
     return spec.compile(), POINT_SITE
 
 
-def _time_mink(
-    scn: Scenario, model: mujoco.MjModel, frame: str, repeats: int, with_barrier: bool
-) -> dict[str, Any]:
-    import mink
+class MinkStepper:
+    """mink's differential-IK step on the scenario's path (see the module docstring)."""
 
-    from mjcbf.cases.arm.system import MujocoArm
-    from mjcbf.integrations.mink import SingularityLimit
+    def __init__(
+        self, scn: Scenario, model: mujoco.MjModel, frame: str, with_barrier: bool
+    ) -> None:
+        import mink
 
-    cfg = scn.system
-    probe = MujocoArm(model, site=frame, joints=cfg.chosen_joints, components=list(POSE))
-    dt = scn.control_dt
-    steps = int(round(scn.duration / dt))
-    waypoints = scn.controller.waypoints or []
-    index = {c: i for i, c in enumerate(cfg.components)}
-    targets = [
-        mink.SE3.from_rotation_and_translation(
-            mink.SO3.exp(np.array([w.target[index[c]] for c in ("rx", "ry", "rz")])),
-            np.array([w.target[index[c]] for c in ("x", "y", "z")]),
+        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.integrations.mink import SingularityLimit
+
+        self.key = "mink_singularity_limit" if with_barrier else "mink"
+        self._mink, self.model, self.frame = mink, model, frame
+        cfg = scn.system
+        self.probe = MujocoArm(model, site=frame, joints=cfg.chosen_joints, components=list(POSE))
+        self.dt = scn.control_dt
+        waypoints = scn.controller.waypoints or []
+        index = {c: i for i, c in enumerate(cfg.components)}
+        self.targets = [
+            mink.SE3.from_rotation_and_translation(
+                mink.SO3.exp(np.array([w.target[index[c]] for c in ("rx", "ry", "rz")])),
+                np.array([w.target[index[c]] for c in ("x", "y", "z")]),
+            )
+            for w in waypoints
+        ]
+        self.ends = [float(w.until) for w in waypoints]
+        self.kp = float(np.mean(scn.controller.kp))
+        self.limits: list[Any] = [mink.ConfigurationLimit(model)]
+        vmax = scn.filter.velocity_limit
+        if vmax is not None:
+            per_joint = np.broadcast_to(np.asarray(vmax, dtype=float), (len(cfg.chosen_joints),))
+            rates = dict(zip(cfg.chosen_joints, per_joint.tolist(), strict=True))
+            self.limits.append(mink.VelocityLimit(model, rates))
+        if with_barrier:
+            gamma = float(getattr(scn.barrier, "gamma", 1.0))
+            self.limits.append(SingularityLimit(model, frame, eps=scn.barrier.eps, gamma=gamma))
+        self.q0 = model.qpos0.copy()
+        self.q0[self.probe.qpos_adr] = cfg.initial_state
+        self.min_sigma = np.inf
+
+    def reset(self) -> None:
+        mink = self._mink
+        self.conf = mink.Configuration(self.model)
+        self.conf.update(self.q0)
+        self.task = mink.FrameTask(
+            self.frame, "site", position_cost=1.0, orientation_cost=1.0, gain=self.kp * self.dt
         )
-        for w in waypoints
-    ]
-    ends = [w.until for w in waypoints]
-    kp = float(np.mean(scn.controller.kp))
-    limits: list[Any] = [mink.ConfigurationLimit(model)]
-    vmax = scn.filter.velocity_limit
-    if vmax is not None:
-        per_joint = np.broadcast_to(np.asarray(vmax, dtype=float), (len(cfg.chosen_joints),))
-        rates = dict(zip(cfg.chosen_joints, per_joint.tolist(), strict=True))
-        limits.append(mink.VelocityLimit(model, rates))
-    if with_barrier:
-        gamma = float(getattr(scn.barrier, "gamma", 1.0))
-        limits.append(SingularityLimit(model, frame, eps=scn.barrier.eps, gamma=gamma))
-    q0 = model.qpos0.copy()
-    q0[probe.qpos_adr] = cfg.initial_state
-    pooled, per_run, sigma = [], [], np.inf
-    for _ in range(repeats):
-        conf = mink.Configuration(model)
-        conf.update(q0)
-        task = mink.FrameTask(frame, "site", position_cost=1.0, orientation_cost=1.0, gain=kp * dt)
-        times = np.empty(steps)
-        segment = -1
-        gc.collect()
-        for i in range(steps):
-            k = min(int(np.searchsorted(ends, i * dt, side="right")), len(targets) - 1)
-            t0 = ns()
-            if k != segment:
-                task.set_target(targets[k])
-                segment = k
-            v = mink.solve_ik(conf, [task], dt, solver="daqp", limits=limits)
-            conf.integrate_inplace(v, dt)
-            times[i] = ns() - t0
-            sigma = min(sigma, float(probe.phi_svd(conf.q[probe.qpos_adr])[1][-1]))
-        times /= 1e3
-        pooled.append(times)
-        per_run.append(float(np.median(times)))
-    all_us = np.concatenate(pooled)
-    return {
-        "limits": [type(lim).__name__ for lim in limits],
-        "median_us": float(np.median(all_us)),
-        "p90_us": float(np.percentile(all_us, 90)),
-        "mean_us": float(all_us.mean()),
-        "per_run_median_us": per_run,
-        "min_sigma": sigma,
-        "steps": steps,
-        "runs": repeats,
-    }
+        self.segment = -1
+
+    def step(self, i: int) -> None:
+        k = min(bisect.bisect_right(self.ends, i * self.dt), len(self.targets) - 1)
+        if k != self.segment:
+            self.task.set_target(self.targets[k])
+            self.segment = k
+        v = self._mink.solve_ik(self.conf, [self.task], self.dt, solver="daqp", limits=self.limits)
+        self.conf.integrate_inplace(v, self.dt)
+
+    def after_step(self, i: int) -> None:
+        sigma = float(self.probe.phi_svd(self.conf.q[self.probe.qpos_adr])[1][-1])
+        self.min_sigma = min(self.min_sigma, sigma)
+
+    def summary(self) -> dict[str, Any]:
+        return {"limits": [type(lim).__name__ for lim in self.limits], "min_sigma": self.min_sigma}
