@@ -15,7 +15,7 @@
     <material name="dish" rgba="0.85 0.9 0.95 1"/>
     <material name="table" rgba="0.35 0.35 0.38 1"/>
     <material name="coil" rgba="0.6 0.6 0.6 1"/>
-    <material name="needle" rgba="0.75 0.75 0.8 1" specular="0.8"/>
+    <material name="needle" rgba="0.22 0.22 0.27 1" specular="0.6"/>
   </asset>
   <worldbody>
     <light pos="0 0 0.5" dir="0 0 -1" directional="true"/>
@@ -23,7 +23,7 @@
     <geom name="dish" type="cylinder" pos="0 0 -0.003" size="0.0175 0.0015" material="dish"
           contype="0" conaffinity="0"/>
     <camera name="overview" pos="0 0 0.15" xyaxes="1 0 0 0 1 0" fovy="45"/>
-    <camera name="dish" pos="0 0 0.06" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <camera name="dish" pos="0 0 0.047" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <!-- coil bodies: placed and oriented from the scenario; axis = local z -->
     <body name="coil0" pos="0.08 0 0"><geom name="coil0" type="cylinder" size="0.03 0.015" material="coil" contype="0" conaffinity="0"/></body>
     <body name="coil1" pos="0 0.08 0"><geom name="coil1" type="cylinder" size="0.03 0.015" material="coil" contype="0" conaffinity="0"/></body>

@@ -22,11 +22,11 @@
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
   </visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.85 0.85 0.85"
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.21 0.23 0.27" rgb2="0.16 0.18 0.21"
              width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="8 8"/>
-    <material name="link" rgba="0.6 0.65 0.7 1"/>
-    <material name="joint" rgba="0.2 0.4 0.7 1"/>
+    <material name="link" rgba="0.85 0.87 0.9 1"/>
+    <material name="joint" rgba="0.96 0.62 0.22 1"/>
   </asset>
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" directional="true"/>

@@ -140,13 +140,22 @@ class Case:
         path: Path,
         log: TextIO,
         render_times_ns: list[int] | None = None,
+        nominal: Rollout | None = None,
     ) -> int:
         """The MP4 of ``rollout``; returns its frame count (default: the MuJoCo model as it
-        moves, without decorations). ``render_times_ns`` receives each frame's render time."""
+        moves, without decorations). With ``nominal`` (the run without the filter), the two side
+        by side on one time base, the nominal one left. ``render_times_ns`` receives each
+        frame's render time."""
         from mjcbf.app import render
 
         return render.render_system_video(
-            scn, setup.system, rollout, path, log=log, render_times_ns=render_times_ns
+            scn,
+            setup.system,
+            rollout,
+            path,
+            log=log,
+            render_times_ns=render_times_ns,
+            nominal=nominal,
         )
 
     def inspect_details(self, system: ControlAffineSystem, state: np.ndarray) -> dict:

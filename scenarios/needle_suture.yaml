@@ -71,4 +71,4 @@ video:
   width: 640
   height: 480
   quality: fast
-  camera: overview
+  camera: dish               # from above: the dish fills the frame; the coils are drawn at its edges

@@ -165,9 +165,11 @@ def test_run_writes_video(tmp_path: Path) -> None:
     reader = imageio.get_reader(str(video))
     frames = [np.asarray(f) for f in reader]
     reader.close()
-    assert len(frames) == 10 and frames[0].shape == (120, 160, 3)
+    # the nominal run beside the filtered one: two 160 x 120 panels
+    assert len(frames) == 10 and frames[0].shape == (120, 320, 3)
     m = _metrics(tmp_path / "runs" / NAME / "metrics.json")
     assert m["video"]["frames"] == 10 and m["video"]["path"] == str(video)
+    assert m["video"]["layout"] == "side_by_side"
 
 
 # --- inspect ---------------------------------------------------------------------------------

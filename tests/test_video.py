@@ -1,4 +1,6 @@
-"""Offscreen rendering of the arm to MP4 (EGL; Mesa's software renderer on machines without GPU)."""
+"""Offscreen rendering to MP4 (EGL; Mesa's software renderer on machines without GPU): the arm
+alone and side by side with its nominal run, the needle from above; frames read back and checked
+for what a viewer should see."""
 
 from __future__ import annotations
 
@@ -33,9 +35,10 @@ def arm_run():
 
 
 def _blue(frame: np.ndarray) -> np.ndarray:
-    """Pixels of the arm's links (material rgba 0.25 0.45 0.75): clearly bluer than grey."""
+    """Pixels of the arm's links (material rgba 0.96 0.62 0.22, lit to yellow-orange): red and
+    green well above blue, unlike the grey floor and the cyan trail."""
     f = frame.astype(int)
-    return (f[..., 2] > f[..., 0] + 40) & (f[..., 2] > f[..., 1] + 15)
+    return (f[..., 0] > 150) & (f[..., 1] > 100) & (f[..., 0] > f[..., 2] + 90)
 
 
 def test_arm_video(arm_run, tmp_path: Path) -> None:
@@ -105,3 +108,98 @@ def test_unknown_camera_leaves_no_file(arm_run, tmp_path: Path) -> None:
             setup.system.model, rollout.qpos, rollout.dt, path, width=W, height=H, camera="nope"
         )
     assert list(tmp_path.iterdir()) == []
+
+
+# --- what the videos show -----------------------------------------------------------------
+SIDE = (320, 240)  # panel size of the checks below (text is readable from here up)
+
+
+def _colour(frame: np.ndarray, rgb, tol: int = 40) -> np.ndarray:
+    return np.abs(frame.astype(int) - np.asarray(rgb)).max(axis=-1) <= tol
+
+
+def _run_pair(scenario: Path, overrides: list[str]):
+    scn = load_scenario(scenario, overrides)
+    filtered, _, setup = simulate_scenario(scn, cbf=True)
+    nominal, _, _ = simulate_scenario(scn, cbf=False)
+    return scn, setup, filtered, nominal
+
+
+def _frames(path: Path) -> list[np.ndarray]:
+    reader = imageio.get_reader(str(path))
+    frames = [np.asarray(f) for f in reader]
+    reader.close()
+    return frames
+
+
+def test_arm_side_by_side(tmp_path: Path) -> None:
+    """Both runs in one frame (nominal left), labelled, with time, sigma_min and h drawn."""
+    from mjcbf.app.overlay import GOOD, WARN
+
+    w, h = SIDE
+    small = ["simulation.duration=6.0", f"video.width={w}", f"video.height={h}", "video.fps=5"]
+    scn, setup, filtered, nominal = _run_pair(ARM, small)
+    path = tmp_path / "both.mp4"
+    n = scn.case.render_video(scn, setup, filtered, path, io.StringIO(), nominal=nominal)
+    frames = _frames(path)
+    assert n == len(frames) == 30 and all(f.shape == (h, 2 * w, 3) for f in frames)
+    # t = 5 s: the nominal arm is stretched straight, the filtered one keeps its elbow bent
+    left, right = frames[25][:, :w], frames[25][:, w:]
+    assert _blue(left).sum() > 100 and _blue(right).sum() > 100
+    assert (_blue(left) != _blue(right)).sum() > 100
+    # the labels, in their runs' colours, in the top-left boxes; the text around them
+    top = slice(0, h // 3)
+    assert _colour(left[top, : w // 2], WARN, 60).sum() > 20
+    assert _colour(right[top, : w // 2], GOOD, 60).sum() > 20
+    assert not _colour(left[top, : w // 2], GOOD, 30).sum() > 20  # nominal is at sigma < eps
+    bright = (frames[25][top].min(axis=-1) > 200).sum()
+    assert bright > 150  # white text: time, waypoint
+
+
+@pytest.mark.slow
+def test_needle_video_from_above(tmp_path: Path) -> None:
+    """The dish fills the frame; the needle is large and dark on it; the four coils are at the
+    frame's edges, their colours follow their currents."""
+    needle = ARM.parent / "needle_suture.yaml"
+    w, h = SIDE
+    small = [
+        "simulation.duration=3.0",
+        f"video.width={w}",
+        f"video.height={h}",
+        "video.fps=5",
+        "video.layout=single",
+    ]
+    scn, setup, filtered, _ = _run_pair(needle, small)
+    path = tmp_path / "needle.mp4"
+    scn.case.render_video(scn, setup, filtered, path, io.StringIO())
+    frames = _frames(path)
+    assert all(f.shape == (h, w, 3) for f in frames)
+    f = frames[5]
+    dish = (f.min(axis=-1) > 235).mean()
+    assert dish > 0.35  # the white dish fills the frame's height (its disk: ~50 % of the area)
+    dark = f.max(axis=-1) < 90  # the needle (dark steel) and the text boxes
+    assert dark[h // 6 : -h // 6, w // 6 : -w // 6].mean() > 0.004  # the needle, mid-frame
+    # coil indicators: a square at each edge's middle (about 1.3 % of the frame each), filled
+    # with its current's colour: white at 0 A (the start), red once coil 0 drives
+    size = max(8, int(26 * h / 480))
+    inner = slice(h // 2 - size + 3, h // 2 + size - 3), slice(w - 2 * size + 3, w - 4)
+    start, driving = frames[0][inner], frames[-1][inner]
+    assert filtered.u[0, 0] == 0.0 and filtered.u[-1, 0] > 0.05
+    white = np.median(start.reshape(-1, 3), axis=0)
+    red = np.median(driving.reshape(-1, 3), axis=0)
+    assert white.min() > 220, white  # 0 A: the colour map's middle
+    assert red[0] > red[2] + 40, red  # + current: red
+
+
+@pytest.mark.slow
+def test_mjcbf_run_writes_both_runs_side_by_side(tmp_path: Path) -> None:
+    from mjcbf.app.runner import run_scenario
+
+    w, h = SIDE
+    small = ["simulation.duration=1.0", f"video.width={w}", f"video.height={h}", "video.fps=5"]
+    for layout, width in (("side_by_side", 2 * w), ("single", w)):
+        scn = load_scenario(ARM, [*small, f"video.layout={layout}"])
+        video = tmp_path / f"{layout}.mp4"
+        out = run_scenario(scn, tmp_path / "runs", video=video, log=io.StringIO())
+        assert out.metrics["video"]["layout"] == layout
+        assert all(f.shape == (h, width, 3) for f in _frames(video))

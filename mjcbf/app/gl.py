@@ -139,12 +139,16 @@ class OffscreenRenderer:
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._mjr)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
 
-    def update_scene(self, data: mujoco.MjData, camera: int = -1) -> None:
-        """The scene of ``data`` seen from camera ``camera`` (-1: the free default camera)."""
+    def update_scene(
+        self, data: mujoco.MjData, camera: int = -1, keep_free_camera: bool = False
+    ) -> None:
+        """The scene of ``data`` seen from camera ``camera`` (-1: the free camera, MuJoCo's
+        default unless ``keep_free_camera``: then as the caller set ``self.camera``)."""
         cam = self.camera
         if camera < 0:
-            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            mujoco.mjv_defaultFreeCamera(self.model, cam)
+            if not keep_free_camera:
+                cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+                mujoco.mjv_defaultFreeCamera(self.model, cam)
         else:
             cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, camera
         mujoco.mjv_updateScene(

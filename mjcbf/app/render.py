@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
@@ -16,6 +17,7 @@ import mujoco
 import numpy as np
 
 from mjcbf.app.gl import OffscreenRenderer
+from mjcbf.app.overlay import Canvas
 from mjcbf.app.progress import text_progress
 from mjcbf.exceptions import VideoUnavailable
 from mjcbf.io import atomic_path, checkpoint
@@ -27,12 +29,15 @@ if TYPE_CHECKING:
 
 __all__ = [
     "QUALITY",
+    "Panel",
     "VideoUnavailable",
     "add_polyline",
     "add_segment",
     "add_sphere",
+    "fit_free_camera",
     "frame_indices",
     "open_mp4_writer",
+    "render_panels",
     "render_system_video",
     "render_video",
     "text_progress",
@@ -46,6 +51,9 @@ QUALITY = {
 }
 
 Decorate = Callable[[mujoco.MjvScene, int, mujoco.MjData], None]
+
+#: panels smaller than this [px] carry no text overlays (it would hide the scene)
+OVERLAY_MIN_HEIGHT = 200
 
 
 def add_sphere(scene: mujoco.MjvScene, pos: Any, radius: float, rgba: Any) -> None:
@@ -138,6 +146,170 @@ def frame_indices(
     return np.minimum(np.round(t / dt).astype(int), n_samples - 1)
 
 
+@dataclass
+class Panel:
+    """One run shown in a video: its positions and what is drawn on it.
+
+    ``qpos`` (N, nq) sampled every ``dt`` of the video; ``prepare(sample, data)`` runs before
+    kinematics (mocap poses, model colours), ``decorate(scene, sample, data)`` after the scene
+    update (geoms), ``overlay(canvas, sample, camera)`` on the rendered pixels (text, gauges;
+    ``camera`` is MuJoCo's GL camera of the frame, for ``overlay.project``). A run shorter than
+    the longest one holds its last sample.
+    """
+
+    qpos: np.ndarray
+    label: str = ""
+    prepare: Callable[[int, mujoco.MjData], None] | None = None
+    decorate: Decorate | None = None
+    overlay: Callable[[Canvas, int, Any], None] | None = None
+
+
+def fit_free_camera(
+    model: mujoco.MjModel, samples: list[np.ndarray], cam: mujoco.MjvCamera, margin: float = 1.15
+) -> None:
+    """Point the free camera ``cam`` at the moving bodies of ``samples`` (qpos rows): it looks
+    at the centre of everything they sweep, from far enough that it fills the frame; straight
+    down when the motion is planar in x-y (a planar arm), else from 30 degrees above."""
+    data = mujoco.MjData(model)
+    moving = [b for b in range(1, model.nbody) if model.body_weldid[b] != 0]
+    points = []
+    for q in samples:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        points.append(data.xpos[moving] if moving else data.xpos[1:])
+        geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] in moving]
+        if geoms:
+            points.append(data.geom_xpos[geoms])
+    pts = np.vstack(points) if points else np.zeros((1, 3))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    own = [g for g in range(model.ngeom) if model.geom_bodyid[g] in moving]
+    size = float(np.max(model.geom_rbound[own])) if own else 0.0
+    extent = hi - lo
+    radius = 0.5 * float(np.linalg.norm(extent)) + 0.5 * size
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = 0.5 * (lo + hi)
+    planar = extent[2] < 0.05 * max(extent[0], extent[1], 1e-9)
+    cam.elevation, cam.azimuth = (-90.0, 90.0) if planar else (-30.0, 135.0)
+    half_fov = np.radians(model.vis.global_.fovy) / 2
+    cam.distance = margin * max(radius, 1e-3) / np.tan(half_fov)
+
+
+def render_panels(
+    model: mujoco.MjModel,
+    panels: list[Panel],
+    dt: float,
+    path: str | Path,
+    fps: float = 30.0,
+    width: int = 640,
+    height: int = 480,
+    quality: str = "fast",
+    camera: str | None = None,
+    duration: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    render_times_ns: list[int] | None = None,
+    finish: Callable[[Canvas, int], None] | None = None,
+    fast_slices: int = 12,
+) -> int:
+    """Render runs side by side (one ``width`` x ``height`` panel each, left to right, the same
+    time base) to an MP4; returns the frame count.
+
+    The camera is the model's ``camera`` if named, else a free camera fitted to what the runs
+    sweep (``fit_free_camera``). ``finish(canvas, frame)`` draws on the whole composed frame
+    last. The file appears under ``path`` only when complete (written to a temporary name
+    first). ``render_times_ns``, if given, receives each frame's rasterization and read-back
+    time [ns] (all panels).
+    """
+    samples, shadows, reflections, preset = QUALITY[quality]
+    model.vis.quality.offsamples = samples
+    if quality == "fast":  # coarser spheres and capsules: software rasterization is the cost
+        model.vis.quality.numslices, model.vis.quality.numstacks = fast_slices, 6
+    cam_id = -1
+    if camera is not None:
+        cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam_id < 0:
+            names = [model.camera(i).name for i in range(model.ncam)]
+            raise ValueError(f"camera '{camera}' does not exist. Available cameras: {names}")
+    longest = max(len(p.qpos) for p in panels)
+    frames = frame_indices(longest, dt, fps, duration)
+    renderer = OffscreenRenderer(model, height=height, width=width, max_geom=2000)
+    if cam_id < 0:
+        picks = np.linspace(0, longest - 1, 24).astype(int)
+        sweep = [p.qpos[min(i, len(p.qpos) - 1)] for p in panels for i in picks]
+        fit_free_camera(model, sweep, renderer.camera)
+    data = mujoco.MjData(model)
+    image = np.empty((height, width * len(panels), 3), dtype=np.uint8)
+    try:
+        with atomic_path(path) as tmp:
+            writer = open_mp4_writer(tmp, fps, preset)
+            try:
+                for k, idx in enumerate(frames):
+                    checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
+                    for j, panel in enumerate(panels):
+                        sample = min(int(idx), len(panel.qpos) - 1)
+                        pixels = _render_panel(
+                            model,
+                            renderer,
+                            data,
+                            panel,
+                            sample,
+                            cam_id,
+                            shadows,
+                            reflections,
+                            render_times_ns,
+                        )
+                        image[:, j * width : (j + 1) * width] = pixels
+                    for j in range(1, len(panels)):  # a line between the runs
+                        image[:, j * width - 1 : j * width + 1] = 235
+                    if finish is not None:
+                        canvas = Canvas(image)
+                        finish(canvas, k)
+                        canvas.finish()
+                    writer.append_data(image)
+                    if progress is not None and k % 10 == 0:
+                        progress((k + 1) / len(frames))
+            finally:
+                writer.close()
+    finally:
+        renderer.close()
+    if progress is not None:
+        progress(1.0)
+    return len(frames)
+
+
+def _render_panel(
+    model: mujoco.MjModel,
+    renderer: OffscreenRenderer,
+    data: mujoco.MjData,
+    panel: Panel,
+    sample: int,
+    cam_id: int,
+    shadows: bool,
+    reflections: bool,
+    render_times_ns: list[int] | None,
+) -> np.ndarray:
+    """One panel's pixels (H, W, 3) at ``sample``, with its decorations and overlay."""
+    data.qpos[:] = panel.qpos[sample]
+    if panel.prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
+        panel.prepare(sample, data)
+    mujoco.mj_forward(model, data)
+    renderer.update_scene(data, camera=cam_id, keep_free_camera=True)
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
+    if panel.decorate is not None:
+        panel.decorate(renderer.scene, sample, data)
+    t0 = time.perf_counter_ns()
+    pixels = renderer.render()
+    if render_times_ns is not None:
+        render_times_ns.append(time.perf_counter_ns() - t0)
+    if panel.overlay is not None and pixels.shape[0] >= OVERLAY_MIN_HEIGHT:
+        canvas = Canvas(pixels)
+        # the two eyes' cameras are offset by the inter-pupillary distance; mono is their mean
+        eyes = renderer.scene.camera
+        panel.overlay(canvas, sample, mujoco.mjv_averageCamera(eyes[0], eyes[1]))
+        canvas.finish()
+    return pixels
+
+
 def render_video(
     model: mujoco.MjModel,
     qpos: np.ndarray,
@@ -156,53 +328,25 @@ def render_video(
 ) -> int:
     """Render the positions ``qpos`` (N, nq) sampled every ``dt`` [s] to an MP4; returns frames.
 
-    ``prepare(sample, data)`` runs before kinematics (set mocap poses or model colours there),
-    ``decorate(scene, sample, data)`` after the scene update (add geoms). The file appears under
-    ``path`` only when complete (written to a temporary name first). ``render_times_ns``, if
-    given, receives the time of each frame's rasterization and read-back [ns].
+    One panel of ``render_panels``: ``prepare(sample, data)`` runs before kinematics (set mocap
+    poses or model colours there), ``decorate(scene, sample, data)`` after the scene update
+    (add geoms).
     """
-    samples, shadows, reflections, preset = QUALITY[quality]
-    model.vis.quality.offsamples = samples
-    if quality == "fast":  # coarser spheres and capsules: software rasterization is the cost
-        model.vis.quality.numslices, model.vis.quality.numstacks = 12, 6
-    cam = -1
-    if camera is not None:
-        cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-        if cam < 0:
-            names = [model.camera(i).name for i in range(model.ncam)]
-            raise ValueError(f"camera '{camera}' does not exist. Available cameras: {names}")
-    renderer = OffscreenRenderer(model, height=height, width=width, max_geom=2000)
-    data = mujoco.MjData(model)
-    frames = frame_indices(len(qpos), dt, fps, duration)
-    try:
-        with atomic_path(path) as tmp:
-            writer = open_mp4_writer(tmp, fps, preset)
-            try:
-                for k, idx in enumerate(frames):
-                    checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-                    data.qpos[:] = qpos[idx]
-                    if prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
-                        prepare(int(idx), data)
-                    mujoco.mj_forward(model, data)
-                    renderer.update_scene(data, camera=cam)
-                    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
-                    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
-                    if decorate is not None:
-                        decorate(renderer.scene, int(idx), data)
-                    t0 = time.perf_counter_ns()
-                    image = renderer.render()
-                    if render_times_ns is not None:
-                        render_times_ns.append(time.perf_counter_ns() - t0)
-                    writer.append_data(image)
-                    if progress is not None and k % 10 == 0:
-                        progress((k + 1) / len(frames))
-            finally:
-                writer.close()
-    finally:
-        renderer.close()
-    if progress is not None:
-        progress(1.0)
-    return len(frames)
+    panel = Panel(qpos, prepare=prepare, decorate=decorate)
+    return render_panels(
+        model,
+        [panel],
+        dt,
+        path,
+        fps=fps,
+        width=width,
+        height=height,
+        quality=quality,
+        camera=camera,
+        duration=duration,
+        progress=progress,
+        render_times_ns=render_times_ns,
+    )
 
 
 def render_system_video(
@@ -212,15 +356,18 @@ def render_system_video(
     path: Path,
     log: TextIO = sys.stderr,
     render_times_ns: list[int] | None = None,
+    nominal: Rollout | None = None,
 ) -> int:
-    """The scenario's video of a system with a MuJoCo model, as it moves (no decorations)."""
+    """The scenario's video of a system with a MuJoCo model, as it moves (no decorations),
+    beside the nominal run when given."""
     if system.model is None:
         raise VideoUnavailable(
             f"system type '{scn.system_type}' has no MuJoCo model to render; pass --no-video"
         )
-    return render_video(
+    runs = [nominal, rollout] if nominal is not None else [rollout]
+    return render_panels(
         system.model,
-        rollout.qpos,
+        [Panel(r.qpos) for r in runs],
         rollout.dt,
         path,
         **video_options(scn.video),

@@ -180,8 +180,9 @@ class _Run:
         path = Path(video) if video else Path("videos") / f"{run_name(scn, self.cbf)}.mp4"
         t0 = time.perf_counter()
         try:
+            beside = out.nominal if scn.video.layout == "side_by_side" else None
             frames = scn.case.render_video(
-                scn, self.setup, self.rollout, path, self.log, out.render_times_ns
+                scn, self.setup, self.rollout, path, self.log, out.render_times_ns, nominal=beside
             )
         except KeyboardInterrupt:
             # The MP4 was being written under a temporary name, now removed: save the rest.
@@ -201,6 +202,7 @@ class _Run:
             self.phase_s["video_s"] += time.perf_counter() - t0
         m["video"] = {
             "path": str(path),
+            "layout": scn.video.layout if out.nominal is not None else "single",
             "frames": frames,
             "fps": scn.video.fps,
             "width": scn.video.width,

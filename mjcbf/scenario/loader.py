@@ -197,6 +197,10 @@ def _filter(top: Section, d: int, m: int) -> FilterConfig:
     return cfg
 
 
+#: ``video.layout``: both runs side by side in one MP4, or the run alone
+VIDEO_LAYOUTS = ("side_by_side", "single")
+
+
 def _video(top: Section) -> VideoConfig:
     vid = top.section("video", None)
     cfg = VideoConfig(
@@ -206,6 +210,7 @@ def _video(top: Section) -> VideoConfig:
         quality=vid.choice("quality", QUALITY_PRESETS, "fast"),
         camera=vid.string("camera", None),
         duration=vid.number("duration", None, min=0, strict_min=True, unit="s"),
+        layout=vid.choice("layout", VIDEO_LAYOUTS, "side_by_side"),
     )
     vid.finish()
     return cfg

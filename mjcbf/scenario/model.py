@@ -107,6 +107,8 @@ class VideoConfig:
     quality: str
     camera: str | None
     duration: float | None  # seconds of simulation to show (default: all)
+    #: 'side_by_side': the nominal run beside the filtered one in one MP4; 'single': one run
+    layout: str = "side_by_side"
 
 
 @dataclass

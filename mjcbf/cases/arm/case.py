@@ -162,6 +162,7 @@ class ArmCase(Case):
         path: Path,
         log: TextIO,
         render_times_ns: list[int] | None = None,
+        nominal: Rollout | None = None,
     ) -> int:
         from mjcbf.cases.arm.system import MujocoArm
         from mjcbf.cases.arm.video import render_arm_video
@@ -169,5 +170,12 @@ class ArmCase(Case):
         system = setup.system
         assert isinstance(system, MujocoArm)
         return render_arm_video(
-            scn, system, rollout, path, log=log, render_times_ns=render_times_ns
+            scn,
+            system,
+            rollout,
+            path,
+            log=log,
+            render_times_ns=render_times_ns,
+            nominal=nominal,
+            filtered=setup.safety_filter is not None,
         )

@@ -167,15 +167,26 @@ class NeedleCase(Case):
         path: Path,
         log: TextIO,
         render_times_ns: list[int] | None = None,
+        nominal: Rollout | None = None,
     ) -> int:
-        from mjcbf.cases.needle.outputs import render_needle_video
+        from mjcbf.cases.needle.maps import map_threshold
         from mjcbf.cases.needle.system import MagneticNeedle
+        from mjcbf.cases.needle.video import render_needle_video
 
         points = scn.controller.reference.points
         system = setup.system
         assert isinstance(system, MagneticNeedle)
         return render_needle_video(
-            scn, system, rollout, path, points, _limit(scn), log, render_times_ns
+            scn,
+            system,
+            rollout,
+            path,
+            points,
+            map_threshold(scn),
+            log,
+            render_times_ns,
+            nominal=nominal,
+            filtered=setup.safety_filter is not None,
         )
 
     def inspect_details(self, system: ControlAffineSystem, state: np.ndarray) -> dict:
