@@ -4,7 +4,8 @@
      fully stretched. Kinematic use only (qdot = u), so masses are nominal. -->
 <mujoco model="three_link">
   <compiler angle="radian"/>
-  <option timestep="0.01" gravity="0 0 0"/>
+  <!-- timestep: the actuated plant's physics step (the kinematic plant ignores it) -->
+  <option timestep="0.001" gravity="0 0 0" integrator="implicitfast"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
@@ -37,4 +38,11 @@
       </body>
     </body>
   </worldbody>
+  <!-- position servos for plant: actuated (about 40 rad/s closed-loop bandwidth, critically
+       damped, from the joints' inertia); the kinematic plant does not use them -->
+  <actuator>
+    <position name="j1" joint="j1" kp="33000" kv="1700"/>
+    <position name="j2" joint="j2" kp="5700" kv="290"/>
+    <position name="j3" joint="j3" kp="360" kv="18"/>
+  </actuator>
 </mujoco>

@@ -2,7 +2,8 @@
      site at the tip. Kinematic use only (qdot = u), so masses are nominal. -->
 <mujoco model="two_link">
   <compiler angle="radian"/>
-  <option timestep="0.01" gravity="0 0 0"/>
+  <!-- timestep: the actuated plant's physics step (the kinematic plant ignores it) -->
+  <option timestep="0.001" gravity="0 0 0" integrator="implicitfast"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
@@ -30,4 +31,10 @@
       </body>
     </body>
   </worldbody>
+  <!-- position servos for plant: actuated (about 40 rad/s closed-loop bandwidth, critically
+       damped, from the joints' inertia); the kinematic plant does not use them -->
+  <actuator>
+    <position name="shoulder" joint="shoulder" kp="20000" kv="1000"/>
+    <position name="elbow" joint="elbow" kp="2200" kv="110"/>
+  </actuator>
 </mujoco>

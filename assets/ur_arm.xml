@@ -16,11 +16,15 @@
      the base axis). Geometry only: kinematic use (qdot = u), masses nominal, no joint limits. -->
 <mujoco model="ur_arm">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.01" gravity="0 0 0"/>
+  <!-- timestep: the actuated plant's physics step (the kinematic plant ignores it) -->
+  <option timestep="0.001" gravity="0 0 0" integrator="implicitfast"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
   </visual>
+  <default>
+    <joint armature="0.01"/>  <!-- rotor inertia: no joint is massless for the actuated plant -->
+  </default>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.21 0.23 0.27" rgb2="0.16 0.18 0.21"
              width="512" height="512"/>
@@ -63,4 +67,14 @@
       </body>
     </body>
   </worldbody>
+  <!-- position servos for plant: actuated (about 120 rad/s closed-loop bandwidth, critically
+       damped, from the joints' inertia); the kinematic plant does not use them -->
+  <actuator>
+    <position name="shoulder_pan" joint="shoulder_pan" kp="4.602e+04" kv="767"/>
+    <position name="shoulder_lift" joint="shoulder_lift" kp="4.398e+04" kv="733"/>
+    <position name="elbow" joint="elbow" kp="7517" kv="125"/>
+    <position name="wrist_1" joint="wrist_1" kp="288" kv="4.8"/>
+    <position name="wrist_2" joint="wrist_2" kp="187.2" kv="3.12"/>
+    <position name="wrist_3" joint="wrist_3" kp="144" kv="2.4"/>
+  </actuator>
 </mujoco>

@@ -9,6 +9,7 @@ name: three_link_singularity
 description: redundant 3-link planar arm stretched into its singularity, then to a regular target
 system:
   type: mujoco_arm
+  plant: kinematic     # or actuated: the model's position servos and dynamics
   model: ../assets/three_link.xml
   site: end_effector
   joints: [j1, j2, j3]

@@ -5,6 +5,7 @@ name: two_link_singularity
 description: 2-link arm driven into its stretched singularity, then to a regular target
 system:
   type: mujoco_arm
+  plant: kinematic     # qdot = u exactly, the paper's model; actuated: the model's position servos
   model: ../assets/two_link.xml
   site: end_effector
   joints: [shoulder, elbow]

@@ -13,6 +13,7 @@ name: ur_singularities
 description: UR-type 6-joint arm through its wrist, elbow and shoulder singularities (6-D task)
 system:
   type: mujoco_arm
+  plant: kinematic     # or actuated: the model's position servos (then barrier.sample_margin: 0.003)
   model: ../assets/ur_arm.xml
   site: tool
   joints: [shoulder_pan, shoulder_lift, elbow, wrist_1, wrist_2, wrist_3]

@@ -70,7 +70,7 @@ def test_ur5e_through_its_singularities_inside_ranges_and_speeds() -> None:
     r, m, setup = simulate_scenario(scn, cbf=True)
     _check_run(scn, r, m)
     assert setup.notes and "shoulder_pan_joint" in setup.notes[0]  # the chain it chose
-    assert "6 actuators are not simulated" in setup.warnings[0]
+    assert "6 actuators are not simulated" in setup.notes[1] and not setup.warnings
     assert m["task_end_errors"][-1] < 2e-3  # the regular pose is reached
     rn, mn, _ = simulate_scenario(scn, cbf=False)
     assert mn["min_sigma"] < 1e-3 and max(mn["max_abs_u"]) > 100  # the nominal spikes
@@ -83,7 +83,7 @@ def test_panda_with_its_hand_by_body_inside_ranges() -> None:
     assert scn.system.chosen_joints == [f"joint{i}" for i in range(1, 8)]  # not the fingers
     r, m, setup = simulate_scenario(scn, cbf=True)
     _check_run(scn, r, m)
-    assert "equality constraints" in setup.warnings[0] and "tendons" in setup.warnings[0]
+    assert "equality constraints" in setup.notes[-1] and "tendons" in setup.notes[-1]
     assert m["task_end_errors"][-1] < 1e-3  # the pose given with joint7 = 3.2, reached inside
     # The nominal run leaves joint7's range by the 0.30 rad the target asks for; it is reported.
     rn, mn, _ = simulate_scenario(scn, cbf=False)

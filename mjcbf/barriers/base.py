@@ -25,6 +25,14 @@ class Barrier(ABC):
 
     n_rows: int
     labels: list[str]
+    #: the filter keeps h >= sample_margin at the control samples (0: h >= 0), a margin for
+    #: what happens between them; in the barrier's units
+    sample_margin: float = 0.0
 
     @abstractmethod
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues: ...
+
+    def values(self, system: ControlAffineSystem, x: np.ndarray) -> np.ndarray:
+        """h (n_rows,) at x alone (the checks between control samples need no gradient);
+        barriers whose values come cheaper than their gradients override this."""
+        return self.evaluate(system, x).h

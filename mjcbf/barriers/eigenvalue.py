@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.linalg import singular_values
 from mjcbf.singularity import gram_side
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -61,3 +62,8 @@ class EigenvalueBarrier(Barrier):
         h = np.square(s[::-1])
         h -= self.eps
         return BarrierValues(h=h, grad=grad)
+
+    def values(self, system: ControlAffineSystem, x: np.ndarray) -> np.ndarray:
+        """h = s_i^2 - eps from the singular values alone (ascending)."""
+        s = singular_values(system.compute_phi(x))[::-1]
+        return s * s - self.eps

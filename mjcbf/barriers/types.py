@@ -75,6 +75,7 @@ class EigenvalueType(BarrierType):
             joint_limit_margin=sec.number(
                 "joint_limit_margin", JOINT_LIMIT_MARGIN, min=0, unit="rad or m"
             ),
+            sample_margin=sample_margin(sec),
         )
 
     def limit_barriers(self, scn: Scenario, system: ControlAffineSystem) -> list[Barrier]:
@@ -101,7 +102,13 @@ class EigenvalueType(BarrierType):
         self, scn: Scenario, system: ControlAffineSystem, log: TextIO | None = None
     ) -> list[Barrier]:
         barrier = EigenvalueBarrier(system, eps=scn.barrier.eps)
+        barrier.sample_margin = scn.barrier.sample_margin
         return [barrier, *self.limit_barriers(scn, system)]
+
+
+def sample_margin(sec: Section) -> float:
+    """``barrier.sample_margin`` (>= 0, default 0), in the barrier's units."""
+    return sec.number("sample_margin", 0.0, min=0)
 
 
 def refuse_unsatisfiable_eps(scn: Scenario, best: float, how: str) -> None:

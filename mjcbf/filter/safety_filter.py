@@ -171,6 +171,11 @@ class SafetyFilter:
         self._active_row.flags.writeable = False
         self.n_rows = sum(b.n_rows for b in self.barriers)
         self.labels = [label for b in self.barriers for label in b.labels]
+        # rows keep h >= margin at the samples (barrier.sample_margin); none: exactly h >= 0
+        self._margin = np.concatenate(
+            [np.full(b.n_rows, float(getattr(b, "sample_margin", 0.0))) for b in self.barriers]
+        )
+        self._has_margin = bool(self._margin.any())
 
         self._nvar = m + (1 if slack_penalty is not None else 0)
         box = self.has_bounds or slack_penalty is not None
@@ -256,7 +261,8 @@ class SafetyFilter:
             h = np.concatenate([bv.h for bv in values])
             grad = np.concatenate([bv.grad for bv in values])
         A = grad if sys.identity_input else grad @ sys.input_matrix(x)  # L_g h (k, m)
-        b = self._negated_alpha(h)  # -alpha(h) - L_f h
+        # -alpha(h - margin) - L_f h
+        b = self._negated_alpha(h - self._margin if self._has_margin else h)
         if not sys.driftless:
             b -= grad @ sys.drift(x)
         return h, A, b

@@ -75,6 +75,9 @@ class BarrierConfig:
     eps: float | None  # eigenvalue barriers: lambda_i >= eps
     class_k: str
     gamma: float
+    #: the rows keep h >= sample_margin at the control samples, so that h >= 0 holds between
+    #: them (a sampled-data margin, in the barrier's units)
+    sample_margin: float = 0.0
 
 
 @dataclass

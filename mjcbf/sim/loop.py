@@ -104,6 +104,8 @@ class _Record:
         self.time_us: list = []
         self.slack: list = []
         self.violation: list = []
+        self.sub_h: list = []  # per step: each row's least value over its substeps
+        self.sub_sigma: list = []  # per step: the least sigma_min over its substeps
 
     def rollout(self, system: ControlAffineSystem, labels: list[str], dt: float, steps: int):
         """The first ``steps`` steps as a Rollout (a step stopped half-way is not kept)."""
@@ -116,6 +118,12 @@ class _Record:
                 out[...] = values[:steps] if values else 0
             return out
 
+        sigma = _smallest_singular_values(stack(self.phi, (d, m)))
+        h = stack(self.h, (k,))
+        sub_h, sub_sigma = h.copy(), sigma.copy()
+        if self.sub_h:  # the plant has substeps: their least values, the samples included
+            np.minimum(sub_h, stack(self.sub_h, (k,)), out=sub_h)
+            np.fmin(sub_sigma, stack(self.sub_sigma, ()), out=sub_sigma)
         r = Rollout(
             t=np.arange(steps) * dt,
             x=stack(self.x, (n,)),
@@ -123,14 +131,16 @@ class _Record:
             u_ref=stack(self.u_ref, (m,)),
             z=stack(self.z, (d,)),
             z_ref=stack(self.z_ref, (d,)),
-            h=stack(self.h, (k,)),
-            sigma_min=_smallest_singular_values(stack(self.phi, (d, m))),
+            h=h,
+            sigma_min=sigma,
             qpos=stack(self.qpos, (nq,)),
             filter_status=stack(self.status, (), np.int8),
             filter_time_us=stack(self.time_us, ()) if self.filtered else np.full(steps, np.nan),
             active=stack(self.active, (k,), bool),
             slack=stack(self.slack, ()),
             max_violation=stack(self.violation, ()),
+            substep_min_h=sub_h,
+            substep_min_sigma=sub_sigma,
             dt=dt,
             barrier_labels=list(labels),
         )
@@ -194,4 +204,21 @@ def _step(
     rec.phi.append(_kept(system.compute_phi(x)))
     rec.u.append(u if u is not u_ref else rec.u_ref[-1])
     system.step(u, dt)
+    subs = system.substep_states
+    if subs is not None:
+        _record_substeps(rec, system, barriers, subs)
     return None
+
+
+def _record_substeps(
+    rec: _Record, system: ControlAffineSystem, barriers: list[Barrier], subs: np.ndarray
+) -> None:
+    """Each barrier row's least value and the least sigma_min over the physics substeps of the
+    step just taken (states ``subs`` (n_sub, n)): what happened between control samples."""
+    if barriers:
+        hs = np.array([np.concatenate([b.values(system, xs) for b in barriers]) for xs in subs])
+        rec.sub_h.append(hs.min(axis=0))
+    else:
+        rec.sub_h.append(np.zeros(0))
+    phis = np.array([system.compute_phi(xs) for xs in subs])
+    rec.sub_sigma.append(float(_smallest_singular_values(phis).min()))

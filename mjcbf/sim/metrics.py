@@ -45,6 +45,12 @@ def compute_metrics(
         "max_abs_u_ref": np.abs(r.u_ref).max(axis=0).tolist() if r.steps else [],
         "min_sigma": float(r.sigma_min.min()) if r.steps else None,
         "min_barrier": float(r.h.min()) if r.h.size else None,
+        # between control samples too: over every physics substep (= the samples' values where
+        # the plant has no substeps)
+        "min_barrier_substeps": float(np.nanmin(r.substep_min_h)) if r.substep_min_h.size else None,
+        "min_sigma_substeps": float(np.nanmin(r.substep_min_sigma))
+        if r.substep_min_sigma.size
+        else None,
         "barrier_labels": list(r.barrier_labels),
         "rms_task_error": float(np.sqrt(np.mean(err**2))) if r.steps else None,
         "final_task_error": float(err[-1]) if r.steps else None,

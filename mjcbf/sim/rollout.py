@@ -29,6 +29,11 @@ class Rollout:
     active: np.ndarray  # (N, k) bool, rows tight at the solution
     slack: np.ndarray  # (N,)
     max_violation: np.ndarray  # (N,) largest normalized CBF-row violation
+    #: (N, k) each barrier row's least value over control step i: its sample and every
+    #: physics substep after it (= h where the plant has no substeps)
+    substep_min_h: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    #: (N,) the least sigma_min over control step i, the same way
+    substep_min_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
     dt: float = 0.0
     barrier_labels: list[str] = field(default_factory=list)
     complete: bool = True
@@ -56,6 +61,8 @@ class Rollout:
             active=np.zeros((steps, k), dtype=bool),
             slack=np.zeros(steps),
             max_violation=np.zeros(steps),
+            substep_min_h=np.zeros((steps, k)),
+            substep_min_sigma=np.zeros(steps),
             dt=dt,
             barrier_labels=list(labels),
         )

@@ -31,6 +31,10 @@ class ControlAffineSystem(ABC):
     #: rollout records ``data.qpos`` for rendering
     model: Any = None
     data: Any = None
+    #: states (n_sub, n) after each physics substep of the last ``step`` (None: the plant has
+    #: no substeps, e.g. a kinematic arm's exact zero-order hold); the loop checks the
+    #: barriers at them, between control samples
+    substep_states: Any = None
 
     @abstractmethod
     def state(self) -> np.ndarray:

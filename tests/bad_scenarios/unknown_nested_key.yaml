@@ -1,5 +1,5 @@
 # unknown key inside barrier
-# expect: {file}: barrier.gama: unknown key (did you mean 'gamma'?); allowed: ['class_k', 'eps', 'gamma', 'joint_limit_margin', 'type']
+# expect: {file}: barrier.gama: unknown key (did you mean 'gamma'?); allowed: ['class_k', 'eps', 'gamma', 'joint_limit_margin', 'sample_margin', 'type']
 name: bad
 system:
   type: mujoco_arm

@@ -85,6 +85,7 @@ class ArmCase(Case):
             components=cfg.components,
             body=cfg.body,
             offset=cfg.offset,
+            plant=cfg.plant,
         )
         system.set_state(cfg.initial_state)
         return system
@@ -92,27 +93,11 @@ class ArmCase(Case):
     def setup_warnings(
         self, scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
     ) -> list[str]:
-        """A waypoint beyond the arm's reach (the arm will stretch into the singularity), and
-        parts of the model the kinematic plant does not simulate."""
+        """A waypoint beyond the arm's reach (the arm will stretch into the singularity)."""
         from mjcbf.cases.arm.system import MujocoArm
 
         assert isinstance(system, MujocoArm)
         warnings = []
-        m = system.model
-        ignored = [
-            f"{n} {what}"
-            for n, what in (
-                (m.nu, "actuators"),
-                (m.neq, "equality constraints"),
-                (m.ntendon, "tendons"),
-            )
-            if n
-        ]
-        if ignored:
-            warnings.append(
-                f"{scn.file}: system.model: the model's {', '.join(ignored)} are not simulated: "
-                "the arm is kinematic, qdot = u on the chosen joints (the others hold still)"
-            )
         reach = sum(system.planar_link_lengths())
         anchor = system.first_joint_anchor()
         for k, w in enumerate(scn.controller.waypoints or []):
@@ -129,12 +114,29 @@ class ArmCase(Case):
         from mjcbf.cases.arm.system import MujocoArm
 
         assert isinstance(system, MujocoArm)
-        if scn.system.joints is not None:
-            return []
-        return [
-            f"system.joints: {system.joint_names} (not given: the hinge and slide joints on the "
-            f"chain from the world to {system.task_point})"
+        notes = []
+        if scn.system.joints is None:
+            notes.append(
+                f"system.joints: {system.joint_names} (not given: the hinge and slide joints on "
+                f"the chain from the world to {system.task_point})"
+            )
+        m = system.model
+        ignored = [
+            f"{n} {what}"
+            for n, what in (
+                (m.nu, "actuators"),
+                (m.neq, "equality constraints"),
+                (m.ntendon, "tendons"),
+            )
+            if n
         ]
+        if ignored and system.plant == "kinematic" and not scn.system.plant_given:
+            notes.append(
+                f"system.plant: kinematic: the model's {', '.join(ignored)} are not simulated, "
+                "qdot = u on the chosen joints (the others hold still); plant: actuated runs the "
+                "model's dynamics through its servos"
+            )
+        return notes
 
     # --- outputs --------------------------------------------------------------------------
     def extra_metrics(self, scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
@@ -145,10 +147,15 @@ class ArmCase(Case):
         lo, hi = setup.system.joint_limits()
         outside = np.maximum(lo - rollout.x, rollout.x - hi) if rollout.steps else np.zeros((0, 1))
         worst = outside.max(axis=1) if outside.size else np.zeros(0)
-        return {
+        out = {
             "joint_range_violation_steps": int(np.sum(worst > 0.0)),
             "max_joint_range_violation": float(max(worst.max(initial=0.0), 0.0)),
+            "plant": setup.system.plant,
         }
+        servos = setup.system.servos
+        if servos is not None:  # how far the servos lagged behind the commanded motion
+            out["max_tracking_lag"] = servos.max_lag
+        return out
 
     def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:
         """The joint-range columns only where a chosen joint is limited (else they are 0)."""

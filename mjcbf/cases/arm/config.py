@@ -37,6 +37,10 @@ class ArmConfig:
     chosen_joints: list[str] = field(default_factory=list)
     #: any chosen joint limited in the model
     limited: bool = False
+    #: 'kinematic' (qdot = u, exact) or 'actuated' (the model's servos and dynamics)
+    plant: str = "kinematic"
+    #: whether the scenario names the plant (else the kinematic default is noted at run time)
+    plant_given: bool = False
 
     def arm(self, data: Any = None) -> MujocoArm:
         """A MujocoArm of the model as read (the shared probe model: for kinematics only)."""
@@ -55,6 +59,9 @@ class ArmConfig:
 
 
 def parse_arm(sec: Section, base: Path) -> ArmConfig:
+    import mujoco
+
+    from mjcbf.cases.arm.plant import PLANTS, ServoPlant
     from mjcbf.models import model_path, probe_model
 
     cfg = ArmConfig(
@@ -65,6 +72,8 @@ def parse_arm(sec: Section, base: Path) -> ArmConfig:
         joints=sec.strings("joints", None),
         components=sec.strings("task_components", ["x", "y"]) or ["x", "y"],
         initial_state=np.zeros(0),
+        plant=sec.choice("plant", PLANTS, "kinematic"),
+        plant_given=sec.has("plant"),
     )
     if cfg.site is not None and cfg.body is not None:
         sec.fail("body", "give exactly one of site and body (the task point), not both")
@@ -79,6 +88,11 @@ def parse_arm(sec: Section, base: Path) -> ArmConfig:
             sec.fail("initial_state", f"must have one entry per joint ({len(cfg.joints)})")
     sec.finish()  # unknown keys first, then what the model says
     arm = _arm_of(sec, cfg, probe_model(cfg.model, sec.file))
+    if cfg.plant == "actuated":
+        try:  # every chosen joint has a servo
+            ServoPlant(arm.model, mujoco.MjData(arm.model), arm.joint_ids, arm.qpos_adr)
+        except ModelError as exc:
+            sec.fail("plant", str(exc))
     cfg.chosen_joints = list(arm.joint_names)
     lo, hi = arm.joint_limits()
     cfg.limited = bool(np.isfinite(lo).any() or np.isfinite(hi).any())

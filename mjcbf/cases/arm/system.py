@@ -27,6 +27,7 @@ from mjcbf.cases.arm.orientation import (
     orientation_error_of,
     split_components,
 )
+from mjcbf.cases.arm.plant import PLANTS, ServoPlant
 from mjcbf.exceptions import ModelError
 from mjcbf.linalg import svd_thin
 from mjcbf.systems.base import ControlAffineSystem
@@ -58,6 +59,7 @@ class MujocoArm(ControlAffineSystem):
         body: str | None = None,
         offset: Sequence[float] | np.ndarray | None = None,
         data: mujoco.MjData | None = None,
+        plant: str = "kinematic",
     ) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise ModelError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
@@ -125,6 +127,17 @@ class MujocoArm(ControlAffineSystem):
         # qvel = u in one assignment when the chosen joints are all the model's dofs, in order
         self._all_dofs = bool(np.array_equal(self.dof_adr, np.arange(model.nv)))
         self._derivatives = JacobianDerivatives(model, self.dof_adr, self._axes)
+        if plant not in PLANTS:
+            raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
+        self.plant = plant
+        #: the actuated plant's servos (None for the kinematic plant)
+        self.servos: ServoPlant | None = None
+        self._servos = (
+            ServoPlant(model, self.data, self.joint_ids, self.qpos_adr)
+            if plant == "actuated"
+            else None
+        )
+        self.servos = self._servos
         if data is None:
             mujoco.mj_forward(model, self.data)
 
@@ -188,9 +201,16 @@ class MujocoArm(ControlAffineSystem):
         self.data.qpos[self.qpos_adr] = x
         self.data.qvel[self.dof_adr] = 0.0
         mujoco.mj_forward(self.model, self.data)
+        if self._servos is not None:
+            self._servos.reset(np.asarray(x, dtype=float))
 
     def step(self, u: np.ndarray, dt: float) -> None:
-        """Exact zero-order-hold integration of qdot = u over dt [s]."""
+        """The plant over dt [s] with the command u held: exact zero-order-hold integration of
+        qdot = u (kinematic), or the model's dynamics through its servos (actuated)."""
+        if self._servos is not None:
+            self._servos.step(np.asarray(u, dtype=float), dt)
+            self.substep_states = self._servos.substep_states
+            return
         d = self.data
         if self._all_dofs:
             d.qvel[:] = u

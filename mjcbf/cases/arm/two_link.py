@@ -104,4 +104,5 @@ class TwoLinkAnalyticType(EigenvalueType):
     ) -> list[Barrier]:
         assert scn.barrier.eps is not None  # parse() requires it
         barrier = TwoLinkAnalyticBarrier(scn.barrier.eps, *self._lengths(scn, system))
+        barrier.sample_margin = scn.barrier.sample_margin
         return [barrier, *self.limit_barriers(scn, system)]

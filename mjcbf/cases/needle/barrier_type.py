@@ -29,7 +29,9 @@ class SingularSetType(BarrierType):
 
         cfg = singular_set_config(scn)
         _, geometry = scenario_obstacles(scn, log=log)
-        return [SingularSetBarrier(geometry, cfg.delta, cfg.activation_distance, cfg.max_rows)]
+        barrier = SingularSetBarrier(geometry, cfg.delta, cfg.activation_distance, cfg.max_rows)
+        barrier.sample_margin = cfg.sample_margin
+        return [barrier]
 
     def initial_state_warning(
         self, scn: Scenario, system: ControlAffineSystem, sigma0: float

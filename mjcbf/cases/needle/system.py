@@ -149,11 +149,19 @@ class MagneticNeedle(ControlAffineSystem):
             return
         d = self.data
         frc = d.xfrc_applied[self.needle_body]
-        for _ in range(n_sub):
+        subs = self._substeps(n_sub)
+        for k in range(n_sub):
             wrench = self.actuation_matrix(d.qpos[self.qpos_adr]) @ u
             frc[0], frc[1], frc[5] = wrench  # world force at the body's centre, torque about z
             mujoco.mj_step(self.model, d)
+            subs[k] = d.qpos[self.qpos_adr]
         frc[:] = 0.0
+
+    def _substeps(self, n_sub: int) -> np.ndarray:
+        """The (n_sub, 3) buffer of the states after each physics substep, reused."""
+        if self.substep_states is None or self.substep_states.shape[0] != n_sub:
+            self.substep_states = np.zeros((n_sub, 3))
+        return self.substep_states
 
     def _step_first_order(self, u: np.ndarray, n_sub: int) -> None:
         d, h = self.data, self.physics_dt
@@ -162,12 +170,14 @@ class MagneticNeedle(ControlAffineSystem):
         def rate(p):
             return self.actuation_matrix(p) @ u * self._inv_c
 
-        for _ in range(n_sub):
+        subs = self._substeps(n_sub)
+        for k in range(n_sub):
             k1 = rate(x)
             k2 = rate(x + 0.5 * h * k1)
             k3 = rate(x + 0.5 * h * k2)
             k4 = rate(x + h * k3)
             x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            subs[k] = x
         d.qpos[self.qpos_adr] = x
         d.qvel[self.dof_adr] = rate(x)
         d.time += n_sub * h
