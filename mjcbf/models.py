@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,16 +45,37 @@ def model_path(sec: Section, name: str, base: Path) -> Path:
 
 def load_mjcf(path: Path, file: Path | str, key: str) -> mujoco.MjModel:
     """A fresh MjModel of ``path``; a model MuJoCo refuses is a ScenarioError naming ``file``
-    (the scenario) and ``key``, with MuJoCo's first line; so is a file the model names that is
-    not a regular file (see unreadable_model_file)."""
+    (the scenario) and ``key``, with MuJoCo's message on one line (its element and line kept,
+    see mujoco_error_text); so is a file the model names that is not a regular file (see
+    unreadable_model_file)."""
     refused = unreadable_model_file(path)
     if refused is not None:
         raise ScenarioError(f"{file}: {key}: {path}: {refused}")
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "cannot load"
-        raise ScenarioError(f"{file}: {key}: {path}: {first}") from None
+        raise ScenarioError(f"{file}: {key}: {path}: {mujoco_error_text(str(exc))}") from None
+
+
+_TINYXML = re.compile(r"Error=(\w+) ErrorID=\d+ \(0x[0-9a-f]+\) Line number=(\d+)(?::\s*(.*))?$")
+
+
+def mujoco_error_text(message: str) -> str:
+    """MuJoCo's compiler error on one line: its first line, then where ("Element 'geom', line
+    5") in parentheses. The XML parser's 'Error=XML_ERROR_... Line number=4: XMLElement
+    name=geom' is said the same way."""
+    lines = [line.strip() for line in message.strip().splitlines() if line.strip()]
+    if not lines:
+        return "cannot load"
+    head, rest = lines[0], lines[1:]
+    if head.startswith("XML parse error") and len(rest) == 1:
+        found = _TINYXML.match(rest[0])
+        if found:
+            error, line, detail = found.groups()
+            element = detail.removeprefix("XMLElement name=") if detail else ""
+            where = f"Element '{element}', line {line}" if element else f"line {line}"
+            return f"XML parse error: {error} ({where})"
+    return f"{head} ({', '.join(rest)})" if rest else head
 
 
 @functools.lru_cache(maxsize=8)

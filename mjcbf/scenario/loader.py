@@ -77,6 +77,11 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
 
 def parse_scenario(data: dict, file: Path) -> Scenario:
     """A raw scenario mapping -> Scenario; ``file`` names it in errors and anchors its paths."""
+    if isinstance(data, dict) and "base" in data and "system" not in data:
+        raise ScenarioError(
+            f"{file}: this is a sweep file (it has 'base:', no 'system:'), not a scenario: run it "
+            "with 'mjcbf sweep'"
+        )
     top = Section(data, file)
     name = top.string("name")
     description = top.string("description", "")

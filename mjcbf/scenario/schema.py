@@ -17,6 +17,10 @@ _REQUIRED: Any = object()
 
 QUOTE_CHARS = 200
 """Most characters of a value an error message quotes (then '...' and what the value is)."""
+REQUIRED_CUTOFF = 0.8
+"""How alike (difflib's ratio) an unread key must be to a missing required key to be named as
+its misspelling ('duraton' for 'duration': 0.93). Higher than for suggestions among the
+allowed keys (0.6): here the message says the key was meant as the required one."""
 
 __all__ = [
     "QUOTE_CHARS",
@@ -58,9 +62,17 @@ class Section:
         value = self.data.get(name)
         if value is None:
             if default is _REQUIRED:
-                self.fail(name, "is required")
+                self._missing(name)
             return default
         return value
+
+    def _missing(self, name: str) -> NoReturn:
+        """A required key is absent: name the unread key that looks like a typo of it."""
+        unread = [k for k in self.data if isinstance(k, str) and k not in self._used]
+        close = _close(name, unread, REQUIRED_CUTOFF) if name not in self.data else None
+        if close is not None:
+            self.fail(close, f"unknown key (did you mean '{name}'?); {self.key(name)} is required")
+        self.fail(name, "is required")
 
     _raw = raw
 
@@ -221,10 +233,18 @@ def _unit(unit: str) -> str:
 
 
 def _suggest(value: Any, allowed: Iterable[str]) -> str:
+    close = _close(value, allowed)
+    return f" (did you mean '{close}'?)" if close is not None else ""
+
+
+def _close(value: Any, candidates: Iterable[str], cutoff: float = 0.6) -> str | None:
+    """The candidate most like ``value`` (difflib's ratio at least ``cutoff``), or None."""
     if not isinstance(value, str) or len(value) > QUOTE_CHARS:  # no name is that long
-        return ""
-    close = difflib.get_close_matches(value, list(allowed), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+        return None
+    close = difflib.get_close_matches(
+        value, [c for c in candidates if len(c) <= QUOTE_CHARS], 1, cutoff
+    )
+    return close[0] if close else None
 
 
 def short_repr(value: Any, limit: int = QUOTE_CHARS) -> str:

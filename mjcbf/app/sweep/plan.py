@@ -17,8 +17,10 @@ from typing import Any
 import numpy as np
 
 from mjcbf.app.sweep.expressions import evaluate_template, names_in, plain
+from mjcbf.exceptions import ScenarioError
+from mjcbf.files import not_regular
 from mjcbf.scenario.loader import apply_overrides
-from mjcbf.scenario.schema import Section, short_number, short_repr
+from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
 from mjcbf.scenario.yaml_reader import parse_yaml_file, read_yaml, read_yaml_bytes
 
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
@@ -76,7 +78,13 @@ class Sweep:
 def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file and plan its runs (raises ScenarioError)."""
     path = Path(path)
-    top = Section(read_yaml(path), path)
+    data = read_yaml(path)
+    if isinstance(data, dict) and "system" in data and "base" not in data:
+        raise ScenarioError(
+            f"{path}: this is a scenario file (it has 'system:', no 'base:'), not a sweep: run it "
+            "with 'mjcbf run'; a sweep file names its scenario with 'base:'"
+        )
+    top = Section(data, path)
     name = top.string("name")
     if not _NAME.match(name):
         top.fail(
@@ -84,7 +92,7 @@ def load_sweep(path: str | Path) -> Sweep:
             f"must be a plain file name (letters, digits, '_', '-', '.'), got {short_repr(name)}",
         )
     description = top.string("description", "")
-    base = top.path_to("base", path.resolve().parent)
+    base = _base_path(top, path.resolve().parent)
     cbf = top.boolean("cbf", True)
     tol = top.number("violation_tol", 1e-6, min=0)
     plot_against = top.strings("plot_against", None)
@@ -117,6 +125,21 @@ def load_sweep(path: str | Path) -> Sweep:
         base_digest=digest,
         swept={k: f"{keys.origin[k]}.{k}" for k in keys.origin},
     )
+
+
+def _base_path(top: Section, folder: Path) -> Path:
+    """``base``: the scenario file, a path relative to the sweep file's folder (``folder``)."""
+    value = top.string("base")
+    where = folder / value
+    if not Path(value).is_absolute() and not_regular(where) == "file not found":
+        top.fail(
+            "base",
+            f"file not found: {short_text(str(where.resolve()))} (base is resolved relative to the "
+            f"sweep file's folder {short_text(str(folder))}; give an absolute path, or copy the "
+            "base scenario too)",
+        )
+    base: Path = top.path_to("base", folder)
+    return base
 
 
 @dataclass
