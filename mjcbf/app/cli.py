@@ -23,6 +23,8 @@ EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 ERROR_CHARS = 900  # of an error line: with 'mjcbf: error: ', within 1 kB whatever the input
 
 Command = Callable[[argparse.Namespace], int]
+SCENARIO_HELP = "scenario file (YAML; see scenarios/)"
+SET_HELP = "override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,8 +45,15 @@ def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     from mjcbf.app.sweep.command import run_sweep
 
     p = _Parser(prog="mjcbf", description="Singularity avoidance with control barrier functions")
+    p.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(
+        dest="command",
+        required=True,
+        parser_class=_Parser,
+        metavar="COMMAND",
+        help="what to do (mjcbf COMMAND -h for its arguments)",
+    )
     _add_run_parser(sub)
     commands: dict[str, Command] = {"run": cmd_run}
     for case in registry.cases():
@@ -60,15 +69,43 @@ def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     return p, commands
 
 
+class _Version(argparse.Action):
+    """``--version``: the version is looked up only when asked for (it costs ~40 ms)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        print(version_text())
+        parser.exit(EXIT_OK)
+
+
+def version_text() -> str:
+    """'mjcbf 0.1.0': the installed package's version, else the one of the imported source."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        number = version("mjcbf")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        from mjcbf import __version__ as number
+    return f"mjcbf {number}"
+
+
 def _add_run_parser(sub: Any) -> None:
     r = sub.add_parser("run", help="simulate a scenario; write rollout, metrics, plots and video")
-    r.add_argument("scenario", type=Path)
-    r.add_argument("--out", type=Path, default=Path("runs"), help="output root (default runs/)")
+    r.add_argument("scenario", type=Path, metavar="SCENARIO", help=SCENARIO_HELP)
+    r.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="output root (default runs/): writes DIR/<scenario name>[-nocbf]/, and the MP4 "
+        "as DIR/<scenario name>[-nocbf].mp4 unless --video is given",
+    )
     r.add_argument(
         "--video",
         type=Path,
         default=None,
-        help="MP4 path (default videos/<scenario name>[-nocbf].mp4)",
+        metavar="PATH",
+        help="MP4 path (default DIR/<scenario name>[-nocbf].mp4 with --out DIR, else "
+        "videos/<scenario name>[-nocbf].mp4)",
     )
     r.add_argument("--no-video", action="store_true", help="skip rendering")
     r.add_argument("--no-cbf", action="store_true", help="run the nominal controller only")
@@ -78,26 +115,47 @@ def _add_run_parser(sub: Any) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)",
+        help=SET_HELP,
     )
 
 
 def _add_inspect_parser(sub: Any) -> None:
     i = sub.add_parser("inspect", help="phi, singular values, eigenvalues and barriers at a state")
-    i.add_argument("scenario", type=Path)
-    i.add_argument("--state", type=float, nargs="+", required=True, metavar="V")
-    i.add_argument("--json", action="store_true", help="machine-readable output")
-    i.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    i.add_argument("scenario", type=Path, metavar="SCENARIO", help=SCENARIO_HELP)
+    i.add_argument(
+        "--state",
+        type=float,
+        nargs="+",
+        required=True,
+        metavar="V",
+        help="the state x, one value per component (e.g. the joint angles [rad])",
+    )
+    i.add_argument("--json", action="store_true", help="machine-readable output (strict JSON)")
+    i.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=SET_HELP,
+    )
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from mjcbf.app.runner import run_scenario
+    from mjcbf.app.runner import run_name, run_scenario
     from mjcbf.scenario import load_scenario
 
     scn = load_scenario(args.scenario, args.overrides)
+    video = args.video
+    if video is None and args.out is not None:  # --out holds everything the run writes
+        video = args.out / f"{run_name(scn, not args.no_cbf)}.mp4"
     try:
         out = run_scenario(
-            scn, args.out, args.video, make_video=not args.no_video, cbf=not args.no_cbf
+            scn,
+            args.out or Path("runs"),
+            video,
+            make_video=not args.no_video,
+            cbf=not args.no_cbf,
         )
     except VideoUnavailable as exc:
         print(f"mjcbf: error: {exc}", file=sys.stderr)

@@ -36,8 +36,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     c = subparsers.add_parser(
         "compare", help="run every baseline and the CBF on an arm scenario; write one table"
     )
-    c.add_argument("scenario", type=Path)
-    c.add_argument("--out", type=Path, default=Path("runs"), help="output root (default runs/)")
+    c.add_argument("scenario", type=Path, metavar="SCENARIO", help="arm scenario file (YAML)")
+    c.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        metavar="DIR",
+        help="output root (default runs/): writes DIR/<scenario name>-compare/",
+    )
     c.add_argument(
         "--set",
         dest="overrides",

@@ -9,6 +9,7 @@ those files only, so a restart skips every run whose file exists and gives the s
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fcntl
 import os
 import shlex
@@ -35,14 +36,25 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "sweep",
         help="many runs of one scenario (grid / random overrides): table, summary, plots",
     )
-    p.add_argument("sweep", type=Path, metavar="SWEEP.yaml")
+    p.add_argument(
+        "sweep",
+        type=Path,
+        metavar="SWEEP.yaml",
+        help="sweep file (YAML: a base scenario and the keys to vary; see sweeps/)",
+    )
     p.add_argument(
         "--out",
         type=Path,
         default=Path("runs/sweeps"),
+        metavar="DIR",
         help="output root (default runs/sweeps/): writes DIR/<sweep name>/",
     )
-    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument(
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
+        help="where the runs execute: a local process pool (default) or a Ray cluster",
+    )
     p.add_argument(
         "--workers", type=int, default=None, help="parallel runs (default: the usable cores)"
     )
@@ -51,6 +63,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
     p.add_argument("--dry-run", action="store_true", help="list the planned runs and stop")
+    p.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run only the first N planned runs (resumable: a later call with a larger N or "
+        "none runs the rest)",
+    )
     return p
 
 
@@ -114,10 +134,17 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
     sweep = load_sweep(args.sweep)
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    limit = getattr(args, "limit", None)
+    if limit is not None and limit < 1:
+        raise ScenarioError(f"--limit: must be >= 1, got {limit}")
+    planned = [r.id for r in sweep.runs]
+    if limit is not None:  # the first N of the plan: the same ids, so a later call resumes
+        sweep = dataclasses.replace(sweep, runs=sweep.runs[:limit])
+    count = _count(len(sweep.runs), len(planned), limit)
     workers = args.workers or _usable_cores()
     scenarios = check_runs(sweep)
     if args.dry_run:
-        _print_plan(sweep)
+        _print_plan(sweep, count)
         return EXIT_OK
     backend = (
         RayBackend(workers, args.ray_address, args.workers is not None)
@@ -128,10 +155,10 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
     runs_dir = out_dir / "runs"
     with _Lock(out_dir / ".lock"):
         records, todo = _stored_runs(sweep, runs_dir, args.retry_failed)
-        _write_plan(sweep, out_dir / "sweep.json")
-        extra = [p for p in runs_dir.glob("*.json") if p.stem not in {r.id for r in sweep.runs}]
+        _write_plan(sweep, out_dir / "sweep.json", len(planned), limit)
+        extra = [p for p in runs_dir.glob("*.json") if p.stem not in set(planned)]
         print(
-            f"sweep {sweep.name}: {len(sweep.runs)} runs, {len(records)} already done, "
+            f"sweep {sweep.name}: {count}, {len(records)} already done, "
             + (
                 f"{len(todo)} to run on {backend.name} ({min(workers, len(todo))} workers)"
                 if todo
@@ -159,22 +186,28 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         columns, rows = build_table(sweep, records)
         write_csv(out_dir / "results.csv", columns, rows)
         summary = summarize(sweep, columns, rows)
+        if limit is not None:
+            summary["runs"].update(planned=len(planned), limit=limit)
         write_json(out_dir / "summary.json", summary)
         plots = write_plots(sweep, columns, rows, out_dir)
     print(f"ran {ran} runs in {elapsed:.1f} s; {len(sweep.runs) - len(todo)} kept from before")
     print(
-        f"wrote {out_dir}/results.csv ({len(rows)} runs), summary.json, "
-        + ", ".join(p.name for p in plots)
+        f"wrote {out_dir}/results.csv ({count}), summary.json, " + ", ".join(p.name for p in plots)
     )
     _print_summary(summary, [k for k, _ in scenarios[0].case.summary_keys] if scenarios else [])
     return EXIT_INTERNAL if summary["runs"]["failed"] else EXIT_OK
 
 
-def _print_plan(sweep: Sweep) -> None:
+def _count(runs: int, planned: int, limit: int | None) -> str:
+    """'200 runs', or with --limit '5 of 200 runs (--limit)'."""
+    return f"{runs} runs" if limit is None else f"{runs} of {planned} runs (--limit)"
+
+
+def _print_plan(sweep: Sweep, count: str) -> None:
     for run in sweep.runs:
         sets = " ".join(f"--set {shlex.quote(o)}" for o in run.overrides)
         print(f"{run.index}\t{run.id}\tmjcbf run {shlex.quote(str(sweep.base))} {sets}")
-    print(f"{len(sweep.runs)} runs of {sweep.base} (cbf {str(sweep.cbf).lower()})")
+    print(f"{count} of {sweep.base} (cbf {str(sweep.cbf).lower()})")
 
 
 def _stored_runs(
@@ -195,18 +228,19 @@ def _stored_runs(
     return records, todo
 
 
-def _write_plan(sweep: Sweep, path: Path) -> None:
-    write_json(
-        path,
-        {
-            "name": sweep.name,
-            "file": str(sweep.file),
-            "base": str(sweep.base),
-            "base_sha256": sweep.base_digest,
-            "cbf": sweep.cbf,
-            "runs": [{"index": r.index, "id": r.id, "overrides": r.overrides} for r in sweep.runs],
-        },
-    )
+def _write_plan(sweep: Sweep, path: Path, planned: int, limit: int | None) -> None:
+    """sweep.json: the runs of this call (with --limit, the first N and how many are planned)."""
+    plan: dict[str, Any] = {
+        "name": sweep.name,
+        "file": str(sweep.file),
+        "base": str(sweep.base),
+        "base_sha256": sweep.base_digest,
+        "cbf": sweep.cbf,
+    }
+    if limit is not None:
+        plan.update(planned_runs=planned, limit=limit)
+    plan["runs"] = [{"index": r.index, "id": r.id, "overrides": r.overrides} for r in sweep.runs]
+    write_json(path, plan)
 
 
 def _run_missing(

@@ -12,14 +12,24 @@ EXIT_OK = 0
 
 def add_map_parser(subparsers: Any) -> None:
     mp = subparsers.add_parser("map", help="singular map of a magnetic-needle scenario (cached)")
-    mp.add_argument("scenario", type=Path)
+    mp.add_argument(
+        "scenario", type=Path, metavar="SCENARIO", help="magnetic-needle scenario file (YAML)"
+    )
     mp.add_argument(
         "--out",
         type=Path,
         default=None,
+        metavar="DIR",
         help="output directory (default runs/<scenario name>-map/)",
     )
-    mp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    mp.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set barrier.map.nx=41 (repeatable)",
+    )
 
 
 def cmd_map(args: argparse.Namespace) -> int:
