@@ -11,8 +11,6 @@ Results go to stdout as Markdown, and to ``--json`` / ``--markdown`` files.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import sys
 import tempfile
@@ -20,11 +18,10 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-import numpy as np
-
 from mjcbf.app.bench.report import evaluate_targets, to_markdown, write_markdown
 from mjcbf.app.bench.runs import bench_render, bench_scenario
 from mjcbf.app.bench.timing import machine_info
+from mjcbf.io import write_json
 
 REPO = Path(__file__).resolve().parents[3]
 SHIPPED = ("two_link_singularity.yaml", "needle_suture.yaml")
@@ -84,18 +81,6 @@ def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stde
     return results
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``bench`` subcommand to the CLI's subparsers."""
     b = subparsers.add_parser(
@@ -131,8 +116,7 @@ def run_bench(args: argparse.Namespace) -> int:
     body = to_markdown(results)
     print(body)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(_jsonable(results), indent=2) + "\n")
+        write_json(args.json, results)  # strict: a non-finite number is null
     if args.markdown:
         write_markdown(args.markdown, body)
     return 0

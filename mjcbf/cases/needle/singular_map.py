@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix
 from mjcbf.files import describe_kind
+from mjcbf.io import publish
 
 __all__ = [
     "MAP_FORMAT_VERSION",
@@ -233,7 +234,7 @@ class SingularMap:
             with os.fdopen(fd, "wb") as fh:
                 members: dict[str, Any] = {**arrays, "checksum": np.array(_checksum(arrays))}
                 np.savez(fh, **members)
-            os.replace(tmp, target)
+            publish(tmp, target)  # the mode of every output, not mkstemp's 0600
         except BaseException:
             if os.path.exists(tmp):
                 os.unlink(tmp)
