@@ -4,12 +4,12 @@ barrier's value at one state."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 import numpy as np
 
 from mjcbf.exceptions import ScenarioError
+from mjcbf.io import strict_json
 from mjcbf.scenario.model import Scenario
 
 EXIT_OK = 0
@@ -25,7 +25,9 @@ def inspect_state(scn: Scenario, state: np.ndarray) -> dict:
             f"{scn.file}: --state: expected {system.n_state} values (the state x), got {len(state)}"
         )
     barriers = scn.barrier_type.build(scn, system, log=sys.stderr)
-    rep = analyze(system.compute_phi(state))
+    phi = system.compute_phi(state)
+    threshold = scn.barrier_type.singular_threshold(scn)
+    rep = analyze(phi, None if threshold is None else threshold[0])
     values = {}
     for b in barriers:
         bv = b.evaluate(system, state)
@@ -41,6 +43,9 @@ def inspect_state(scn: Scenario, state: np.ndarray) -> dict:
         "eigenvalues": rep.eigenvalues.tolist(),
         "rank": rep.rank,
         "full_rank": rep.full_rank,
+        "singular_threshold": rep.tolerance,
+        "singular_threshold_from": "numerical rank" if threshold is None else threshold[1],
+        "numerical_rank": analyze(phi).rank,
         "barriers": values,
         "eps": scn.barrier.eps,
     }
@@ -54,7 +59,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     scn = load_scenario(args.scenario, args.overrides)
     info = inspect_state(scn, np.array(args.state, dtype=float))
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(strict_json(info))
         return EXIT_OK
     np.set_printoptions(precision=6, suppress=False)
     print(f"scenario {info['scenario']}, state x = {info['state']}")
@@ -62,7 +67,20 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     print(f"phi =\n{np.array(info['phi'])}")
     print(f"singular values of phi: {np.array(info['singular_values'])}")
     print(f"eigenvalues of M = {info['M']}: {np.array(info['eigenvalues'])}")
-    print(f"rank {info['rank']} ({'full' if info['full_rank'] else 'DEFICIENT'})")
+    print(_rank_line(info))
     for label, h in info["barriers"].items():
         print(f"barrier {label}: h = {h:.6g}{'  (outside the safe set)' if h < 0 else ''}")
     return EXIT_OK
+
+
+def _rank_line(info: dict) -> str:
+    """'rank 2 of 3 (DEFICIENT: sigma_min 5.5e-08 <= 0.001 = barrier.map.threshold)'."""
+    tol, source = info["singular_threshold"], info["singular_threshold_from"]
+    full = info["full_rank"]
+    phi = np.atleast_2d(np.array(info["phi"], dtype=float))
+    if source == "numerical rank":
+        why = f"numerical rank, tolerance {tol:.3g}"
+    else:
+        smallest = min(info["singular_values"], default=0.0)
+        why = f"sigma_min {smallest:.3g} {'>' if full else '<='} {tol:.3g} = {source}"
+    return f"rank {info['rank']} of {min(phi.shape)} ({'full' if full else 'DEFICIENT'}: {why})"

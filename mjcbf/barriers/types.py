@@ -57,6 +57,12 @@ class BarrierType:
         """A warning about the initial state that replaces the generic ones, or None."""
         return None
 
+    def singular_threshold(self, scn: Scenario) -> tuple[float, str] | None:
+        """The singular value of phi under which a state counts as near singular, and the
+        scenario key it comes from ('sqrt(barrier.eps)'): the rank ``mjcbf inspect`` reports.
+        None: numpy's numerical rank (sigma_max * max(d, m) * machine eps)."""
+        return None
+
 
 class EigenvalueType(BarrierType):
     """``eigenvalue``: h_i = lambda_i(M) - eps on every eigenvalue of M, on any system that
@@ -102,6 +108,11 @@ class EigenvalueType(BarrierType):
     ) -> list[Barrier]:
         barrier = EigenvalueBarrier(system, eps=scn.barrier.eps)
         return [barrier, *self.limit_barriers(scn, system)]
+
+    def singular_threshold(self, scn: Scenario) -> tuple[float, str] | None:
+        """lambda_i >= eps is sigma_i >= sqrt(eps): the barrier's own boundary."""
+        eps = scn.barrier.eps
+        return None if eps is None else (float(np.sqrt(eps)), "sqrt(barrier.eps)")
 
 
 def refuse_unsatisfiable_eps(scn: Scenario, best: float, how: str) -> None:

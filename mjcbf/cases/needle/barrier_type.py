@@ -31,6 +31,12 @@ class SingularSetType(BarrierType):
         _, geometry = scenario_obstacles(scn, log=log)
         return [SingularSetBarrier(geometry, cfg.delta, cfg.activation_distance, cfg.max_rows)]
 
+    def singular_threshold(self, scn: Scenario) -> tuple[float, str] | None:
+        """The map's: a pose with sigma_min below it belongs to the singular set."""
+        from mjcbf.cases.needle.maps import map_threshold
+
+        return map_threshold(scn), "barrier.map.threshold"
+
     def initial_state_warning(
         self, scn: Scenario, system: ControlAffineSystem, sigma0: float
     ) -> str | None:
