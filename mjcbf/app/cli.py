@@ -41,6 +41,8 @@ def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     from mjcbf.app.inspect import cmd_inspect
     from mjcbf.app.sweep.command import add_parser as add_sweep_parser
     from mjcbf.app.sweep.command import run_sweep
+    from mjcbf.app.view import add_parser as add_view_parser
+    from mjcbf.app.view import run_view
 
     p = _Parser(prog="mjcbf", description="Singularity avoidance with control barrier functions")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -57,6 +59,8 @@ def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     commands["sweep"] = run_sweep
     add_bench_parser(sub)
     commands["bench"] = run_bench
+    add_view_parser(sub)
+    commands["view"] = run_view
     return p, commands
 
 
