@@ -245,7 +245,7 @@ def _assert_shows_the_arm(png: Path) -> None:
     assert image.shape == (768, 1024, 3)
     assert image.std() > 20  # not blank
     r, g, b = image[..., 0], image[..., 1], image[..., 2]
-    arm = (b > r + 60) & (b > g + 20)  # the links' material, rgba 0.25 0.45 0.75, shaded
+    arm = (r > b + 60) & (r > g + 20)  # the links' material, rgba 0.96 0.62 0.22, shaded
     assert arm.sum() > 300, arm.sum()
 
 
