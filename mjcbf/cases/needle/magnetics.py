@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import scipy.constants
@@ -24,6 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "MU0",
     "CoilArray",
+    "CoilField",
+    "DipoleField",
     "coil_moment_from_winding",
     "needle_moment_from_magnet",
     "compute_field",
@@ -298,3 +301,45 @@ def _coil_lists(coils: CoilArray) -> tuple:
         )
         object.__setattr__(coils, "_float_lists", cached)
     return cached
+
+
+class CoilField(Protocol):
+    """What a coil model gives the needle: its actuation matrix G per ampere of each coil.
+
+    ``name`` is the scenario's value (``system.coil_model``); ``cache_token`` is what a
+    singular map of this model adds to its cache key (nothing for the point dipole, so the
+    dipole's keys are those of before the solenoid model).
+    """
+
+    name: str
+
+    def actuation_matrix(self, poses: ArrayLike, needle_moment: float) -> NDArray[np.float64]:
+        """G (..., 3, k) of planar poses (..., 3)."""
+        ...
+
+    def actuation_matrix_at(
+        self, pose: NDArray[np.float64], needle_moment: float
+    ) -> NDArray[np.float64]:
+        """G (3, k) at one pose (3,), the control loop's path."""
+        ...
+
+    def cache_token(self) -> dict[str, str]: ...
+
+
+@dataclass(frozen=True)
+class DipoleField:
+    """The coils as point dipoles (this module's formulas), as a :class:`CoilField`."""
+
+    coils: CoilArray
+    name = "dipole"
+
+    def actuation_matrix(self, poses: ArrayLike, needle_moment: float) -> NDArray[np.float64]:
+        return compute_actuation_matrix(self.coils, poses, needle_moment)
+
+    def actuation_matrix_at(
+        self, pose: NDArray[np.float64], needle_moment: float
+    ) -> NDArray[np.float64]:
+        return compute_actuation_matrix_at(self.coils, pose, needle_moment)
+
+    def cache_token(self) -> dict[str, str]:
+        return {}

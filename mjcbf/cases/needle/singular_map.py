@@ -17,10 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import stat
-import tempfile
-import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,8 +25,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix
-from mjcbf.files import describe_kind
+from mjcbf.cases.needle.magnetics import CoilArray, CoilField, compute_actuation_matrix
+from mjcbf.cases.needle.npz_cache import (
+    BadMapFile,
+    atomic_temp,
+    check_layout,
+    load_entry,
+    verify_checksum,
+    write_npz,
+)
+from mjcbf.cases.needle.npz_cache import checksum as _checksum  # noqa: F401 (kept name)
 
 __all__ = [
     "MAP_FORMAT_VERSION",
@@ -40,6 +45,7 @@ __all__ = [
     "map_cache_key",
     "build_singular_map",
     "plot_singular_map",
+    "plot_singular_maps",
 ]
 
 MAP_FORMAT_VERSION = 2
@@ -112,13 +118,15 @@ def compute_sigma_min(
     c_r: float,
     chunk: int = _DEFAULT_CHUNK,
     progress: ProgressCallback | None = None,
+    field: CoilField | None = None,
 ) -> NDArray[np.float64]:
     """Smallest singular value of the velocity map at each pose (..., 3) -> (...).
 
     V maps currents [A] to (xdot [m/s], ydot [m/s], thetadot [rad/s]); with the default rig
     its smallest direction is translational, so sigma_min is in effect [m/s / A].
     sigma_min^2 is the smallest eigenvalue of M = V V^T.
-    ``progress``, if given, receives the fraction of poses done after each block.
+    ``progress``, if given, receives the fraction of poses done after each block. ``field`` is
+    the coils' model (default: the point dipoles of ``coils``).
     """
     if c_t <= 0.0 or c_r <= 0.0:
         raise ValueError("viscous coefficients must be positive")
@@ -134,7 +142,10 @@ def compute_sigma_min(
     inv = np.array([1.0 / c_t, 1.0 / c_t, 1.0 / c_r])[:, None]
     for start in range(0, n, chunk):
         stop = min(start + chunk, n)
-        v = compute_actuation_matrix(coils, flat[start:stop], needle_moment)
+        if field is None:
+            v = compute_actuation_matrix(coils, flat[start:stop], needle_moment)
+        else:
+            v = field.actuation_matrix(flat[start:stop], needle_moment)
         v *= inv
         # SVD of V itself rather than eigvalsh of V V^T: the theta row is ~1e4 larger than
         # the x, y rows per ampere, and forming M squares that spread, costing digits exactly
@@ -159,8 +170,10 @@ def map_cache_key(
     c_r: float,
     grid: MapGrid,
     threshold: float,
+    field_token: Mapping[str, str] | None = None,
 ) -> str:
-    """SHA-256 hex digest of a canonical JSON of every input to :func:`build_singular_map`."""
+    """SHA-256 hex digest of a canonical JSON of every input to :func:`build_singular_map`;
+    ``field_token`` is the coil model's ``cache_token()`` (the point dipole's is empty)."""
     payload = {
         "format": MAP_FORMAT_VERSION,
         "coil_positions": [[_float_repr(v) for v in row] for row in coils.positions],
@@ -174,14 +187,10 @@ def map_cache_key(
         "ntheta": int(grid.ntheta),
         "threshold": _float_repr(threshold),
     }
+    if field_token:
+        payload.update(field_token)
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def _atomic_temp(path: Path, suffix: str) -> tuple[int, str]:
-    """A temp file beside ``path`` (same filesystem, so os.replace is atomic)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return tempfile.mkstemp(prefix=f".{path.stem}-", suffix=suffix, dir=path.parent)
 
 
 @dataclass
@@ -226,48 +235,20 @@ class SingularMap:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write an .npz atomically (a temp file of this writer's own in the same directory,
         then os.replace), with a SHA-256 ``checksum`` of the arrays."""
-        target = Path(path)
-        arrays = self.arrays()
-        fd, tmp = _atomic_temp(target, ".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                members: dict[str, Any] = {**arrays, "checksum": np.array(_checksum(arrays))}
-                np.savez(fh, **members)
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return target
+        return write_npz(path, self.arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SingularMap:
         """Read a map written by :meth:`save`; :class:`BadMapFile` (a ValueError) says why a
         file is not one."""
-        try:
-            arrays = _read_npz(Path(path))
-            return cls._from_arrays(arrays)
-        except BadMapFile:
-            raise
-        except (OSError, EOFError, ValueError, KeyError, TypeError, OverflowError) as exc:
-            raise BadMapFile(f"unreadable ({type(exc).__name__}: {exc})") from None
-        except zipfile.BadZipFile as exc:
-            raise BadMapFile(f"not a complete .npz file ({exc})") from None
+        return load_entry(path, cls._from_arrays)
 
     @classmethod
     def _from_arrays(cls, a: dict[str, np.ndarray]) -> SingularMap:
-        for name, (dtype, ndim) in _LAYOUT.items():
-            if name not in a:
-                raise BadMapFile(f"has no '{name}'")
-            if a[name].dtype.kind != dtype or a[name].ndim != ndim:
-                raise BadMapFile(
-                    f"'{name}' is {a[name].dtype} of shape {a[name].shape}, not the layout's"
-                )
+        check_layout(a, _LAYOUT)
         if int(a["format_version"]) != MAP_FORMAT_VERSION:
             raise BadMapFile(f"has format {int(a['format_version'])}, not {MAP_FORMAT_VERSION}")
-        stored = str(a["checksum"])
-        if stored != _checksum({k: v for k, v in a.items() if k != "checksum"}):
-            raise BadMapFile("fails its integrity check (SHA-256 of the arrays)")
+        verify_checksum(a)
         points, sigma = a["points"], a["sigma"]
         if points.shape[1:] != (3,) or sigma.shape != points.shape[:1]:
             raise BadMapFile(f"points {points.shape} and sigma {sigma.shape} do not match")
@@ -290,10 +271,6 @@ class SingularMap:
         )
 
 
-class BadMapFile(ValueError):
-    """A file that is not a complete, consistent singular map (the message says why)."""
-
-
 # name -> (dtype kind, ndim) of every array of a map file
 _LAYOUT = {
     "points": ("f", 2),
@@ -311,38 +288,6 @@ _LAYOUT = {
     "format_version": ("i", 0),
     "checksum": ("U", 0),
 }
-_MAX_MAP_BYTES = 1 << 30  # a map file's arrays, uncompressed: above any grid's (sanity bound)
-
-
-def _checksum(arrays: dict[str, np.ndarray]) -> str:
-    """SHA-256 of every array's name, dtype, shape and bytes, in name order."""
-    h = hashlib.sha256()
-    for name in sorted(arrays):
-        arr = np.ascontiguousarray(arrays[name])
-        h.update(f"{name}:{arr.dtype.str}:{arr.shape}:".encode())
-        h.update(arr.tobytes())
-    return h.hexdigest()
-
-
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    """The arrays of an .npz written by np.savez: a regular file (a FIFO would block the
-    reader), stored members only (np.savez compresses none, so a compressed one is foreign
-    and could be a decompression bomb), of bounded total size."""
-    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # returns at once even for a FIFO
-    mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
-        os.close(fd)
-        raise BadMapFile(f"is {describe_kind(mode)}, not a regular file")
-    with os.fdopen(fd, "rb") as fh:
-        with zipfile.ZipFile(fh) as zf:
-            infos = zf.infolist()
-        if any(i.compress_type != zipfile.ZIP_STORED for i in infos):
-            raise BadMapFile("has compressed members (np.savez writes none)")
-        if sum(i.file_size for i in infos) > _MAX_MAP_BYTES:
-            raise BadMapFile(f"holds more than {_MAX_MAP_BYTES >> 20} MiB")
-        fh.seek(0)
-        with np.load(fh, allow_pickle=False) as data:
-            return {name: data[name] for name in data.files}
 
 
 def _cache_path(cache_dir: str | os.PathLike[str], key: str) -> Path:
@@ -359,15 +304,18 @@ def build_singular_map(
     cache_dir: str | os.PathLike[str] | None = None,
     progress: ProgressCallback | None = None,
     warn: Callable[[str], None] | None = None,
+    field: CoilField | None = None,
 ) -> SingularMap:
     """Grid poses whose sigma_min is below ``threshold`` (velocity-map units).
 
     ``needle_moment`` [A m^2], ``c_t`` [N s / m], ``c_r`` [N m s]. With ``cache_dir`` the map
     is read from ``singular_map-<key[:16]>.npz`` there when its full key matches, otherwise
     computed and written; ``warn`` receives one line when a bad entry is rebuilt or the entry
-    cannot be written (module docstring).
+    cannot be written (module docstring). ``field`` is the coils' model (default: their point
+    dipoles); the map is that of what this model says.
     """
-    key = map_cache_key(coils, needle_moment, c_t, c_r, grid, threshold)
+    token = field.cache_token() if field is not None else {}
+    key = map_cache_key(coils, needle_moment, c_t, c_r, grid, threshold, token)
     cache_file = _cache_path(cache_dir, key) if cache_dir is not None else None
     if cache_file is not None and os.path.lexists(cache_file):
         try:
@@ -384,7 +332,7 @@ def build_singular_map(
             return cached
 
     poses = grid.poses()
-    sigma = compute_sigma_min(coils, poses, needle_moment, c_t, c_r, progress=progress)
+    sigma = compute_sigma_min(coils, poses, needle_moment, c_t, c_r, progress=progress, field=field)
     below = sigma < threshold
     parameters = {
         "coil_positions": coils.positions.tolist(),
@@ -392,6 +340,7 @@ def build_singular_map(
         "needle_moment": float(needle_moment),
         "c_t": float(c_t),
         "c_r": float(c_r),
+        **token,
     }
     smap = SingularMap(
         points=poses[below],
@@ -427,16 +376,33 @@ def plot_singular_map(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    fig = Figure(figsize=(8.0, 7.0), dpi=100)
+    FigureCanvasAgg(fig)
+    _draw_map(fig, fig.add_subplot(projection="3d"), smap, trajectory)
+    return _save_png(fig, path)
+
+
+def plot_singular_maps(maps: list[tuple[str, SingularMap]], path: str | os.PathLike[str]) -> Path:
+    """The maps side by side, each titled by its label (e.g. the coil models), as PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0 * len(maps), 7.0), dpi=100)
+    FigureCanvasAgg(fig)
+    for i, (label, smap) in enumerate(maps):
+        ax = fig.add_subplot(1, len(maps), i + 1, projection="3d")
+        _draw_map(fig, ax, smap, None)
+        ax.set_title(f"{label}: {ax.get_title()}")
+    return _save_png(fig, path)
+
+
+def _draw_map(fig: Any, ax: Any, smap: SingularMap, trajectory: ArrayLike | None) -> None:
     points = np.asarray(smap.points, dtype=np.float64).reshape(-1, 3)
     sigma = np.asarray(smap.sigma, dtype=np.float64).reshape(-1)
     if points.shape[0] > _PLOT_MAX_POINTS:
         pick = np.random.default_rng(0).choice(points.shape[0], _PLOT_MAX_POINTS, replace=False)
         pick.sort()
         points, sigma = points[pick], sigma[pick]
-
-    fig = Figure(figsize=(8.0, 7.0), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(projection="3d")
     if points.shape[0]:
         sc = ax.scatter(
             points[:, 0] * 1e3,
@@ -468,8 +434,10 @@ def plot_singular_map(
     ax.set_zlabel("theta [rad]")
     ax.set_title(f"sigma_min < {smap.threshold:.3g} ({points.shape[0]} points shown)")
 
+
+def _save_png(fig: Any, path: str | os.PathLike[str]) -> Path:
     target = Path(path)
-    fd, tmp = _atomic_temp(target, ".png")
+    fd, tmp = atomic_temp(target, ".png")
     os.close(fd)
     try:
         fig.savefig(tmp, format="png")
