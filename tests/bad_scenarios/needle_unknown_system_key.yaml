@@ -1,5 +1,5 @@
 # unknown key in the needle system section
-# expect: {file}: system.workspace_radus: unknown key (did you mean 'workspace_radius'?); allowed: ['coils', 'drag', 'dynamics', 'initial_state', 'model', 'needle', 'physics_dt', 'type', 'workspace_radius']
+# expect: {file}: system.workspace_radus: unknown key (did you mean 'workspace_radius'?); allowed: ['coil_model', 'coils', 'drag', 'dynamics', 'filter_coil_model', 'initial_state', 'model', 'needle', 'physics_dt', 'solenoid', 'type', 'workspace_radius']
 name: bad_needle
 system:
   type: magnetic_needle

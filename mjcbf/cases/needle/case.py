@@ -85,6 +85,7 @@ class NeedleCase(Case):
 
     # --- building -------------------------------------------------------------------------
     def build_system(self, scn: Scenario) -> MagneticNeedle:
+        from mjcbf.cases.needle.maps import coil_field
         from mjcbf.cases.needle.system import MagneticNeedle
         from mjcbf.models import load_model
 
@@ -99,11 +100,31 @@ class NeedleCase(Case):
                 cfg.c_r,
                 physics_dt=cfg.physics_dt,
                 dynamics=cfg.dynamics,
+                plant_field=coil_field(cfg, cfg.coil_model),
+                filter_field=coil_field(cfg, cfg.filter_coil_model),
             )
         except ModelError as exc:
             raise ScenarioError(f"{scn.file}: system.model: {exc}") from None
         system.set_state(cfg.initial_state)
         return system
+
+    def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
+        """With a solenoid model: its winding's moment beside the dipole's, and its map."""
+        from mjcbf.cases.needle.maps import solenoid_field_map
+        from mjcbf.cases.needle.solenoid import winding_moment_per_amp
+
+        cfg = scn.system
+        if "solenoid" not in (cfg.coil_model, cfg.filter_coil_model):
+            return []
+        fmap = solenoid_field_map(cfg)
+        dipole = float(np.linalg.norm(cfg.coil_moments, axis=1).max())
+        return [
+            f"coils: plant {cfg.coil_model}, filter {cfg.filter_coil_model}; the solenoid's "
+            f"winding has a moment of {winding_moment_per_amp(cfg.solenoid.winding):.4g} "
+            f"A m^2 per A (the dipole's: {dipole:.4g}); its field map has "
+            f"{fmap.grid.nodes} x {fmap.grid.nodes} nodes {fmap.grid.spacing * 1e3:.3g} mm "
+            f"apart over +-{fmap.grid.half_width * 1e3:.3g} mm"
+        ]
 
     # --- outputs --------------------------------------------------------------------------
     def extra_metrics(self, scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
@@ -196,12 +217,28 @@ class NeedleCase(Case):
             "drag": {"translational": system.c_t, "rotational": system.c_r},
             "actuation_matrix": system.actuation_matrix(state).tolist(),
             "velocity_map": system.input_matrix(state).tolist(),
+            "coil_model": system.plant_field.name,
+            "filter_coil_model": system.filter_field.name,
+            "plant_actuation_matrix": system.plant_actuation_matrix(state).tolist(),
         }
 
     def prewarm(self, scenarios: list[Scenario], log: TextIO) -> None:
-        """Runs sharing one singular map: build it once here (the workers read the cache)."""
-        from mjcbf.cases.needle.maps import scenario_map_key, scenario_singular_map
+        """Runs sharing one singular map: build it once here (the workers read the cache), and
+        every solenoid field map the runs need."""
+        from mjcbf.cases.needle.maps import (
+            field_map_key_of,
+            scenario_map_key,
+            scenario_singular_map,
+            solenoid_field_map,
+        )
 
+        solenoid = {
+            field_map_key_of(s.system): s.system
+            for s in scenarios
+            if "solenoid" in (s.system.coil_model, s.system.filter_coil_model)
+        }
+        for cfg in solenoid.values():
+            solenoid_field_map(cfg)
         if scenarios and len({scenario_map_key(s) for s in scenarios}) == 1:
             t0 = time.perf_counter()
             scenario_singular_map(scenarios[0])

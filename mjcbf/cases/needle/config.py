@@ -3,7 +3,7 @@ the ``barrier`` keys of ``singular_set``."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,11 +14,48 @@ from mjcbf.scenario.model import BarrierConfig
 from mjcbf.scenario.schema import Section
 
 if TYPE_CHECKING:
+    from mjcbf.cases.needle.field_map import FieldGrid
     from mjcbf.cases.needle.magnetics import CoilArray
+    from mjcbf.cases.needle.solenoid import Winding
     from mjcbf.scenario.model import Scenario
 
 DYNAMICS = ("mujoco", "first_order")
+COIL_MODELS = ("dipole", "solenoid")
 MAX_SUBSTEPS = 100_000  # physics steps per control step (control_dt / physics_dt)
+#: The solenoid field map must keep this many map spacings away from any winding (the cubic
+#: interpolation of a wire's field at distance d errs by about (spacing / d)^4).
+MIN_CLEARANCE_SPACINGS = 4
+
+
+@dataclass
+class SolenoidConfig:
+    """``system.solenoid``: each coil's winding and the field map's resolution."""
+
+    turns: float = 648.0
+    length: float = 0.045  # [m] along the coil axis
+    inner_radius: float = 0.0375  # [m]
+    outer_radius: float = 0.0535  # [m]
+    axial_loops: int = 6  # quadrature loops along the length
+    radial_loops: int = 3  # quadrature loops across the winding's depth
+    map_spacing: float = 0.002  # [m] largest spacing of the field map's nodes
+
+    @property
+    def winding(self) -> Winding:
+        from mjcbf.cases.needle.solenoid import Winding
+
+        return Winding(
+            self.turns,
+            self.length,
+            self.inner_radius,
+            self.outer_radius,
+            self.axial_loops,
+            self.radial_loops,
+        )
+
+    def grid(self, workspace_radius: float) -> FieldGrid:
+        from mjcbf.cases.needle.field_map import FieldGrid
+
+        return FieldGrid.for_workspace(workspace_radius, self.map_spacing)
 
 
 @dataclass
@@ -33,6 +70,9 @@ class NeedleConfig:
     physics_dt: float  # [s]
     dynamics: str
     initial_state: np.ndarray  # (3,) [m, m, rad]
+    coil_model: str = "dipole"  # the plant's coil model
+    filter_coil_model: str = "dipole"  # the model the filter, the controller and the map assume
+    solenoid: SolenoidConfig = field(default_factory=SolenoidConfig)
 
     @property
     def components(self) -> list[str]:
@@ -111,12 +151,112 @@ def parse_needle(sec: Section, base: Path) -> NeedleConfig:
         dynamics=sec.choice("dynamics", DYNAMICS, "mujoco"),
         initial_state=sec.vector("initial_state", 3, unit="m, m, rad"),
     )
+    cfg.coil_model = sec.choice("coil_model", COIL_MODELS, "dipole")
+    cfg.filter_coil_model = sec.choice("filter_coil_model", COIL_MODELS, cfg.coil_model)
+    sol_sec = sec.section("solenoid", None)
+    cfg.solenoid = _solenoid(sol_sec)
     if np.hypot(*cfg.initial_state[:2]) > radius:
         sec.fail(
             "initial_state", f"position lies outside the workspace disk of radius {radius:g} m"
         )
     _check_representable(sec, cfg)
+    if "solenoid" in (cfg.coil_model, cfg.filter_coil_model):
+        _check_map_spacing(sol_sec, cfg)
+        _check_solenoid(sec, cfg)
     return cfg
+
+
+def _solenoid(s: Section) -> SolenoidConfig:
+    """``system.solenoid`` (read even when no model uses it, so its keys are checked)."""
+    d = SolenoidConfig()
+    cfg = SolenoidConfig(
+        turns=s.number("turns", d.turns, min=0, strict_min=True, max=1e7),
+        length=s.number("length", d.length, min=0, strict_min=True, max=10.0, unit="m"),
+        inner_radius=s.number(
+            "inner_radius", d.inner_radius, min=0, strict_min=True, max=10.0, unit="m"
+        ),
+        outer_radius=s.number(
+            "outer_radius", d.outer_radius, min=0, strict_min=True, max=10.0, unit="m"
+        ),
+        axial_loops=s.integer("axial_loops", d.axial_loops, min=1, max=64),
+        radial_loops=s.integer("radial_loops", d.radial_loops, min=1, max=64),
+        map_spacing=s.number("map_spacing", d.map_spacing, min=0, strict_min=True, unit="m"),
+    )
+    s.finish()
+    if cfg.outer_radius <= cfg.inner_radius:
+        s.fail(
+            "outer_radius",
+            f"must exceed inner_radius ({cfg.inner_radius:g} m), got {cfg.outer_radius:g} m",
+        )
+    return cfg
+
+
+def _check_map_spacing(s: Section, cfg: NeedleConfig) -> None:
+    """The field map's lattice has at most MAX_NODES a side."""
+    from mjcbf.cases.needle.field_map import MAP_MARGIN, MAX_NODES
+
+    half = MAP_MARGIN * cfg.workspace_radius
+    nodes = 2.0 * half / cfg.solenoid.map_spacing + 1
+    if not nodes <= MAX_NODES:
+        s.fail(
+            "map_spacing",
+            f"gives {nodes:.3g} nodes a side over the field map's +-{half:g} m; at most "
+            f"{MAX_NODES} are allowed (map_spacing >= {2 * half / (MAX_NODES - 1):.3g} m)",
+        )
+
+
+def _check_solenoid(sec: Section, cfg: NeedleConfig) -> None:
+    """Every coil has an axis, the windings keep clear of the field map, magpylib is there,
+    and the field is finite in the workspace."""
+    from mjcbf.cases.needle.field_map import winding_clearance
+    from mjcbf.cases.needle.solenoid import compute_solenoid_fields, magpylib_missing
+
+    norms = np.linalg.norm(cfg.coil_moments, axis=1)
+    if not np.all(norms > 0):
+        c = int(np.argmin(norms > 0))
+        sec.fail(
+            f"coils.moments_per_amp[{c}]", "a solenoid's axis is its moment: give a non-zero row"
+        )
+    sol = cfg.solenoid
+    grid = sol.grid(cfg.workspace_radius)
+    clearance = winding_clearance(cfg.coils, sol.winding, grid)
+    need = MIN_CLEARANCE_SPACINGS * grid.spacing
+    if clearance < need:
+        square = (
+            f"the field map's square (+-{grid.half_width * 1e3:.3g} mm: the workspace and a margin)"
+        )
+        where = (
+            f"reaches into {square}"
+            if clearance == 0.0
+            else f"comes within {clearance * 1e3:.3g} mm of {square}, less than "
+            f"{MIN_CLEARANCE_SPACINGS} map spacings ({need * 1e3:.3g} mm)"
+        )
+        sec.fail(
+            "solenoid",
+            f"a coil's winding {where}: move the coils out, change the winding or lower "
+            "map_spacing",
+        )
+    key = "coil_model" if cfg.coil_model == "solenoid" else "filter_coil_model"
+    missing = magpylib_missing()
+    if missing is not None:
+        sec.fail(key, f"'solenoid' {missing}")
+    r = cfg.workspace_radius
+    probe = np.array([[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]])
+    try:
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            fields = compute_solenoid_fields(cfg.coils, sol.winding, probe)
+            finite = bool(
+                np.isfinite(fields).all()
+                and np.isfinite(fields * cfg.needle_moment / min(cfg.c_t, cfg.c_r)).all()
+            )
+    except FloatingPointError:
+        finite = False
+    if not finite:
+        sec.fail(
+            "solenoid",
+            "the winding's numbers overflow its field model: give them in SI units of a "
+            "physical rig",
+        )
 
 
 def _check_representable(sec: Section, cfg: NeedleConfig) -> None:

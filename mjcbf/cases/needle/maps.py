@@ -1,4 +1,5 @@
-"""A needle scenario's singular map (cached on disk) and its meshed obstacles (kept in memory)."""
+"""A needle scenario's maps: the coil model's field map (solenoid) and the singular map, both
+cached on disk, and the meshed obstacles (kept in memory)."""
 
 from __future__ import annotations
 
@@ -9,15 +10,64 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from mjcbf.cache import default_cache_dir
-from mjcbf.cases.needle.config import singular_set_config
+from mjcbf.cases.needle.config import NeedleConfig, singular_set_config
+from mjcbf.cases.needle.magnetics import CoilField, DipoleField
 from mjcbf.cases.needle.singular_map import MapGrid, SingularMap, build_singular_map, map_cache_key
 from mjcbf.cases.needle.singular_set import SingularObstacles
 
 if TYPE_CHECKING:
+    from mjcbf.cases.needle.field_map import FieldMap
     from mjcbf.scenario.model import Scenario
 
 # Obstacles built from one map and alpha, shared by the runs of one process (immutable).
 _OBSTACLES: dict[tuple, SingularObstacles] = {}
+# Field maps by key, shared by the runs of one process (read-only samples; see FieldMap).
+_FIELD_MAPS: dict[str, FieldMap] = {}
+
+
+def field_map_key_of(cfg: NeedleConfig) -> str:
+    """The cache key of the rig's solenoid field map (whether or not a model uses it)."""
+    from mjcbf.cases.needle.field_map import field_map_key
+
+    return field_map_key(cfg.coils, cfg.solenoid.winding, cfg.solenoid.grid(cfg.workspace_radius))
+
+
+def solenoid_field_map(cfg: NeedleConfig, cache_dir: Path | None = None) -> FieldMap:
+    """The rig's solenoid field map: from this process's memory, the disk cache, or built
+    (magpylib, with a progress line on stderr)."""
+    from mjcbf.app.progress import text_progress
+    from mjcbf.cases.needle.field_map import build_field_map
+
+    key = field_map_key_of(cfg)
+    if key not in _FIELD_MAPS:
+        _FIELD_MAPS[key] = build_field_map(
+            cfg.coils,
+            cfg.solenoid.winding,
+            cfg.solenoid.grid(cfg.workspace_radius),
+            cache_dir=cache_dir or default_cache_dir(),
+            progress=text_progress("solenoid field map"),
+            warn=_warn_once,
+        )
+    return _FIELD_MAPS[key]
+
+
+def coil_field(cfg: NeedleConfig, model: str) -> CoilField:
+    """The coils as ``model`` ('dipole' or 'solenoid') says."""
+    if model == "solenoid":
+        return solenoid_field_map(cfg)
+    return DipoleField(cfg.coils)
+
+
+def filter_field(scn: Scenario) -> CoilField:
+    """The coil model the filter, the nominal controller and the singular map assume."""
+    return coil_field(scn.system, scn.system.filter_coil_model)
+
+
+def _filter_token(cfg: NeedleConfig) -> dict[str, str]:
+    """The filter model's singular-map key token, without building a field map."""
+    if cfg.filter_coil_model == "solenoid":
+        return {"coil_model": "solenoid", "field_map": field_map_key_of(cfg)}
+    return {}
 
 
 def map_grid(scn: Scenario) -> MapGrid:
@@ -37,7 +87,13 @@ def scenario_map_key(scn: Scenario) -> str:
     """The cache key of the scenario's map (equal keys: the same map)."""
     cfg = scn.system
     return map_cache_key(
-        cfg.coils, cfg.needle_moment, cfg.c_t, cfg.c_r, map_grid(scn), map_threshold(scn)
+        cfg.coils,
+        cfg.needle_moment,
+        cfg.c_t,
+        cfg.c_r,
+        map_grid(scn),
+        map_threshold(scn),
+        _filter_token(cfg),
     )
 
 
@@ -46,8 +102,10 @@ def scenario_singular_map(
     cache_dir: Path | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> SingularMap:
-    """The scenario's singular map (cached on disk, keyed by every parameter)."""
+    """The scenario's singular map for the filter's coil model (cached on disk, keyed by every
+    parameter)."""
     cfg = scn.system
+    field = filter_field(scn) if cfg.filter_coil_model != "dipole" else None
     return build_singular_map(
         cfg.coils,
         cfg.needle_moment,
@@ -58,6 +116,7 @@ def scenario_singular_map(
         cache_dir=cache_dir or default_cache_dir(),
         progress=progress,
         warn=_warn_once,
+        field=field,
     )
 
 

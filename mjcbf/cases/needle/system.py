@@ -9,6 +9,11 @@ force (F_x, F_y) and torque tau_z applied at the needle body's centre (``xfrc_ap
 first-order model is its limit for m / c_t and I_zz / c_r (about 2 ms and 10 ms here) short
 against the control period; ``dynamics: first_order`` integrates the paper's model instead
 (RK4 per physics step) so the difference can be measured.
+
+Two coil models: the plant's (``plant_field``: what moves the needle each physics step) and the
+one the filter, the nominal controller and the singular map assume (``filter_field``: phi and
+the input map). Both default to the coils' point dipoles; a point-dipole filter on a solenoid
+plant is the model-mismatch case.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix_at
+from mjcbf.cases.needle.magnetics import CoilArray, CoilField, DipoleField
 from mjcbf.exceptions import ModelError
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -46,10 +51,16 @@ class MagneticNeedle(ControlAffineSystem):
         c_r: float,
         physics_dt: float = 1e-3,
         dynamics: str = "mujoco",
+        plant_field: CoilField | None = None,
+        filter_field: CoilField | None = None,
     ) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
         self.model, self.coils = model, coils
+        self.plant_field = plant_field or DipoleField(coils)
+        self.filter_field = filter_field or DipoleField(coils)
+        self._plant_at = self.plant_field.actuation_matrix_at
+        self._filter_at = self.filter_field.actuation_matrix_at
         self.needle_moment, self.c_t, self.c_r = float(needle_moment), float(c_t), float(c_r)
         self.dynamics = dynamics
         self.n_input = coils.count
@@ -111,8 +122,13 @@ class MagneticNeedle(ControlAffineSystem):
 
     # --- model ------------------------------------------------------------------------------
     def actuation_matrix(self, x: np.ndarray) -> np.ndarray:
-        """G(X) (3, k): rows F_x [N/A], F_y [N/A], tau_z [N m/A]."""
-        return compute_actuation_matrix_at(self.coils, x, self.needle_moment)
+        """G(X) (3, k) as the filter's coil model says: rows F_x [N/A], F_y [N/A],
+        tau_z [N m/A]."""
+        return self._filter_at(x, self.needle_moment)
+
+    def plant_actuation_matrix(self, x: np.ndarray) -> np.ndarray:
+        """G(X) (3, k) as the plant's coil model says (what moves the needle)."""
+        return self._plant_at(x, self.needle_moment)
 
     def drift(self, x: np.ndarray) -> np.ndarray:
         return self._zeros
@@ -149,8 +165,9 @@ class MagneticNeedle(ControlAffineSystem):
             return
         d = self.data
         frc = d.xfrc_applied[self.needle_body]
+        plant_at, moment = self._plant_at, self.needle_moment
         for _ in range(n_sub):
-            wrench = self.actuation_matrix(d.qpos[self.qpos_adr]) @ u
+            wrench = plant_at(d.qpos[self.qpos_adr], moment) @ u
             frc[0], frc[1], frc[5] = wrench  # world force at the body's centre, torque about z
             mujoco.mj_step(self.model, d)
         frc[:] = 0.0
@@ -160,7 +177,7 @@ class MagneticNeedle(ControlAffineSystem):
         x = d.qpos[self.qpos_adr].copy()
 
         def rate(p):
-            return self.actuation_matrix(p) @ u * self._inv_c
+            return self.plant_actuation_matrix(p) @ u * self._inv_c
 
         for _ in range(n_sub):
             k1 = rate(x)
