@@ -95,6 +95,7 @@ def test_dipole_and_solenoid_agree_far_from_a_coil() -> None:
     np.testing.assert_allclose(errors[0] / errors[1], 4.0, rtol=0.1)
     # The defaults were chosen for this: the winding's moment is the dipole default's.
     assert winding_moment_per_amp(w) == pytest.approx(4.26, rel=1e-3)
+    assert SolenoidConfig().winding == w  # the scenario's defaults are the winding's
 
 
 @needs_magpylib
