@@ -3,7 +3,7 @@ names."""
 
 from typing import Any
 
-from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.barriers.class_k import (
     CLASS_K_TYPES,
     ClassK,
@@ -16,6 +16,7 @@ from mjcbf.barriers.eigenvalue import EigenvalueBarrier
 __all__ = [
     "CLASS_K_TYPES",
     "Barrier",
+    "BarrierDisplay",
     "BarrierValues",
     "ClassK",
     "EigenvalueBarrier",

@@ -12,12 +12,28 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits
 
 
 @dataclass(frozen=True)
 class BarrierValues:
     h: np.ndarray  # (k,)
     grad: np.ndarray  # (k, n) dh/dx
+
+
+@dataclass(frozen=True)
+class BarrierDisplay:
+    """How figures show a barrier's rows."""
+
+    #: what the rows keep, in words ("joint ranges")
+    title: str
+    #: the unit of h (None: unknown)
+    unit: str | None = None
+    #: where h + offset > 0 by construction (the eigenvalue barriers: lambda_i = h_i + eps),
+    #: every row is drawn as h + offset on one log axis; None: the smallest row, linear
+    offset: float | None = None
+    #: the name of h + offset ("lambda")
+    symbol: str = "h"
 
 
 class Barrier(ABC):
@@ -28,3 +44,7 @@ class Barrier(ABC):
 
     @abstractmethod
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues: ...
+
+    def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        """How figures show the rows, given the system's units (None: undeclared)."""
+        return BarrierDisplay(title=type(self).__name__)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.singularity import gram_side
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits, squared
 
 
 class EigenvalueBarrier(Barrier):
@@ -52,6 +53,9 @@ class EigenvalueBarrier(Barrier):
         self.n_rows = min(d, m)
         self.labels = [f"lambda_{i + 1}" for i in range(self.n_rows)]
 
+    def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        return eigenvalue_display(self.eps, units)
+
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         u, s, vt = system.phi_svd(x)  # (d, k), (k,) descending, (k, m)
         dphi = system.compute_phi_derivatives(x)  # (n, d, m)
@@ -61,3 +65,13 @@ class EigenvalueBarrier(Barrier):
         h = np.square(s[::-1])
         h -= self.eps
         return BarrierValues(h=h, grad=grad)
+
+
+def eigenvalue_display(eps: float, units: SignalUnits | None) -> BarrierDisplay:
+    """lambda_i = h_i + eps on a log axis, in the square of phi's unit."""
+    return BarrierDisplay(
+        title="eigenvalues of M",
+        unit=None if units is None else squared(units.phi),
+        offset=eps,
+        symbol="lambda",
+    )

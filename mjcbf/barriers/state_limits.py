@@ -11,9 +11,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.exceptions import ModelError
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits, joined
 
 
 class StateLimitBarrier(Barrier):
@@ -69,6 +70,11 @@ class StateLimitBarrier(Barrier):
         if limits is None:
             return None
         return cls(limits[0], limits[1], margin, system.state_names())
+
+    def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        unit = None if units is None else joined(units.state[i] for i in self._index)
+        margin = f"margin {self.margin:g}" + (f" {unit}" if unit else "")
+        return BarrierDisplay(title=f"state ranges ({margin})", unit=unit or None)
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         h = self._sign * np.asarray(x, dtype=float)[self._index] + self._offset

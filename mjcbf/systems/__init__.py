@@ -2,5 +2,6 @@
 (``mjcbf.cases.arm``, ``mjcbf.cases.needle``); ``mjcbf.MujocoArm`` is exported at the top."""
 
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits
 
-__all__ = ["ControlAffineSystem"]
+__all__ = ["ControlAffineSystem", "SignalUnits"]

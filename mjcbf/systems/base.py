@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from mjcbf.linalg import svd_thin
+from mjcbf.systems.units import SignalUnits
 
 
 class ControlAffineSystem(ABC):
@@ -63,6 +64,15 @@ class ControlAffineSystem(ABC):
 
     def state_names(self) -> list[str] | None:
         """Names of the state's entries, for figures (None: numbered)."""
+        return None
+
+    def task_names(self) -> list[str] | None:
+        """Names of the task rows, for figures (None: numbered z1, z2, ...)."""
+        return None
+
+    def units(self) -> SignalUnits | None:
+        """Units of the state, input and task entries and of phi's singular values, for
+        figures (None: not declared; the figures then name none)."""
         return None
 
     def task_split(self) -> tuple[list[int], list[int]]:

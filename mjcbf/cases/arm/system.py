@@ -30,6 +30,7 @@ from mjcbf.cases.arm.orientation import (
 from mjcbf.exceptions import ModelError
 from mjcbf.linalg import svd_thin
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits, joined, ratio
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -178,6 +179,24 @@ class MujocoArm(ControlAffineSystem):
 
     def task_split(self) -> tuple[list[int], list[int]]:
         return list(self.position_index), list(self.rotation_index)
+
+    def task_names(self) -> list[str]:
+        return list(self.components)
+
+    def units(self) -> SignalUnits:
+        """Hinges in rad, slides in m, qdot = u per second; position rows in m, rotation rows
+        in rad; phi = J in task units per joint unit."""
+        hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
+        state = tuple(
+            "rad" if int(self.model.jnt_type[j]) == hinge else "m" for j in self.joint_ids
+        )
+        task = tuple("rad" if i in self.rotation_index else "m" for i in range(self.n_task))
+        return SignalUnits(
+            state=state,
+            input=tuple(f"{u}/s" for u in state),
+            task=task,
+            phi=joined(ratio(t, q) for t in dict.fromkeys(task) for q in dict.fromkeys(state)),
+        )
 
     def state(self) -> np.ndarray:
         return self.data.qpos[self._q_slice].copy()

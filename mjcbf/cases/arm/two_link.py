@@ -8,10 +8,12 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
-from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
+from mjcbf.barriers.eigenvalue import eigenvalue_display
 from mjcbf.barriers.types import EigenvalueType, refuse_unsatisfiable_eps
 from mjcbf.exceptions import ScenarioError
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
@@ -53,6 +55,9 @@ class TwoLinkAnalyticBarrier(Barrier):
         if not eps > 0:
             raise ValueError(f"eps must be > 0, got {eps}")
         self.eps, self.l1, self.l2, self.elbow_index = float(eps), l1, l2, elbow_index
+
+    def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        return eigenvalue_display(self.eps, units)
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         # Scalar math on floats: numpy's per-call overhead would dominate this hot path.

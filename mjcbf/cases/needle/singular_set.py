@@ -29,10 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.cases.needle.singular_map import SingularMap
 from mjcbf.geometry import NeighborList, ObstacleSet, UnitCubeScaling, alpha_shape
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits
 
 THETA_PERIOD = math.pi
 #: Skin of the barrier's neighbor list [unit-cube units]: the KD-tree query is redone after the
@@ -138,6 +139,10 @@ class SingularSetBarrier(Barrier):
             grad[:k] = diff * self._inv_extent  # chain rule: ds/dX = diag(1 / extent)
         self.last_obstacle_ids = near.obstacle_ids[:k]
         return BarrierValues(h=h, grad=grad)
+
+    def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        """h in unit-cube coordinates (dimensionless), of the nearest obstacle in reach."""
+        return BarrierDisplay(title="distance to the singular set (unit cube)", unit="1")
 
     def distance(self, x: np.ndarray) -> float:
         """Exact distance (unit-cube units) from state x to the nearest singular obstacle."""

@@ -21,6 +21,7 @@ import numpy as np
 from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix_at
 from mjcbf.exceptions import ModelError
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits
 
 DYNAMICS = ("mujoco", "first_order")
 
@@ -134,6 +135,22 @@ class MagneticNeedle(ControlAffineSystem):
 
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
         return self.input_matrix(x)
+
+    def task_names(self) -> list[str]:
+        return ["x", "y", "theta"]
+
+    def task_split(self) -> tuple[list[int], list[int]]:
+        return [0, 1], [2]
+
+    def units(self) -> SignalUnits:
+        """Poses in m, m, rad; currents in A; sigma_min of V in m/s per A, the unit of the
+        singular map's threshold (the README's numbers)."""
+        return SignalUnits(
+            state=("m", "m", "rad"),
+            input=("A",) * self.n_input,
+            task=("m", "m", "rad"),
+            phi="(m/s)/A",
+        )
 
     def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
         e = z_ref - z
