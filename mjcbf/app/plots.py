@@ -1,43 +1,115 @@
 """Figures from finished rollouts, with matplotlib's object-oriented API (no pyplot state, no
-backend switch), each written atomically."""
+backend switch), each written atomically.
+
+Every ``*_figure`` function returns the Figure (the tests read its labels and legends); the
+``plot_*`` functions write it. What every mjcbf figure keeps to: a unit in brackets on every
+axis (as the system declares them, ``ControlAffineSystem.units``); the run without the barrier
+dashed red and the run with it solid blue, in every panel; legends that list drawn lines only;
+constrained layout and a tight bounding box, so no label is clipped.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mjcbf.barriers.base import Barrier, BarrierDisplay
 from mjcbf.io import atomic_path
 from mjcbf.sim.rollout import Rollout
+from mjcbf.systems.units import SignalUnits, joined
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from mjcbf.app.build import Setup
     from mjcbf.scenario.model import Scenario
 
+#: line style of each run, the same in every figure
+RUN_STYLES: dict[str, dict[str, Any]] = {
+    "without CBF": {"color": "tab:red", "ls": "--", "lw": 1.3},
+    "with CBF": {"color": "tab:blue", "ls": "-", "lw": 1.6},
+}
+
 
 def new_figure(
     nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (8, 6), **kwargs: Any
 ) -> tuple[Figure, Any]:
-    """A figure on the Agg canvas and its axes (``Figure.subplots`` keywords)."""
+    """A figure (constrained layout) on the Agg canvas and its axes (``Figure.subplots``
+    keywords)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figsize)
+    fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def save_figure(fig: Figure, path: Path, dpi: float = 120) -> None:
-    """Write the figure as PNG under ``path`` once it is complete."""
+    """Write the figure as PNG under ``path`` once it is complete (cropped to its content)."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi)
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
 
 
-def _runs(nominal: Rollout | None, filtered: Rollout | None) -> list[tuple[str, Rollout]]:
+def axis_label(name: str, unit: str | None) -> str:
+    """'name [unit]', or the name alone where the unit is not known."""
+    return f"{name} [{unit}]" if unit else name
+
+
+def add_legend(ax: Axes, **kwargs: Any) -> None:
+    """A legend of the axes' labelled artists, if there are any."""
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(**{"fontsize": 8, **kwargs})
+
+
+def runs_of(nominal: Rollout | None, filtered: Rollout | None) -> list[tuple[str, Rollout]]:
+    """(title, rollout) of the runs that exist: without the barrier first."""
     return [(name, r) for name, r in (("without CBF", nominal), ("with CBF", filtered)) if r]
+
+
+# --- joints.png -----------------------------------------------------------------------------
+def joints_figure(
+    nominal: Rollout | None,
+    filtered: Rollout | None,
+    joint_names: list[str] | None = None,
+    units: SignalUnits | None = None,
+) -> Figure:
+    """Like the paper's Fig. 2: joint angles and velocities, without the barrier beside with it
+    (one colour per joint in every panel)."""
+    runs = runs_of(nominal, filtered)
+    fig, axes = new_figure(2, len(runs), figsize=(5.4 * len(runs) + 1.2, 6), squeeze=False)
+    state_unit = joined(units.state) if units else None
+    input_unit = joined(units.input) if units else None
+    what = "state" if units is None else "joint angle" if state_unit == "rad" else "joint position"
+    for col, (title, r) in enumerate(runs):
+        names = joint_names or [f"q{j + 1}" for j in range(r.x.shape[1])]
+        top, bottom = axes[0, col], axes[1, col]
+        for j, name in enumerate(names):
+            colour = f"C{j % 10}"
+            top.plot(r.t, r.x[:, j], color=colour, lw=1.3, label=name)
+            bottom.plot(r.t, r.u[:, j], color=colour, lw=1.3)
+        top.set_title(title)
+        top.set_ylabel(axis_label(what, state_unit))
+        bottom.set_ylabel(
+            axis_label("velocity u" if units is None else "joint velocity u", input_unit)
+        )
+        bottom.set_xlabel("time [s]")
+        peak = np.abs(r.u).max(axis=0) if r.steps else []
+        bottom.text(
+            0.02,
+            0.95,
+            axis_label("max |u|", input_unit) + ": " + ", ".join(f"{p:.3g}" for p in peak),
+            transform=bottom.transAxes,
+            va="top",
+            fontsize=8,
+        )
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+    add_legend(axes[0, -1], loc="upper left", bbox_to_anchor=(1.02, 1.0), title="joint")
+    return fig
 
 
 def plot_joints(
@@ -45,55 +117,183 @@ def plot_joints(
     filtered: Rollout | None,
     path: Path,
     joint_names: list[str] | None = None,
+    units: SignalUnits | None = None,
 ) -> None:
-    """Like the paper's Fig. 2: joint angles and velocities, without the barrier beside with it."""
-    runs = _runs(nominal, filtered)
-    fig, axes = new_figure(2, len(runs), figsize=(5.2 * len(runs), 6), sharex=True, squeeze=False)
-    for col, (title, r) in enumerate(runs):
-        names = joint_names or [f"q{j + 1}" for j in range(r.x.shape[1])]
-        for j, name in enumerate(names):
-            axes[0, col].plot(r.t, r.x[:, j], label=name)
-            axes[1, col].plot(r.t, r.u[:, j], label=f"{name} rate")
-        axes[0, col].set_title(title)
-        axes[0, col].set_ylabel("joint angle [rad]")
-        axes[1, col].set_ylabel("joint velocity [rad/s]")
-        axes[1, col].set_xlabel("time [s]")
-        peak = np.abs(r.u).max(axis=0) if r.steps else []
-        axes[1, col].text(
-            0.02,
-            0.95,
-            "max |u| = " + ", ".join(f"{p:.3g}" for p in peak),
-            transform=axes[1, col].transAxes,
-            va="top",
-            fontsize=8,
-        )
-        for ax in axes[:, col]:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    save_figure(fig, path)
+    """Write :func:`joints_figure` to ``path``."""
+    save_figure(joints_figure(nominal, filtered, joint_names, units), path)
+
+
+# --- barriers.png ---------------------------------------------------------------------------
+def barrier_groups(
+    labels: Sequence[str], barriers: Sequence[Barrier] | None, units: SignalUnits | None
+) -> list[tuple[BarrierDisplay, slice]]:
+    """The rollout's barrier columns, one group per Barrier (in order) with its display; one
+    group of every column where ``barriers`` does not match the labels."""
+    groups, start = [], 0
+    for b in barriers or []:
+        groups.append((b.display(units), slice(start, start + b.n_rows)))
+        start += b.n_rows
+    names = [label for b in barriers or [] for label in b.labels]
+    if not barriers or names != list(labels):
+        return [(BarrierDisplay(title="barriers"), slice(0, len(labels)))] if labels else []
+    return groups
+
+
+def barriers_figure(
+    nominal: Rollout | None,
+    filtered: Rollout | None,
+    barriers: Sequence[Barrier] | None = None,
+    units: SignalUnits | None = None,
+    threshold: tuple[str, float] | None = None,
+) -> Figure:
+    """sigma_min of phi and the barriers over time, both runs.
+
+    One panel per barrier: the eigenvalue barriers as lambda_i = h_i + eps on a log axis (the
+    smallest one readable however far apart they lie), every other barrier as its smallest
+    row's h. ``threshold`` (name, value) is drawn on the sigma_min panel.
+    """
+    runs = runs_of(nominal, filtered)
+    groups = barrier_groups(runs[0][1].barrier_labels if runs else [], barriers, units)
+    n = 1 + len(groups)
+    fig, axes = new_figure(n, 1, figsize=(8.5, 1.2 + 2.6 * n), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    ax = axes[0]
+    for title, r in runs:
+        ax.semilogy(r.t, np.maximum(r.sigma_min, 1e-12), **RUN_STYLES[title], label=title)
+    if threshold is not None:
+        name, value = threshold
+        ax.axhline(value, color="k", lw=0.9, ls=":", label=f"{name} = {value:.3g}")
+    ax.set_ylabel(axis_label("sigma_min(phi)", units.phi if units else None))
+    ax.set_title("smallest singular value of phi", fontsize=10)
+    for ax, (display, rows) in zip(axes[1:], groups, strict=True):
+        if display.offset is not None:
+            _eigenvalue_panel(ax, runs, display, rows)
+        else:
+            _smallest_row_panel(ax, runs, display, rows)
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        add_legend(ax, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def _eigenvalue_panel(
+    ax: Axes, runs: list[tuple[str, Rollout]], display: BarrierDisplay, rows: slice
+) -> None:
+    """Every row as h + offset on a log axis; the smallest one bold, each named at its end."""
+    offset = float(display.offset or 0.0)
+    for title, r in runs:
+        values = np.maximum(r.h[:, rows] + offset, 1e-16)
+        style = RUN_STYLES[title]
+        for k in range(values.shape[1]):
+            ax.semilogy(
+                r.t,
+                values[:, k],
+                color=style["color"],
+                ls=style["ls"],
+                lw=style["lw"] * (1.3 if k == 0 else 0.8),
+                alpha=1.0 if k == 0 else 0.6,
+                label=title if k == 0 else None,
+            )
+    ax.axhline(offset, color="k", lw=0.9, ls=":", label=f"eps = {offset:.3g}")
+    _name_rows(ax, runs[-1], rows, offset)
+    s = display.symbol
+    ax.set_ylabel(axis_label(f"{s}_i", display.unit))
+    ax.set_title(f"{display.title}: h_i = {s}_i - eps >= 0", fontsize=10)
+
+
+def _name_rows(ax: Axes, run: tuple[str, Rollout], rows: slice, offset: float) -> None:
+    """Each row's name at the right end of its line (of ``run``), inside the axes, moved
+    apart where lines end close together."""
+    title, r = run
+    ends = np.maximum(r.h[-1, rows] + offset, 1e-16)
+    lo, hi = np.log10(ax.get_ylim())  # autoscaled now; kept, so the names stay where put
+    ax.set_ylim(10**lo, 10**hi)
+    frac = (np.log10(ends) - lo) / (hi - lo)
+    gap = 0.07  # [axes fraction] a line of small text
+    placed, order = frac.copy(), np.argsort(frac)
+    for below, above in zip(order[:-1], order[1:], strict=True):
+        placed[above] = max(placed[above], placed[below] + gap)
+    shift = max(0.0, placed.max() - 0.97) if placed.size else 0.0
+    for name, y in zip(r.barrier_labels[rows], placed - shift, strict=True):
+        ax.text(0.99, y + 0.01, name, transform=ax.transAxes, ha="right", va="bottom",
+                fontsize=7, color=RUN_STYLES[title]["color"])  # fmt: skip
+
+
+def _smallest_row_panel(
+    ax: Axes, runs: list[tuple[str, Rollout]], display: BarrierDisplay, rows: slice
+) -> None:
+    """The smallest row's h at each time (rows out of reach, h = inf, are left out)."""
+    drawn, gaps = False, False
+    for title, r in runs:
+        h = np.where(np.isfinite(r.h[:, rows]), r.h[:, rows], np.nan)
+        finite = np.isfinite(h).any(axis=1)
+        if not finite.any():
+            continue
+        low = np.full(len(h), np.nan)
+        low[finite] = np.nanmin(h[finite], axis=1)
+        gaps |= not finite.all()
+        ax.plot(r.t, low, **RUN_STYLES[title], label=title)
+        drawn = True
+    ax.axhline(0.0, color="k", lw=0.8)
+    if not drawn:
+        ax.text(0.5, 0.5, "no row in reach", transform=ax.transAxes, ha="center", va="center")
+    count = rows.stop - rows.start
+    ax.set_ylabel(axis_label("h" if count == 1 else "min_k h_k", display.unit))
+    ax.set_title(
+        display.title
+        + (f": the smallest of {count} rows" if count > 1 else "")
+        + ("; gaps: no row in reach" if gaps else ""),
+        fontsize=10,
+    )
 
 
 def plot_barriers(
-    nominal: Rollout | None, filtered: Rollout | None, path: Path, eps: float | None = None
+    nominal: Rollout | None,
+    filtered: Rollout | None,
+    path: Path,
+    eps: float | None = None,
+    barriers: Sequence[Barrier] | None = None,
+    units: SignalUnits | None = None,
+    threshold: tuple[str, float] | None = None,
 ) -> None:
-    """Barrier values and sigma_min over time for both runs."""
-    fig, (a1, a2) = new_figure(2, 1, figsize=(8, 6), sharex=True)
-    for (title, r), style in zip(_runs(nominal, filtered), ("--", "-"), strict=False):
-        for k, label in enumerate(r.barrier_labels):
-            a1.plot(r.t, r.h[:, k], style, label=f"h ({label}), {title}")
-        a2.semilogy(r.t, np.maximum(r.sigma_min, 1e-12), style, label=title)
-    a1.axhline(0.0, color="k", lw=0.8)
-    a1.set_ylabel("barrier h")
-    if eps is not None:
-        a2.axhline(np.sqrt(eps), color="r", lw=0.8, ls=":", label="sqrt(eps)")
-    a2.set_ylabel("sigma_min(phi)")
-    a2.set_xlabel("time [s]")
-    for ax in (a1, a2):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path)
+    """Write :func:`barriers_figure` to ``path`` (``eps``: the threshold sqrt(eps))."""
+    if threshold is None and eps is not None:
+        threshold = ("sqrt(eps)", float(np.sqrt(eps)))
+    save_figure(barriers_figure(nominal, filtered, barriers, units, threshold), path)
+
+
+# --- task_path.png --------------------------------------------------------------------------
+def task_path_figure(
+    nominal: Rollout | None,
+    filtered: Rollout | None,
+    targets: np.ndarray | None = None,
+    names: list[str] | None = None,
+    units: SignalUnits | None = None,
+    position_rows: Sequence[int] = (),
+) -> Figure:
+    """The task-space path of both runs in two task components (the first two position rows
+    where there are two, else the first two rows), with its start and the targets."""
+    runs = runs_of(nominal, filtered)
+    d = runs[0][1].z.shape[1] if runs else 2
+    i, j = list(position_rows)[:2] if len(position_rows) >= 2 else (0, min(1, d - 1))
+    names = names or [f"z{k + 1}" for k in range(d)]
+    fig, ax = new_figure(figsize=(6.5, 6))
+    for title, r in runs:
+        ax.plot(r.z[:, i], r.z[:, j], **RUN_STYLES[title], label=title)
+    if runs and runs[0][1].steps:
+        z0 = runs[0][1].z[0]
+        ax.plot(z0[i], z0[j], "o", color="k", ms=7, zorder=5, label="start")
+    if targets is not None and len(targets):
+        ax.plot(targets[:, i], targets[:, j], "*", color="tab:green", ms=13, mec="k", mew=0.6,
+                label="targets")  # fmt: skip
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(axis_label(names[i], units.task[i] if units else None))
+    ax.set_ylabel(axis_label(names[j], units.task[j] if units else None))
+    ax.set_title("task-space path", fontsize=10)
+    ax.grid(alpha=0.3)
+    add_legend(ax)
+    return fig
 
 
 def plot_task_path(
@@ -101,20 +301,12 @@ def plot_task_path(
     filtered: Rollout | None,
     path: Path,
     targets: np.ndarray | None = None,
+    names: list[str] | None = None,
+    units: SignalUnits | None = None,
+    position_rows: Sequence[int] = (),
 ) -> None:
-    """The task-space path (first two components) of both runs, with the targets."""
-    fig, ax = new_figure(figsize=(6, 6))
-    for (title, r), style in zip(_runs(nominal, filtered), ("--", "-"), strict=False):
-        ax.plot(r.z[:, 0], r.z[:, 1], style, label=title)
-    if targets is not None:
-        ax.plot(targets[:, 0], targets[:, 1], "r*", ms=12, label="targets")
-    ax.set_aspect("equal")
-    ax.set_xlabel("z1")
-    ax.set_ylabel("z2")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path)
+    """Write :func:`task_path_figure` to ``path``."""
+    save_figure(task_path_figure(nominal, filtered, targets, names, units, position_rows), path)
 
 
 def write_default_plots(
@@ -125,9 +317,21 @@ def write_default_plots(
     out_dir: Path,
 ) -> list[Path]:
     """joints.png, barriers.png and task_path.png (the figures any case gets by default)."""
-    plot_joints(nominal, filtered, out_dir / "joints.png", setup.system.state_names())
-    plot_barriers(nominal, filtered, out_dir / "barriers.png", eps=scn.barrier.eps)
+    system = setup.system
+    units = system.units()
+    plot_joints(nominal, filtered, out_dir / "joints.png", system.state_names(), units)
+    plot_barriers(
+        nominal, filtered, out_dir / "barriers.png", scn.barrier.eps, setup.barriers, units
+    )
     waypoints = scn.controller.waypoints
     targets = np.array([w.target for w in waypoints]) if waypoints else None
-    plot_task_path(nominal, filtered, out_dir / "task_path.png", targets)
+    plot_task_path(
+        nominal,
+        filtered,
+        out_dir / "task_path.png",
+        targets,
+        system.task_names(),
+        units,
+        system.task_split()[0],
+    )
     return [out_dir / n for n in ("joints.png", "barriers.png", "task_path.png")]

@@ -141,21 +141,27 @@ class NeedleCase(Case):
         out_dir: Path,
     ) -> list[Path]:
         from mjcbf.app.plots import plot_barriers
+        from mjcbf.cases.needle.figures import plot_needle_signals, plot_snapshots
         from mjcbf.cases.needle.maps import map_threshold, scenario_singular_map
-        from mjcbf.cases.needle.outputs import plot_needle_signals, plot_snapshots
         from mjcbf.cases.needle.singular_map import plot_singular_map
 
         shown = filtered or nominal
         assert shown is not None
         path_points = scn.controller.reference.build().sample()
+        threshold = map_threshold(scn)
         plot_snapshots(shown, path_points, out_dir / "snapshots.png", scn.system.workspace_radius)
         plot_singular_map(
-            scenario_singular_map(scn), out_dir / "trajectory_3d.png", trajectory=shown.x
+            scenario_singular_map(scn), out_dir / "trajectory_3d.png", shown.x, times=shown.t
         )
-        plot_needle_signals(
-            nominal, filtered, out_dir / "signals.png", map_threshold(scn), _limit(scn)
+        plot_needle_signals(nominal, filtered, out_dir / "signals.png", threshold, _limit(scn))
+        plot_barriers(
+            nominal,
+            filtered,
+            out_dir / "barriers.png",
+            barriers=setup.barriers,
+            units=setup.system.units(),
+            threshold=("map threshold", threshold),
         )
-        plot_barriers(nominal, filtered, out_dir / "barriers.png")
         names = ("snapshots.png", "trajectory_3d.png", "signals.png", "barriers.png")
         return [out_dir / n for n in names]
 

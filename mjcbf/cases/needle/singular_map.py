@@ -49,7 +49,6 @@ MAP_FORMAT_VERSION = 2
 ProgressCallback = Callable[[float], None]
 
 _DEFAULT_CHUNK = 1 << 16  # poses per block: about 6 MB of G, cheap to hold twice
-_PLOT_MAX_POINTS = 20_000
 
 
 @dataclass(frozen=True)
@@ -417,65 +416,14 @@ def plot_singular_map(
     smap: SingularMap,
     path: str | os.PathLike[str],
     trajectory: ArrayLike | None = None,
+    times: ArrayLike | None = None,
 ) -> Path:
-    """3-D scatter of the map (x, y [mm], theta [rad]; colour = sigma_min) written as PNG.
-
-    ``trajectory`` (T, 3) of poses is overlaid, coloured by time; its theta is wrapped into
-    [0, pi) like the map. More than 20k map points are subsampled (deterministically).
-    """
-    # The Figure/Agg canvas pair avoids pyplot's global state and any interactive backend.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    points = np.asarray(smap.points, dtype=np.float64).reshape(-1, 3)
-    sigma = np.asarray(smap.sigma, dtype=np.float64).reshape(-1)
-    if points.shape[0] > _PLOT_MAX_POINTS:
-        pick = np.random.default_rng(0).choice(points.shape[0], _PLOT_MAX_POINTS, replace=False)
-        pick.sort()
-        points, sigma = points[pick], sigma[pick]
-
-    fig = Figure(figsize=(8.0, 7.0), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(projection="3d")
-    if points.shape[0]:
-        sc = ax.scatter(
-            points[:, 0] * 1e3,
-            points[:, 1] * 1e3,
-            points[:, 2],
-            c=sigma,
-            cmap="viridis",
-            s=4.0,
-            alpha=0.8,
-            linewidths=0,
-        )
-        fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.12, label="sigma_min")
-    if trajectory is not None:
-        traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
-        theta = np.mod(traj[:, 2], np.pi)
-        t = np.linspace(0.0, 1.0, traj.shape[0]) if traj.shape[0] > 1 else np.zeros(1)
-        ts = ax.scatter(
-            traj[:, 0] * 1e3, traj[:, 1] * 1e3, theta, c=t, cmap="autumn", s=6.0, linewidths=0
-        )
-        fig.colorbar(
-            ts, ax=ax, shrink=0.5, pad=0.06, orientation="horizontal", label="time (normalised)"
-        )
-    r_mm = smap.grid.workspace_radius * 1e3
-    ax.set_xlim(-r_mm, r_mm)
-    ax.set_ylim(-r_mm, r_mm)
-    ax.set_zlim(0.0, np.pi)
-    ax.set_xlabel("x [mm]")
-    ax.set_ylabel("y [mm]")
-    ax.set_zlabel("theta [rad]")
-    ax.set_title(f"sigma_min < {smap.threshold:.3g} ({points.shape[0]} points shown)")
+    """Write the 3-D scatter of the map as PNG (mjcbf.cases.needle.figures.singular_map_figure:
+    x, y [mm], theta [rad]; the map coloured by sigma_min, or ``trajectory`` (T, 3) coloured by
+    ``times`` [s] over it). More than 20k map points are subsampled (deterministically)."""
+    from mjcbf.app.plots import save_figure
+    from mjcbf.cases.needle.figures import singular_map_figure
 
     target = Path(path)
-    fd, tmp = _atomic_temp(target, ".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    save_figure(singular_map_figure(smap, trajectory, times), target)
     return target
