@@ -20,11 +20,14 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
 from mjcbf.scenario.model import Scenario
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: The stated acceptance bound: the CBF run's RMS task error is at most this factor times the
 #: smallest RMS task error among the baselines (docs/comparison.md).
@@ -113,7 +116,7 @@ def compare_scenario(
     for method in methods or METHODS:
         entry, rollout, err = _run_method(scn, method, out, log)
         out["methods"][method] = entry
-        rollouts[method] = (rollout, np.linalg.norm(err, axis=1) if rollout.steps else np.zeros(0))
+        rollouts[method] = (rollout, err)
     out["summary"] = summarize(out)
     out["markdown"] = markdown_table(out)
     out["_rollouts"] = rollouts
@@ -157,6 +160,8 @@ def _run_method(
         )
         out["components"] = list(scn.system.components)
         out["joints"] = list(system.state_names() or [])
+        out["_units"] = system.units()  # for the figure (not in comparison.json)
+        out["_task_split"] = system.task_split()
     reference = scn.controller.reference.build()
     nominal: Any = make_controller(method, system, reference, scn.controller.kp, out["settings"])
     bounds = input_bounds(scn)
@@ -344,26 +349,57 @@ def markdown_table(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_comparison(result: dict, path: Path) -> None:
-    """sigma_min and task error over time per method; max |u| per joint per method (bars)."""
-    from mjcbf.app.plots import new_figure, save_figure
+#: line style of each method, the same in every panel: pinv wide and pale, so that a method
+#: whose curve is the same (nullspace, on a square phi) stays visible on top of it
+METHOD_STYLES: dict[str, dict[str, Any]] = {
+    "pinv": {"color": "tab:red", "ls": "-", "lw": 4.5, "alpha": 0.35},
+    "dls": {"color": "tab:orange", "ls": "--", "lw": 1.4},
+    "dls_adaptive": {"color": "tab:olive", "ls": "-.", "lw": 1.4},
+    "nullspace": {"color": "tab:purple", "ls": (0, (1, 1.5)), "lw": 1.8},
+    "scaling": {"color": "tab:green", "ls": (0, (5, 2, 1, 2)), "lw": 1.4},
+    "cbf": {"color": "tab:blue", "ls": "-", "lw": 2.0},
+}
+
+
+def comparison_figure(result: dict) -> Figure:
+    """sigma_min and the task error over time per method (position and orientation apart
+    where the task has both), and max |u_j| per joint per method (bars); one legend, beside
+    the panels. A method whose sigma_min curve equals an earlier one's says so in the legend."""
+    from mjcbf.app.plots import axis_label, new_figure
+    from mjcbf.systems.units import joined
 
     rollouts = result["_rollouts"]
-    th = result["threshold_sigma"]
-    fig, (a1, a2, a3) = new_figure(3, 1, figsize=(9, 10.5))
+    units = result.get("_units")
+    pos, rot = result.get("_task_split") or ([], [])
+    errors: list[tuple[str, list[int] | None, str | None]]
+    if pos and rot:
+        errors = [("position error", pos, "m"), ("orientation error", rot, "rad")]
+    else:
+        errors = [("task error", None, joined(units.task) if units else None)]
+    fig, axes = new_figure(2 + len(errors), 1, figsize=(10, 3.2 * (2 + len(errors))))
+    a1, bars = axes[0], axes[-1]
+    seen: list[tuple[str, np.ndarray]] = []
     for method, (r, err) in rollouts.items():
         label = result["methods"][method]["label"]
-        style = "-" if method == "cbf" else "--"
-        lw = 2.0 if method == "cbf" else 1.2
-        a1.semilogy(r.t, np.maximum(r.sigma_min, 1e-9), style, lw=lw, label=label)
-        a2.semilogy(r.t, np.maximum(err, 1e-9), style, lw=lw, label=label)
-    a1.axhline(th, color="r", lw=0.8, ls=":", label="threshold sqrt(eps)")
-    a1.set_ylabel("sigma_min(phi)")
-    a2.set_ylabel("task error norm")
-    a2.set_xlabel("time [s]")
-    for ax in (a1, a2):
+        same = next((m for m, s in seen if s.shape == r.sigma_min.shape
+                     and np.allclose(s, r.sigma_min, rtol=1e-9, atol=0.0)), None)  # fmt: skip
+        seen.append((method, r.sigma_min))
+        if same is not None:
+            label += f" (= {same})"
+        style = METHOD_STYLES.get(method, {"lw": 1.4})
+        a1.semilogy(r.t, np.maximum(r.sigma_min, 1e-9), **style, label=label)
+        for ax, (_, rows, _) in zip(axes[1:-1], errors, strict=True):
+            e = err if rows is None else err[:, rows]
+            norm = np.linalg.norm(e, axis=1) if r.steps else np.zeros(0)
+            ax.semilogy(r.t, np.maximum(norm, 1e-9), **style)
+    th = result["threshold_sigma"]
+    a1.axhline(th, color="k", lw=0.9, ls=":", label=f"threshold sqrt(eps) = {th:.3g}")
+    a1.set_ylabel(axis_label("sigma_min(phi)", units.phi if units else None))
+    for ax, (name, _, unit) in zip(axes[1:-1], errors, strict=True):
+        ax.set_ylabel(axis_label(f"{name} norm", unit))
+    axes[-2].set_xlabel("time [s]")
+    for ax in axes[:-1]:
         ax.grid(alpha=0.3)
-    a1.legend(fontsize=7, ncol=2)
     names = list(result["methods"])
     joints = result.get("joints") or []
     n_joints = len(next(iter(result["methods"].values()))["max_abs_u"]) if names else 0
@@ -372,16 +408,24 @@ def plot_comparison(result: dict, path: Path) -> None:
     for k, method in enumerate(names):
         peak = np.maximum(np.array(result["methods"][method]["max_abs_u"], dtype=float), 1e-9)
         if peak.size == n_joints:
-            a3.bar(xs + (k - (len(names) - 1) / 2) * width, peak, width, label=method)
-    a3.set_yscale("log")
-    a3.set_xticks(xs)
-    a3.set_xticklabels(joints if len(joints) == n_joints else [f"q{j + 1}" for j in xs])
-    a3.set_ylabel("max |u_j|")
-    a3.grid(alpha=0.3, axis="y")
-    a3.legend(fontsize=7, ncol=3)
+            colour = METHOD_STYLES.get(method, {}).get("color")
+            bars.bar(xs + (k - (len(names) - 1) / 2) * width, peak, width, color=colour)
+    bars.set_yscale("log")
+    bars.set_xticks(xs)
+    bars.set_xticklabels(joints if len(joints) == n_joints else [f"q{j + 1}" for j in xs])
+    bars.set_ylabel(axis_label("max |u_j|", joined(units.input) if units else None))
+    bars.set_title("peak joint velocity per method (colours as in the legend)", fontsize=10)
+    bars.grid(alpha=0.3, axis="y")
+    fig.legend(*a1.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     fig.suptitle(f"{result['scenario']}: baselines vs CBF")
-    fig.tight_layout()
-    save_figure(fig, path)
+    return fig
+
+
+def plot_comparison(result: dict, path: Path) -> None:
+    """Write :func:`comparison_figure` to ``path``."""
+    from mjcbf.app.plots import save_figure
+
+    save_figure(comparison_figure(result), path)
 
 
 def write_comparison(result: dict, out_dir: Path) -> list[Path]:
