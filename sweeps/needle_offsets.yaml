@@ -9,6 +9,7 @@ description: magnetic needle, 20 random offsets of the suturing path and its ori
 base: ../scenarios/needle_suture.yaml
 cbf: true
 plot_against: [dx, dy, dtheta]
+units: {dx: m, dy: m, dtheta: rad}   # the figures' axes
 random:
   samples: 20
   seed: 7

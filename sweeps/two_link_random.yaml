@@ -9,6 +9,7 @@ description: 2-link arm, 200 random initial states and second targets
 base: ../scenarios/two_link_singularity.yaml
 cbf: true
 plot_against: [q1, q2, r, phi]   # min barrier.png: one panel each
+units: {q1: rad, q2: rad, r: m, phi: rad}   # the figures' axes
 random:
   samples: 200
   seed: 20240611

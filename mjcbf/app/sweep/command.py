@@ -20,7 +20,7 @@ from typing import IO, Any, TextIO
 from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
 from mjcbf.app.sweep.execute import execute_run
 from mjcbf.app.sweep.plan import RunSpec, Sweep, load_sweep
-from mjcbf.app.sweep.plots import write_plots
+from mjcbf.app.sweep.plots import scenario_units, write_plots
 from mjcbf.app.sweep.progress import Progress
 from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
 from mjcbf.exceptions import ScenarioError
@@ -160,7 +160,8 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         write_csv(out_dir / "results.csv", columns, rows)
         summary = summarize(sweep, columns, rows)
         write_json(out_dir / "summary.json", summary)
-        plots = write_plots(sweep, columns, rows, out_dir)
+        units = scenario_units(scenarios[0]) if scenarios else None
+        plots = write_plots(sweep, columns, rows, out_dir, units)
     print(f"ran {ran} runs in {elapsed:.1f} s; {len(sweep.runs) - len(todo)} kept from before")
     print(
         f"wrote {out_dir}/results.csv ({len(rows)} runs), summary.json, "

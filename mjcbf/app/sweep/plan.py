@@ -71,6 +71,7 @@ class Sweep:
     value_columns: list[str]
     base_digest: str
     swept: dict[str, str] = field(default_factory=dict)  # scenario key -> sweep-file key
+    units: dict[str, str] = field(default_factory=dict)  # swept value -> its unit (figures)
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -88,6 +89,7 @@ def load_sweep(path: str | Path) -> Sweep:
     cbf = top.boolean("cbf", True)
     tol = top.number("violation_tol", 1e-6, min=0)
     plot_against = top.strings("plot_against", None)
+    units_sec = top.section("units", None)
     keys = _read_keys(top, path)
     top.finish()
     _check_keys(top, keys)
@@ -104,6 +106,7 @@ def load_sweep(path: str | Path) -> Sweep:
     for c in plot_against or []:
         if c not in value_columns:
             top.fail("plot_against", f"'{c}' is not a swept value; columns: {value_columns}")
+    units = _read_units(units_sec, value_columns)
     return Sweep(
         name=name,
         description=description,
@@ -116,7 +119,19 @@ def load_sweep(path: str | Path) -> Sweep:
         value_columns=value_columns,
         base_digest=digest,
         swept={k: f"{keys.origin[k]}.{k}" for k in keys.origin},
+        units=units,
     )
+
+
+def _read_units(sec: Section, value_columns: list[str]) -> dict[str, str]:
+    """``units``: swept value -> its unit, for the figures' axes (e.g. ``q1: rad``)."""
+    units = {}
+    for name in sec.data:
+        key = str(name)
+        if key not in value_columns:
+            sec.fail(key, f"is not a swept value; columns: {value_columns}")
+        units[key] = sec.string(key)  # a non-empty string
+    return units
 
 
 @dataclass
