@@ -397,8 +397,8 @@ def comparison_figure(result: dict) -> Figure:
     a1.set_ylabel(axis_label("sigma_min(phi)", units.phi if units else None))
     for ax, (name, _, unit) in zip(axes[1:-1], errors, strict=True):
         ax.set_ylabel(axis_label(f"{name} norm", unit))
-    axes[-2].set_xlabel("time [s]")
     for ax in axes[:-1]:
+        ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
     names = list(result["methods"])
     joints = result.get("joints") or []

@@ -80,7 +80,9 @@ def joints_figure(
     """Like the paper's Fig. 2: joint angles and velocities, without the barrier beside with it
     (one colour per joint in every panel)."""
     runs = runs_of(nominal, filtered)
-    fig, axes = new_figure(2, len(runs), figsize=(5.4 * len(runs) + 1.2, 6), squeeze=False)
+    fig, axes = new_figure(
+        2, len(runs), figsize=(5.4 * len(runs) + 1.2, 6), sharex=True, squeeze=False
+    )
     state_unit = joined(units.state) if units else None
     input_unit = joined(units.input) if units else None
     what = "state" if units is None else "joint angle" if state_unit == "rad" else "joint position"
