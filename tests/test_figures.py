@@ -298,7 +298,10 @@ def test_needle_run_figures(needle) -> None:
     assert len(bars) == 1 and bars[0].get_ylabel() == "time [s]"
     singular_set, path = ax.collections[0], ax.collections[1]
     assert singular_set.get_array() is None  # one solid colour: no colour map to clash with
-    assert path.get_cmap().name != "viridis"
+    ramp = path.get_cmap()(np.linspace(0.0, 1.0, 64))[:, :3]
+    solid = singular_set.get_facecolor()[0, :3]
+    assert np.linalg.norm(ramp - solid, axis=1).min() > 0.25  # the path never takes its colour
+    assert (ramp @ [0.299, 0.587, 0.114]).max() < 0.85  # nor a colour too pale to see on white
     assert {"start", "end"} <= set(_legend_texts(ax))
     assert len(singular_set.get_facecolor()) == 1 and singular_set.get_alpha() >= 0.7
 

@@ -162,8 +162,11 @@ def singular_map_figure(
     set_label = f"singular set: sigma_min < {smap.threshold:.3g} {SIGMA_UNIT}"
     if trajectory is None:
         if points.shape[0]:
+            # viridis without its pale yellow end: every point stands out on white
+            cmap = ListedColormap(colormaps["viridis"](np.linspace(0.0, 0.8, 256)))
             sc = ax.scatter(points[:, 0] * 1e3, points[:, 1] * 1e3, points[:, 2], c=sigma,
-                            cmap="viridis", s=6.0, alpha=0.9, linewidths=0)  # fmt: skip
+                            cmap=cmap, s=8.0, alpha=0.9, linewidths=0,
+                            depthshade=False)  # fmt: skip
             fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.08, label=f"sigma_min [{SIGMA_UNIT}]")
     else:
         if points.shape[0]:
@@ -192,6 +195,6 @@ def singular_map_figure(
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("theta [rad]")
     ax.set_box_aspect(None, zoom=0.88)  # room for the z label inside the figure
-    what = "singular map" if trajectory is None else "the path over the singular map"
+    what = set_label if trajectory is None else "the path over the singular map"
     ax.set_title(f"{what} ({points.shape[0]} map points shown)", fontsize=10)
     return fig
