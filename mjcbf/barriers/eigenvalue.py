@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjcbf.barriers.base import Barrier, BarrierValues
+from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.linalg import singular_values
 from mjcbf.singularity import gram_side
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.units import SignalUnits, squared
 
 
 class EigenvalueBarrier(Barrier):
@@ -53,6 +54,9 @@ class EigenvalueBarrier(Barrier):
         self.n_rows = min(d, m)
         self.labels = [f"lambda_{i + 1}" for i in range(self.n_rows)]
 
+    def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        return eigenvalue_display(self.eps, units)
+
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         u, s, vt = system.phi_svd(x)  # (d, k), (k,) descending, (k, m)
         dphi = system.compute_phi_derivatives(x)  # (n, d, m)
@@ -67,3 +71,13 @@ class EigenvalueBarrier(Barrier):
         """h = s_i^2 - eps from the singular values alone (ascending)."""
         s = singular_values(system.compute_phi(x))[::-1]
         return s * s - self.eps
+
+
+def eigenvalue_display(eps: float, units: SignalUnits | None) -> BarrierDisplay:
+    """lambda_i = h_i + eps on a log axis, in the square of phi's unit."""
+    return BarrierDisplay(
+        title="eigenvalues of M",
+        unit=None if units is None else squared(units.phi),
+        offset=eps,
+        symbol="lambda",
+    )

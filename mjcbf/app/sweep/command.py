@@ -21,7 +21,7 @@ from typing import IO, Any, TextIO
 from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
 from mjcbf.app.sweep.execute import execute_run
 from mjcbf.app.sweep.plan import RunSpec, Sweep, load_sweep
-from mjcbf.app.sweep.plots import write_plots
+from mjcbf.app.sweep.plots import scenario_units, write_plots
 from mjcbf.app.sweep.progress import Progress
 from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
 from mjcbf.exceptions import ScenarioError
@@ -189,7 +189,8 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         if limit is not None:
             summary["runs"].update(planned=len(planned), limit=limit)
         write_json(out_dir / "summary.json", summary)
-        plots = write_plots(sweep, columns, rows, out_dir)
+        units = scenario_units(scenarios[0]) if scenarios else None
+        plots = write_plots(sweep, columns, rows, out_dir, units)
     print(f"ran {ran} runs in {elapsed:.1f} s; {len(sweep.runs) - len(todo)} kept from before")
     print(
         f"wrote {out_dir}/results.csv ({count}), summary.json, " + ", ".join(p.name for p in plots)

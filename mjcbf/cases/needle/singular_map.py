@@ -28,14 +28,12 @@ from numpy.typing import ArrayLike, NDArray
 from mjcbf.cases.needle.magnetics import CoilArray, CoilField, compute_actuation_matrix
 from mjcbf.cases.needle.npz_cache import (
     BadMapFile,
-    atomic_temp,
     check_layout,
     load_entry,
     verify_checksum,
     write_npz,
 )
 from mjcbf.cases.needle.npz_cache import checksum as _checksum  # noqa: F401 (kept name)
-from mjcbf.io import publish
 
 __all__ = [
     "MAP_FORMAT_VERSION",
@@ -56,7 +54,6 @@ MAP_FORMAT_VERSION = 2
 ProgressCallback = Callable[[float], None]
 
 _DEFAULT_CHUNK = 1 << 16  # poses per block: about 6 MB of G, cheap to hold twice
-_PLOT_MAX_POINTS = 20_000
 
 
 @dataclass(frozen=True)
@@ -367,84 +364,24 @@ def plot_singular_map(
     smap: SingularMap,
     path: str | os.PathLike[str],
     trajectory: ArrayLike | None = None,
+    times: ArrayLike | None = None,
 ) -> Path:
-    """3-D scatter of the map (x, y [mm], theta [rad]; colour = sigma_min) written as PNG.
+    """Write the 3-D scatter of the map as PNG (mjcbf.cases.needle.figures.singular_map_figure:
+    x, y [mm], theta [rad]; the map coloured by sigma_min, or ``trajectory`` (T, 3) coloured by
+    ``times`` [s] over it). More than 20k map points are subsampled (deterministically)."""
+    from mjcbf.app.plots import save_figure
+    from mjcbf.cases.needle.figures import singular_map_figure
 
-    ``trajectory`` (T, 3) of poses is overlaid, coloured by time; its theta is wrapped into
-    [0, pi) like the map. More than 20k map points are subsampled (deterministically).
-    """
-    # The Figure/Agg canvas pair avoids pyplot's global state and any interactive backend.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 7.0), dpi=100)
-    FigureCanvasAgg(fig)
-    _draw_map(fig, fig.add_subplot(projection="3d"), smap, trajectory)
-    return _save_png(fig, path)
+    target = Path(path)
+    save_figure(singular_map_figure(smap, trajectory, times), target)
+    return target
 
 
 def plot_singular_maps(maps: list[tuple[str, SingularMap]], path: str | os.PathLike[str]) -> Path:
     """The maps side by side, each titled by its label (e.g. the coil models), as PNG."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from mjcbf.app.plots import save_figure
+    from mjcbf.cases.needle.figures import singular_maps_figure
 
-    fig = Figure(figsize=(8.0 * len(maps), 7.0), dpi=100)
-    FigureCanvasAgg(fig)
-    for i, (label, smap) in enumerate(maps):
-        ax = fig.add_subplot(1, len(maps), i + 1, projection="3d")
-        _draw_map(fig, ax, smap, None)
-        ax.set_title(f"{label}: {ax.get_title()}")
-    return _save_png(fig, path)
-
-
-def _draw_map(fig: Any, ax: Any, smap: SingularMap, trajectory: ArrayLike | None) -> None:
-    points = np.asarray(smap.points, dtype=np.float64).reshape(-1, 3)
-    sigma = np.asarray(smap.sigma, dtype=np.float64).reshape(-1)
-    if points.shape[0] > _PLOT_MAX_POINTS:
-        pick = np.random.default_rng(0).choice(points.shape[0], _PLOT_MAX_POINTS, replace=False)
-        pick.sort()
-        points, sigma = points[pick], sigma[pick]
-    if points.shape[0]:
-        sc = ax.scatter(
-            points[:, 0] * 1e3,
-            points[:, 1] * 1e3,
-            points[:, 2],
-            c=sigma,
-            cmap="viridis",
-            s=4.0,
-            alpha=0.8,
-            linewidths=0,
-        )
-        fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.12, label="sigma_min")
-    if trajectory is not None:
-        traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
-        theta = np.mod(traj[:, 2], np.pi)
-        t = np.linspace(0.0, 1.0, traj.shape[0]) if traj.shape[0] > 1 else np.zeros(1)
-        ts = ax.scatter(
-            traj[:, 0] * 1e3, traj[:, 1] * 1e3, theta, c=t, cmap="autumn", s=6.0, linewidths=0
-        )
-        fig.colorbar(
-            ts, ax=ax, shrink=0.5, pad=0.06, orientation="horizontal", label="time (normalised)"
-        )
-    r_mm = smap.grid.workspace_radius * 1e3
-    ax.set_xlim(-r_mm, r_mm)
-    ax.set_ylim(-r_mm, r_mm)
-    ax.set_zlim(0.0, np.pi)
-    ax.set_xlabel("x [mm]")
-    ax.set_ylabel("y [mm]")
-    ax.set_zlabel("theta [rad]")
-    ax.set_title(f"sigma_min < {smap.threshold:.3g} ({points.shape[0]} points shown)")
-
-
-def _save_png(fig: Any, path: str | os.PathLike[str]) -> Path:
     target = Path(path)
-    fd, tmp = atomic_temp(target, ".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png")
-        publish(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    save_figure(singular_maps_figure(maps), target)
     return target
