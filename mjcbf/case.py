@@ -91,6 +91,20 @@ class Case:
         """The reference keys of ``controller`` (``kp`` is read): a ReferenceConfig."""
         raise NotImplementedError
 
+    def state_count(self, cfg: Any) -> int:
+        """n, the length of a system's state built from ``cfg`` (default: m, as for qdot = u)."""
+        return self.input_count(cfg)
+
+    def parse_mismatch(self, sec: Section, cfg: Any) -> dict[str, float | str]:
+        """``faults.model_mismatch``: the plant's parameters that differ from the model's (every
+        key read here; ``sec.finish()`` refuses the others). A case without any refuses all."""
+        return {}
+
+    def build_plant(self, scn: Scenario, system: ControlAffineSystem) -> ControlAffineSystem:
+        """The system that moves under ``faults.model_mismatch``: a new one, or ``system`` with
+        its plant-side parameters changed (the filter's model must stay as it was built)."""
+        return system
+
     def check_timing(self, sim: Section, sys_sec: Section, cfg: Any, control_dt: float) -> None:
         """Refuse timing the system cannot run at (e.g. control_dt not a multiple of its
         physics step)."""

@@ -33,6 +33,9 @@ class Setup:
     warnings: list[str]
     #: what the case chose where the scenario left a default (e.g. the joints)
     notes: list[str] = field(default_factory=list)
+    #: the system that moves, where ``faults.model_mismatch`` makes it differ from ``system``
+    #: (the filter's and the controller's model); None: ``system`` itself
+    plant: ControlAffineSystem | None = None
 
 
 def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None) -> Setup:
@@ -46,7 +49,11 @@ def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None) -> Setup:
     warnings = setup_warnings(scn, system, barriers)
     system.set_state(x0)  # the checks must leave no trace
     notes = scn.case.setup_notes(scn, system)
-    return Setup(scn, system, build_controller(scn, system), barriers, flt, warnings, notes)
+    plant = None
+    if scn.faults is not None and scn.faults.model_mismatch:
+        plant = scn.case.build_plant(scn, system)
+    controller = build_controller(scn, system)
+    return Setup(scn, system, controller, barriers, flt, warnings, notes, plant)
 
 
 def build_filter(

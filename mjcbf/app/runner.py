@@ -15,6 +15,7 @@ from mjcbf.app.build import Setup, build
 from mjcbf.exceptions import VideoUnavailable
 from mjcbf.io import checkpoint, interrupt_handled, interrupts_held, write_json
 from mjcbf.scenario.model import Scenario
+from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.loop import simulate
 from mjcbf.sim.metrics import compute_metrics, spike_ratio
 from mjcbf.sim.rollout import Rollout
@@ -49,9 +50,18 @@ def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, Setup]:
         scn.control_dt,
         safety_filter=setup.safety_filter,
         monitor_barriers=setup.barriers,
+        faults=fault_injector(scn, setup.system.n_input),
+        plant=setup.plant,
     )
     wall = time.perf_counter() - t0
     return rollout, run_metrics(scn, setup, rollout, cbf, wall), setup
+
+
+def fault_injector(scn: Scenario, n_input: int) -> FaultInjector | None:
+    """The run's noise, delay and saturation (None where the scenario has none of them)."""
+    if scn.faults is None or not scn.faults.on_the_loop:
+        return None
+    return FaultInjector(scn.faults, n_input)
 
 
 def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: float) -> dict:
@@ -73,6 +83,8 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
     metrics["interrupted"] = bool(rollout.interrupted)
     metrics["warnings"] = list(setup.warnings)
     metrics.update(recovery_metrics(rollout))
+    if scn.faults is not None:
+        metrics["faults"] = scn.faults.describe()
     return metrics
 
 

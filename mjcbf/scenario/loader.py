@@ -20,6 +20,7 @@ from mjcbf.exceptions import ScenarioError
 from mjcbf.scenario.model import (
     BarrierConfig,
     ControllerConfig,
+    FaultsConfig,
     FilterConfig,
     Scenario,
     VideoConfig,
@@ -93,6 +94,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
     flt = _filter(top, d, m)
     video = _video(top)
     baselines = parse_baseline_settings(top.section("baselines", None))
+    faults = _faults(top, case, system, m)
     top.finish()
     return Scenario(
         name=name,
@@ -108,7 +110,29 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
         video=video,
         raw=data,
         baselines=baselines,
+        faults=faults,
     )
+
+
+def _faults(top: Section, case: Case, system: Any, m: int) -> FaultsConfig | None:
+    """The optional ``faults`` section (see mjcbf.sim.faults); None when absent."""
+    if not top.has("faults"):
+        return None
+    sec = top.section("faults")
+    n = case.state_count(system)
+    noise = sec.vector("measurement_noise", n, None, min=0, unit="state units")
+    limit = sec.vector("actuator_limit", m, None, min=0, strict_min=True, unit="input units")
+    mismatch_sec = sec.section("model_mismatch", None)
+    cfg = FaultsConfig(
+        seed=sec.integer("seed", 0, min=0, max=2**63 - 1),
+        measurement_noise=noise if noise is not None and np.any(noise > 0) else None,
+        control_delay=sec.integer("control_delay", 0, min=0, max=MAX_STEPS),
+        actuator_limit=limit,
+        model_mismatch=case.parse_mismatch(mismatch_sec, system),
+    )
+    mismatch_sec.finish()
+    sec.finish()
+    return cfg
 
 
 def _system(top: Section, base: Path) -> tuple[Case, Section, Any]:

@@ -102,6 +102,45 @@ class FilterConfig:
     velocity_limit: np.ndarray | None = None  # |u_j| <= v_j: a box, with input_lower/upper
 
 
+@dataclass(frozen=True)
+class FaultsConfig:
+    """The ``faults`` section (every fault off by default; see mjcbf.sim.faults)."""
+
+    seed: int = 0
+    #: (n,) standard deviation of the state-measurement noise [state units]; None: none
+    measurement_noise: np.ndarray | None = None
+    #: [control steps] between the filter's command and the plant applying it
+    control_delay: int = 0
+    #: (m,) |u_j| <= limit_j at the plant [input units]; None: no saturation
+    actuator_limit: np.ndarray | None = None
+    #: the plant's parameters that differ from the filter's model (case-specific keys)
+    model_mismatch: dict[str, float | str] = field(default_factory=dict)
+
+    @property
+    def on_the_loop(self) -> bool:
+        """Whether the loop must measure, delay or clip (mismatch alone only changes the
+        plant)."""
+        return (
+            self.measurement_noise is not None
+            or self.control_delay > 0
+            or self.actuator_limit is not None
+        )
+
+    def describe(self) -> dict:
+        """For metrics.json: what was injected."""
+        return {
+            "seed": self.seed,
+            "measurement_noise": _listed(self.measurement_noise),
+            "control_delay": self.control_delay,
+            "actuator_limit": _listed(self.actuator_limit),
+            "model_mismatch": dict(self.model_mismatch),
+        }
+
+
+def _listed(a: np.ndarray | None) -> list[float] | None:
+    return None if a is None else [float(v) for v in a]
+
+
 @dataclass
 class VideoConfig:
     fps: float
@@ -129,6 +168,7 @@ class Scenario:
     video: VideoConfig
     raw: dict = field(repr=False, default_factory=dict)
     baselines: BaselineSettings = field(default_factory=BaselineSettings)  # mjcbf compare
+    faults: FaultsConfig | None = None  # between the filter and the plant (None: no faults)
 
     @property
     def steps(self) -> int:

@@ -13,6 +13,7 @@ from mjcbf.exceptions import NoSolutionFound
 from mjcbf.filter.safety_filter import SafetyFilter
 from mjcbf.io import checkpoint, interrupt_handled
 from mjcbf.linalg import singular_values
+from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -31,6 +32,8 @@ def simulate(
     safety_filter: SafetyFilter | None = None,
     monitor_barriers: Sequence[Barrier] = (),
     progress: Callable[[float], None] | None = None,
+    faults: FaultInjector | None = None,
+    plant: ControlAffineSystem | None = None,
 ) -> Rollout:
     """Run ``duration`` [s] in control steps of ``dt`` [s] from the system's current state.
 
@@ -39,11 +42,18 @@ def simulate(
     (``complete=False``, with ``stop_reason``) when the state, reference or input is not finite
     or the QP has no solution; the steps before are kept. Ctrl-C stops it the same way
     (``interrupted=True``).
+
+    ``faults`` come between the filter and the plant (noisy measurements, a delayed command,
+    saturated actuators; see mjcbf.sim.faults); ``plant`` is the system that moves when it is
+    not the filter's model ``system`` (a model mismatch). Either records the true state, the
+    barrier values and sigma_min on the plant, and the filter's command as ``u_command``.
     """
     steps = int(round(duration / dt))
     barriers = list(safety_filter.barriers) if safety_filter else list(monitor_barriers)
     labels = [label for b in barriers for label in b.labels]
-    rec = _Record(safety_filter is not None, system.data is not None)
+    faulty = faults is not None or (plant is not None and plant is not system)
+    plant = plant or system
+    rec = _Record(safety_filter is not None, plant.data is not None)
     every = max(1, steps // 50)
     done, i = steps, 0
     stop_reason, interrupted = "", False
@@ -54,7 +64,12 @@ def simulate(
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             for i in range(steps):
                 checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-                reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
+                if faulty:
+                    reason = _faulty_step(
+                        rec, i * dt, dt, system, plant, controller, safety_filter, barriers, faults
+                    )
+                else:
+                    reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
                 if reason is not None:
                     done, stop_reason = i, reason
                     break
@@ -64,7 +79,7 @@ def simulate(
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
         interrupt_handled()
         done, stop_reason, interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
-    r = rec.rollout(system, labels, dt, done)
+    r = rec.rollout(plant, labels, dt, done)
     r.complete, r.stop_reason, r.interrupted = done == steps, stop_reason, interrupted
     if progress is not None:
         progress(1.0)
@@ -106,6 +121,7 @@ class _Record:
         self.violation: list = []
         self.sub_h: list = []  # per step: each row's least value over its substeps
         self.sub_sigma: list = []  # per step: the least sigma_min over its substeps
+        self.u_command: list = []  # with faults: the filter's command (u is what was applied)
 
     def rollout(self, system: ControlAffineSystem, labels: list[str], dt: float, steps: int):
         """The first ``steps`` steps as a Rollout (a step stopped half-way is not kept)."""
@@ -141,6 +157,7 @@ class _Record:
             max_violation=stack(self.violation, ()),
             substep_min_h=sub_h,
             substep_min_sigma=sub_sigma,
+            u_command=stack(self.u_command, (m,)) if self.u_command else np.zeros((0, m)),
             dt=dt,
             barrier_labels=list(labels),
         )
@@ -207,6 +224,59 @@ def _step(
     subs = system.substep_states
     if subs is not None:
         _record_substeps(rec, system, barriers, subs)
+    return None
+
+
+def _faulty_step(
+    rec: _Record,
+    t: float,
+    dt: float,
+    model: ControlAffineSystem,
+    plant: ControlAffineSystem,
+    controller: NominalController,
+    safety_filter: SafetyFilter | None,
+    barriers: list[Barrier],
+    faults: FaultInjector | None,
+) -> str | None:
+    """:func:`_step` with faults: the controller and the filter act on the measured state with
+    the model; the plant applies the faulty command; the record holds the plant's truth."""
+    x = plant.state()
+    if not _all_finite(x):
+        return f"non-finite state at t = {t:.4f} s: {x.tolist()}"
+    seen = faults.measure(x) if faults is not None else x
+    u_ref, z_ref = controller.compute(t, seen)
+    if not (_all_finite(z_ref) and _all_finite(u_ref)):
+        what = "reference" if not _all_finite(z_ref) else "nominal input"
+        return f"non-finite {what} at t = {t:.4f} s"
+    if safety_filter is not None:
+        try:
+            res = safety_filter.filter(seen, u_ref)
+        except NoSolutionFound as exc:
+            return f"QP failed at t = {t:.4f} s: {exc}"
+        command = res.u
+        rec.active.append(res.active)
+        rec.status.append(STATUS_CODES[res.status])
+        rec.time_us.append(res.time_s * 1e6)
+        rec.slack.append(res.slack)
+        rec.violation.append(res.max_violation)
+    else:
+        command = u_ref
+    u = faults.actuate(command) if faults is not None else command
+    if barriers:  # the truth: the barriers at the plant's state, on the plant
+        rec.h.append(np.concatenate([b.values(plant, x) for b in barriers]))
+    rec.x.append(x)
+    if rec.mujoco:
+        rec.qpos.append(plant.data.qpos.copy())
+    rec.u_ref.append(np.array(u_ref))
+    rec.z_ref.append(np.array(z_ref))
+    rec.z.append(np.array(plant.task(x)))
+    rec.phi.append(np.array(plant.compute_phi(x)))
+    rec.u.append(np.array(u, dtype=float))
+    rec.u_command.append(np.array(command, dtype=float))
+    plant.step(u, dt)
+    subs = plant.substep_states
+    if subs is not None:
+        _record_substeps(rec, plant, barriers, subs)
     return None
 
 

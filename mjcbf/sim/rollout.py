@@ -34,6 +34,8 @@ class Rollout:
     substep_min_h: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     #: (N,) the least sigma_min over control step i, the same way
     substep_min_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: (N, m) with faults: the filter's command (``u`` is what the plant applied); else (0, m)
+    u_command: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     dt: float = 0.0
     barrier_labels: list[str] = field(default_factory=list)
     complete: bool = True

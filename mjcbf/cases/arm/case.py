@@ -72,6 +72,31 @@ class ArmCase(Case):
         arm = cfg.arm()  # quat / rpy for rotation rows; joints by forward kinematics
         return parse_waypoints(ctl, lambda wp: waypoint_target(wp, cfg.components, arm))
 
+    def parse_mismatch(self, sec: Section, cfg: ArmConfig) -> dict[str, float | str]:
+        """``link_scale``: every link of the plant (each body's offset from its parent below the
+        first chosen joint's body, and the task point's offset) this many times the model's."""
+        value = sec.number("link_scale", None, min=0, strict_min=True)
+        return {"link_scale": value} if value is not None and value != 1.0 else {}
+
+    def build_plant(self, scn: Scenario, system: ControlAffineSystem) -> ControlAffineSystem:
+        from mjcbf.cases.arm.system import MujocoArm, scaled_links
+
+        assert isinstance(system, MujocoArm) and scn.faults is not None
+        scale = float(scn.faults.model_mismatch.get("link_scale", 1.0))
+        cfg = scn.system
+        offset = None if cfg.offset is None else np.asarray(cfg.offset) * scale
+        plant = MujocoArm(
+            scaled_links(system, scale),
+            site=cfg.site,
+            joints=cfg.chosen_joints,
+            components=cfg.components,
+            body=cfg.body,
+            offset=offset,
+            plant=cfg.plant,
+        )
+        plant.set_state(system.state())
+        return plant
+
     # --- building -------------------------------------------------------------------------
     def build_system(self, scn: Scenario) -> MujocoArm:
         from mjcbf.cases.arm.system import MujocoArm

@@ -375,6 +375,26 @@ class MujocoArm(ControlAffineSystem):
         )
 
 
+def scaled_links(arm: MujocoArm, scale: float) -> mujoco.MjModel:
+    """A copy of the arm's model with every link ``scale`` times as long: each body's position
+    in its parent below the first chosen joint's body, and the task site's position in its body
+    (a body's task point offset is scaled by the caller). Geometry keeps its size, so pictures
+    of the copy show the model's links."""
+    import copy
+
+    model = copy.deepcopy(arm.model)
+    root = int(model.jnt_bodyid[arm.joint_ids[0]])
+    for b in range(1, model.nbody):
+        a = int(model.body_parentid[b])
+        while a not in (0, root):
+            a = int(model.body_parentid[a])
+        if a == root:  # b lies below the first chosen joint's body
+            model.body_pos[b] *= scale
+    if arm.site_id >= 0:
+        model.site_pos[arm.site_id] *= scale
+    return model
+
+
 def _checked_data(model: mujoco.MjModel, data: mujoco.MjData | None) -> mujoco.MjData:
     if data is None:
         return mujoco.MjData(model)

@@ -75,6 +75,30 @@ class NeedleCase(Case):
     def input_count(self, cfg: NeedleConfig) -> int:
         return len(cfg.coil_positions)
 
+    def state_count(self, cfg: NeedleConfig) -> int:
+        return 3  # x [m], y [m], theta [rad]
+
+    def parse_mismatch(self, sec: Section, cfg: NeedleConfig) -> dict[str, float | str]:
+        """``coil_moment_scale`` (the plant's coil moment per ampere over the model's) and
+        ``drag_scale`` (the plant's c_t, c_r over the model's); the coil model itself is
+        ``system.coil_model`` vs ``system.filter_coil_model``."""
+        out: dict[str, float | str] = {}
+        for key in ("coil_moment_scale", "drag_scale"):
+            value = sec.number(key, None, min=0, strict_min=True)
+            if value is not None and value != 1.0:
+                out[key] = value
+        return out
+
+    def build_plant(self, scn: Scenario, system: ControlAffineSystem) -> ControlAffineSystem:
+        from mjcbf.cases.needle.system import MagneticNeedle
+
+        assert isinstance(system, MagneticNeedle) and scn.faults is not None
+        mm = scn.faults.model_mismatch
+        system.set_plant_mismatch(
+            float(mm.get("coil_moment_scale", 1.0)), float(mm.get("drag_scale", 1.0))
+        )
+        return system
+
     def parse_reference(self, ctl: Section, cfg: NeedleConfig) -> PathConfig:
         return parse_path(ctl, cfg)
 

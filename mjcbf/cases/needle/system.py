@@ -66,6 +66,8 @@ class MagneticNeedle(ControlAffineSystem):
         self.dynamics = dynamics
         self.n_input = coils.count
         self._inv_c = np.array([1.0 / c_t, 1.0 / c_t, 1.0 / c_r])
+        self._plant_inv_c = self._inv_c  # the plant's drag (differs under a model mismatch)
+        self._plant_gain = 1.0  # the plant's coil moment over the model's
 
         def jid(name):
             i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -120,6 +122,18 @@ class MagneticNeedle(ControlAffineSystem):
     def velocity(self) -> np.ndarray:
         """Xdot (3,) of the MuJoCo plant [m/s, m/s, rad/s]."""
         return self.data.qvel[self.dof_adr].copy()
+
+    def set_plant_mismatch(self, coil_moment_scale: float = 1.0, drag_scale: float = 1.0) -> None:
+        """Make the plant differ from the filter's model: every coil's moment per ampere times
+        ``coil_moment_scale`` (so its field, force and torque), the viscous drag c_t, c_r
+        times ``drag_scale``. The filter's model (phi, the singular map) stays as built."""
+        self._plant_gain = float(coil_moment_scale)
+        self._plant_inv_c = self._inv_c / float(drag_scale)
+        self.model.dof_damping[self.dof_adr] = [
+            self.c_t * drag_scale,
+            self.c_t * drag_scale,
+            self.c_r * drag_scale,
+        ]
 
     # --- model ------------------------------------------------------------------------------
     def actuation_matrix(self, x: np.ndarray) -> np.ndarray:
@@ -184,6 +198,8 @@ class MagneticNeedle(ControlAffineSystem):
         frc = d.xfrc_applied[self.needle_body]
         subs = self._substeps(n_sub)
         plant_at, moment = self._plant_at, self.needle_moment
+        if self._plant_gain != 1.0:
+            u = u * self._plant_gain
         for k in range(n_sub):
             wrench = plant_at(d.qpos[self.qpos_adr], moment) @ u
             frc[0], frc[1], frc[5] = wrench  # world force at the body's centre, torque about z
@@ -201,8 +217,12 @@ class MagneticNeedle(ControlAffineSystem):
         d, h = self.data, self.physics_dt
         x = d.qpos[self.qpos_adr].copy()
 
+        if self._plant_gain != 1.0:
+            u = u * self._plant_gain
+        inv_c = self._plant_inv_c
+
         def rate(p):
-            return self.plant_actuation_matrix(p) @ u * self._inv_c
+            return self.plant_actuation_matrix(p) @ u * inv_c
 
         subs = self._substeps(n_sub)
         for k in range(n_sub):

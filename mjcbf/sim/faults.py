@@ -1,0 +1,49 @@
+"""Faults a real rig has, between the filter and the plant (the scenario's ``faults:``).
+
+- measurement noise: the controller and the filter see x + n, n ~ N(0, diag(std^2)), drawn from
+  a generator seeded by ``faults.seed`` (the same seed gives the same run);
+- control delay: the plant applies the command of k control steps before (zero before the
+  first k commands exist);
+- actuator saturation: the plant clips each applied input to [-limit, limit];
+- model mismatch: the plant is built with other parameters than the filter's model (the case
+  says which: link lengths, coil moment, drag, coil model); see ``Case.build_plant``.
+
+The rollout records the true state and the barrier values on the plant, the applied input as
+``u`` and the filter's command as ``u_command``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from mjcbf.scenario.model import FaultsConfig
+
+__all__ = ["FaultInjector", "FaultsConfig"]
+
+
+class FaultInjector:
+    """One run's faults: a seeded noise generator and the queue of delayed commands."""
+
+    def __init__(self, cfg: FaultsConfig, n_input: int) -> None:
+        self.cfg = cfg
+        self._rng = np.random.default_rng(cfg.seed)
+        self._noise = cfg.measurement_noise
+        self._queue: deque[np.ndarray] = deque(np.zeros(n_input) for _ in range(cfg.control_delay))
+        self._limit = cfg.actuator_limit
+
+    def measure(self, x: np.ndarray) -> np.ndarray:
+        """What the controller and the filter see of the true state x."""
+        if self._noise is None:
+            return x
+        return x + self._noise * self._rng.standard_normal(x.shape)
+
+    def actuate(self, u: np.ndarray) -> np.ndarray:
+        """What the plant applies of the filter's command u this step."""
+        if self._queue:
+            self._queue.append(np.array(u, dtype=float))
+            u = self._queue.popleft()
+        if self._limit is not None:
+            u = np.clip(u, -self._limit, self._limit)
+        return u
