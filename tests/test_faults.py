@@ -128,8 +128,8 @@ def test_robustness_table_regenerates_from_the_shipped_sweep(tmp_path: Path) -> 
         r for r in page.splitlines() if r.startswith("| ") and "fault" not in r and "---" not in r
     ]
     faults = [r.split(" | ")[0].lstrip("| ") for r in rows]
-    assert faults == ["none"] + [f for f in ("measurement_noise", "control_delay",
-                                             "actuator_limit", "link_scale") for _ in range(3)]  # fmt: skip
+    kinds = ("measurement_noise", "control_delay", "actuator_limit", "link_scale")
+    assert faults == ["none"] + [f for f in kinds for _ in range(3)]
     with open(out / "robustness_two_link" / "results.csv", newline="") as fh:
         none = [r for r in csv.DictReader(fh) if r["fault"] == "none"]
     keys = ("min_barrier", "min_sigma", "rms_task_error", "final_task_error")

@@ -39,6 +39,12 @@ TINY = {
 }
 
 
+def _stored_json(runs: Path) -> list[Path]:
+    """The stored run records: pathlib's glob also matches a writer's hidden
+    ``.<id>.partial-<pid>.json``, which is not a record until it is renamed."""
+    return [p for p in runs.glob("*.json") if not p.name.startswith(".")]
+
+
 def _call(argv) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -228,7 +234,7 @@ def test_killed_sweep_restarts_with_missing_runs(tmp_path, sig) -> None:
         start_new_session=True,
     )
     deadline = time.monotonic() + 120
-    while len(list(runs.glob("*.json"))) < 3 and time.monotonic() < deadline:
+    while len(list(_stored_json(runs))) < 3 and time.monotonic() < deadline:
         assert proc.poll() is None, proc.stderr.read().decode()
         time.sleep(0.02)
     if sig == signal.SIGKILL:
@@ -240,7 +246,7 @@ def test_killed_sweep_restarts_with_missing_runs(tmp_path, sig) -> None:
     if sig == signal.SIGTERM:
         assert rc == EXIT_INTERRUPTED, err
         assert "rerun the same command" in err
-    first = {p.stem for p in runs.glob("*.json")}
+    first = {p.stem for p in _stored_json(runs)}
     assert len(first) == 3
     mtimes = {s: (runs / f"{s}.json").stat().st_mtime_ns for s in first}
     assert not (tmp_path / "killed" / "results.csv").exists()
@@ -251,7 +257,7 @@ def test_killed_sweep_restarts_with_missing_runs(tmp_path, sig) -> None:
     all_ids = {r.id for r in sweep.runs}
     assert f"{len(first)} already done, {8 - len(first)} to run" in stderr
     assert set(_ran(tmp_path / "killed" / "sweep.log")[-1]) == all_ids - first
-    assert {p.stem for p in runs.glob("*.json")} == all_ids
+    assert {p.stem for p in _stored_json(runs)} == all_ids
     assert all((runs / f"{s}.json").stat().st_mtime_ns == t for s, t in mtimes.items())
     assert not list(runs.glob(".*partial*"))
     assert len(_rows(tmp_path / "killed" / "results.csv")) == 8

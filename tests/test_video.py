@@ -203,3 +203,22 @@ def test_mjcbf_run_writes_both_runs_side_by_side(tmp_path: Path) -> None:
         out = run_scenario(scn, tmp_path / "runs", video=video, log=io.StringIO())
         assert out.metrics["video"]["layout"] == layout
         assert all(f.shape == (h, width, 3) for f in _frames(video))
+
+
+@pytest.mark.slow
+def test_run_flag_video_layout_single_writes_the_filtered_run_alone(tmp_path: Path) -> None:
+    import contextlib
+    import json
+
+    from mjcbf.app.cli import main
+
+    w, h = SIDE
+    argv = ["run", str(ARM), "--out", str(tmp_path), "--video-layout", "single"]
+    for kv in ("simulation.duration=1.0", f"video.width={w}", f"video.height={h}", "video.fps=5"):
+        argv += ["--set", kv]
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(argv) == 0
+    metrics = json.loads((tmp_path / "two_link_singularity" / "metrics.json").read_text())
+    assert metrics["video"]["layout"] == "single"
+    frames = _frames(tmp_path / "two_link_singularity.mp4")
+    assert frames and all(f.shape == (h, w, 3) for f in frames)

@@ -112,6 +112,13 @@ def _add_run_parser(sub: Any) -> None:
         "videos/<scenario name>[-nocbf].mp4)",
     )
     r.add_argument("--no-video", action="store_true", help="skip rendering")
+    r.add_argument(
+        "--video-layout",
+        choices=("side_by_side", "single"),
+        default=None,
+        help="side_by_side: the nominal and the filtered run in one MP4 (the default, as "
+        "video.layout); single: the run alone",
+    )
     r.add_argument("--no-cbf", action="store_true", help="run the nominal controller only")
     r.add_argument(
         "--set",
@@ -149,7 +156,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from mjcbf.app.runner import run_name, run_scenario
     from mjcbf.scenario import load_scenario
 
-    scn = load_scenario(args.scenario, args.overrides)
+    overrides = list(args.overrides)
+    if args.video_layout is not None:  # the flag's value wins over the file's and --set's
+        overrides.append(f"video.layout={args.video_layout}")
+    scn = load_scenario(args.scenario, overrides)
     video = args.video
     if video is None and args.out is not None:  # --out holds everything the run writes
         video = args.out / f"{run_name(scn, not args.no_cbf)}.mp4"

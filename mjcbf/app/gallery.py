@@ -63,6 +63,9 @@ FIGURES = (
            "coil currents, position and orientation errors and sigma_min of both runs"),
     Figure("map", "needle_suture", "singular_points.png",
            "mjcbf map: the singular set coloured by sigma_min, like the paper's Fig. 4"),
+    Figure("map", "needle_suture", "singular_points_compare.png",
+           "mjcbf map --coil-model both: the singular set of the point-dipole rig beside the "
+           "one of finite windings (system.coil_model: solenoid)"),
     Figure("compare", "ur_singularities", "comparison.png",
            "mjcbf compare: sigma_min, position and orientation errors and peak joint "
            "velocities of every baseline and the CBF"),
@@ -158,9 +161,10 @@ def figure_source(fig: Figure, scenario: Path, work: Path, args: argparse.Namesp
     if fig.command == "run":
         return work / "runs" / name / fig.file  # written with the still
     if fig.command == "map":
-        out = work / "map" / name
+        both = fig.file == "singular_points_compare.png"  # both coil models' maps
+        out = work / ("map-both" if both else "map") / name
         if not (out / fig.file).is_file():
-            run(["map", scenario, "--out", out])
+            run(["map", scenario, "--out", out, *(["--coil-model", "both"] if both else [])])
         return out / fig.file
     if fig.command == "compare":
         out = work / "compare"
