@@ -9,9 +9,8 @@
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
   </visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.21 0.23 0.27" rgb2="0.16 0.18 0.21"
-             width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="8 8"/>
+    <!-- a plain floor: a texture costs half of each frame in software rendering -->
+    <material name="grid" rgba="0.11 0.12 0.15 1" specular="0" shininess="0"/>
     <material name="link" rgba="0.96 0.62 0.22 1"/>
     <material name="joint" rgba="0.88 0.88 0.9 1"/>
   </asset>

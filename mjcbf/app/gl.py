@@ -157,8 +157,19 @@ class OffscreenRenderer:
 
     def render(self) -> np.ndarray:
         """RGB pixels (height, width, 3) of the current scene (a new array)."""
+        self.draw(0, self.width)
+        return self.read()
+
+    def draw(self, left: int, width: int) -> None:
+        """Rasterize the current scene into the columns [left, left + width) of the buffer
+        (a viewport of the full height); the scene may change for the next ``draw`` at once:
+        GL takes what it needs at the call."""
         self._gl.make_current()
-        mujoco.mjr_render(self._rect, self.scene, self._mjr)
+        mujoco.mjr_render(mujoco.MjrRect(left, 0, width, self.height), self.scene, self._mjr)
+
+    def read(self) -> np.ndarray:
+        """RGB pixels (height, width, 3) of the whole buffer, as drawn so far (a new array)."""
+        self._gl.make_current()
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._mjr)
         return np.flipud(self._pixels).copy()
 

@@ -39,10 +39,14 @@ class Canvas:
     def __init__(self, frame: np.ndarray) -> None:
         self.frame = frame
         self.height, self.width = frame.shape[:2]
-        self.image = Image.fromarray(frame).convert("RGBA")
-        self.layer = Image.new("RGBA", self.image.size, (0, 0, 0, 0))
+        self.layer = Image.new("RGBA", (self.width, self.height), (0, 0, 0, 0))
         self.draw = ImageDraw.Draw(self.layer)
         self.scale = max(0.6, self.height / 480.0)  # text grows with the frame
+        #: (x0, y0, x1, y1) [px] of everything drawn: only these regions are composited
+        self._boxes: list[tuple[float, float, float, float]] = []
+
+    def _drawn(self, x0: float, y0: float, x1: float, y1: float, grow: float = 2) -> None:
+        self._boxes.append((x0 - grow, y0 - grow, x1 + grow, y1 + grow))
 
     def px(self, size: float) -> int:
         return max(8, int(round(size * self.scale)))
@@ -69,6 +73,7 @@ class Canvas:
         if anchor == "bottom":
             y -= height
         box = (x, y, x + max(widths, default=0) + 2 * pad, y + height)
+        self._drawn(*box, grow=2 + line_h)  # glyphs may reach past their bounding boxes
         self.draw.rectangle(box, fill=PANEL_BG)
         for k, (text, color) in enumerate(lines):
             self.draw.text((x + pad, y + pad + k * (line_h + gap)), text, font=f, fill=color)
@@ -87,6 +92,7 @@ class Canvas:
     ) -> None:
         """A horizontal bar of ``value`` on [0, top] with the ``threshold`` marked: green above
         it, red below."""
+        self._drawn(x, y - self.px(17), x + w + self.px(120), y + h + self.px(3))
         self.draw.rectangle((x, y, x + w, y + h), fill=(255, 255, 255, 40), outline=WHITE)
         frac = float(np.clip(value / top, 0.0, 1.0)) if top > 0 and np.isfinite(value) else 0.0
         color = GOOD if value >= threshold else BAD
@@ -100,6 +106,7 @@ class Canvas:
         self, x: int, y: int, w: int, h: int, lo: float, hi: float, cmap: Any, label: str
     ) -> None:
         """A vertical colour bar for values lo..hi (top = hi), labelled at both ends."""
+        self._drawn(x - self.px(4), y - self.px(22), x + w + self.px(80), y + h + self.px(12))
         values = np.linspace(hi, lo, max(2, h))
         colors = (np.asarray(cmap(np.linspace(1.0, 0.0, len(values))))[:, :3] * 255).astype(int)
         for k, c in enumerate(colors):
@@ -111,29 +118,83 @@ class Canvas:
         self.draw.text((x, y - self.px(22)), label, font=f, fill=WHITE)
 
     def polygon(self, points: np.ndarray, fill: tuple[int, int, int, int]) -> None:
-        self.draw.polygon([tuple(p) for p in np.asarray(points, dtype=float)], fill=fill)
+        pts = np.asarray(points, dtype=float)
+        if pts.size:
+            (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+            self._drawn(x0, y0, x1, y1)
+        self.draw.polygon([tuple(p) for p in pts], fill=fill)
 
     def rectangle(self, box: Sequence[float], fill: Any, outline: Any = None) -> None:
+        self._drawn(box[0], box[1], box[2], box[3])
         self.draw.rectangle(tuple(box), fill=fill, outline=outline)
 
     def line(self, points: Sequence[tuple[float, float]], fill: Any, width: int = 2) -> None:
+        pts = np.asarray(points, dtype=float)
+        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+        self._drawn(x0, y0, x1, y1, grow=2 + width)
         self.draw.line(list(points), fill=fill, width=width)
 
     def text(self, xy: tuple[float, float], text: str, size: int = 13, fill: Any = WHITE) -> None:
-        self.draw.text(xy, text, font=font(self.px(size)), fill=fill)
+        f = font(self.px(size))
+        x0, y0, x1, y1 = self.draw.textbbox(xy, text, font=f)
+        self._drawn(x0, y0, x1, y1, grow=2 + self.px(size))
+        self.draw.text(xy, text, font=f, fill=fill)
 
     def shade(self, mask: np.ndarray, color: RGB, alpha: int) -> None:
         """Tint the pixels where ``mask`` (H, W) is true."""
+        rows, cols = np.nonzero(np.any(mask, axis=1))[0], np.nonzero(np.any(mask, axis=0))[0]
+        if not rows.size:
+            return
+        self._drawn(cols[0], rows[0], cols[-1] + 1, rows[-1] + 1)
         tint = np.zeros((self.height, self.width, 4), dtype=np.uint8)
         tint[mask] = (*color, alpha)
         self.layer = Image.alpha_composite(self.layer, Image.fromarray(tint, "RGBA"))
         self.draw = ImageDraw.Draw(self.layer)
 
     def finish(self) -> np.ndarray:
-        """The frame with everything drawn (also written into the array given)."""
-        out = np.asarray(Image.alpha_composite(self.image, self.layer).convert("RGB"))
-        self.frame[...] = out
+        """The frame with everything drawn (also written into the array given). Only the
+        regions drawn on are composited: elsewhere the layer is transparent, and compositing a
+        whole frame costs more than drawing on it."""
+        for x0, y0, x1, y1 in _merged(self._boxes, self.width, self.height):
+            region = Image.fromarray(self.frame[y0:y1, x0:x1]).convert("RGBA")
+            done = Image.alpha_composite(region, self.layer.crop((x0, y0, x1, y1)))
+            self.frame[y0:y1, x0:x1] = np.asarray(done.convert("RGB"))
+        self._boxes.clear()
         return self.frame
+
+
+def _merged(
+    boxes: list[tuple[float, float, float, float]], width: int, height: int
+) -> list[tuple[int, int, int, int]]:
+    """Integer boxes clipped to the frame, overlapping ones merged, so that no pixel is
+    composited twice."""
+    out: list[list[int]] = []
+    for b in boxes:
+        box = [
+            max(0, int(np.floor(b[0]))),
+            max(0, int(np.floor(b[1]))),
+            min(width, int(np.ceil(b[2]))),
+            min(height, int(np.ceil(b[3]))),
+        ]
+        if box[0] >= box[2] or box[1] >= box[3]:
+            continue
+        merged = True
+        while merged:
+            merged = False
+            for other in out:
+                if (
+                    box[0] < other[2]
+                    and other[0] < box[2]
+                    and box[1] < other[3]
+                    and other[1] < box[3]
+                ):
+                    out.remove(other)
+                    box = [min(box[0], other[0]), min(box[1], other[1]),
+                           max(box[2], other[2]), max(box[3], other[3])]  # fmt: skip
+                    merged = True
+                    break
+        out.append(box)
+    return [(b[0], b[1], b[2], b[3]) for b in out]
 
 
 def project(camera: Any, points: np.ndarray, width: int, height: int) -> np.ndarray:

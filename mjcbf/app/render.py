@@ -231,33 +231,40 @@ def render_panels(
             raise ValueError(f"camera '{camera}' does not exist. Available cameras: {names}")
     longest = max(len(p.qpos) for p in panels)
     frames = frame_indices(longest, dt, fps, duration)
-    renderer = OffscreenRenderer(model, height=height, width=width, max_geom=2000)
+    # one buffer for all panels, each drawn into its own viewport and read back at once: one
+    # synchronisation with the (software) rasterizer per frame instead of one per panel
+    renderer = OffscreenRenderer(model, height=height, width=width * len(panels), max_geom=2000)
     if cam_id < 0:
         picks = np.linspace(0, longest - 1, 24).astype(int)
         sweep = [p.qpos[min(i, len(p.qpos) - 1)] for p in panels for i in picks]
         fit_free_camera(model, sweep, renderer.camera)
     data = mujoco.MjData(model)
-    image = np.empty((height, width * len(panels), 3), dtype=np.uint8)
     try:
         with atomic_path(path) as tmp:
             writer = open_mp4_writer(tmp, fps, preset)
             try:
                 for k, idx in enumerate(frames):
                     checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
+                    cameras = []
+                    t0 = time.perf_counter_ns()
                     for j, panel in enumerate(panels):
                         sample = min(int(idx), len(panel.qpos) - 1)
-                        pixels = _render_panel(
-                            model,
-                            renderer,
-                            data,
-                            panel,
-                            sample,
-                            cam_id,
-                            shadows,
-                            reflections,
-                            render_times_ns,
-                        )
-                        image[:, j * width : (j + 1) * width] = pixels
+                        _draw_panel(model, renderer, data, panel, sample, cam_id, shadows,
+                                    reflections, j * width, width)  # fmt: skip
+                        # the two eyes' cameras are offset by the inter-pupillary distance;
+                        # mono is their mean
+                        eyes = renderer.scene.camera
+                        cameras.append(mujoco.mjv_averageCamera(eyes[0], eyes[1]))
+                    image = renderer.read()
+                    if render_times_ns is not None:  # per panel: the rate of one panel's size
+                        share = (time.perf_counter_ns() - t0) // len(panels)
+                        render_times_ns.extend([share] * len(panels))
+                    for j, panel in enumerate(panels):
+                        if panel.overlay is not None and height >= OVERLAY_MIN_HEIGHT:
+                            canvas = Canvas(image[:, j * width : (j + 1) * width])
+                            sample = min(int(idx), len(panel.qpos) - 1)
+                            panel.overlay(canvas, sample, cameras[j])
+                            canvas.finish()
                     for j in range(1, len(panels)):  # a line between the runs
                         image[:, j * width - 1 : j * width + 1] = 235
                     if finish is not None:
@@ -276,7 +283,7 @@ def render_panels(
     return len(frames)
 
 
-def _render_panel(
+def _draw_panel(
     model: mujoco.MjModel,
     renderer: OffscreenRenderer,
     data: mujoco.MjData,
@@ -285,9 +292,10 @@ def _render_panel(
     cam_id: int,
     shadows: bool,
     reflections: bool,
-    render_times_ns: list[int] | None,
-) -> np.ndarray:
-    """One panel's pixels (H, W, 3) at ``sample``, with its decorations and overlay."""
+    left: int,
+    width: int,
+) -> None:
+    """Rasterize one panel at ``sample``, with its decorations, into its viewport."""
     data.qpos[:] = panel.qpos[sample]
     if panel.prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
         panel.prepare(sample, data)
@@ -297,17 +305,7 @@ def _render_panel(
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
     if panel.decorate is not None:
         panel.decorate(renderer.scene, sample, data)
-    t0 = time.perf_counter_ns()
-    pixels = renderer.render()
-    if render_times_ns is not None:
-        render_times_ns.append(time.perf_counter_ns() - t0)
-    if panel.overlay is not None and pixels.shape[0] >= OVERLAY_MIN_HEIGHT:
-        canvas = Canvas(pixels)
-        # the two eyes' cameras are offset by the inter-pupillary distance; mono is their mean
-        eyes = renderer.scene.camera
-        panel.overlay(canvas, sample, mujoco.mjv_averageCamera(eyes[0], eyes[1]))
-        canvas.finish()
-    return pixels
+    renderer.draw(left, width)
 
 
 def render_video(
