@@ -75,7 +75,8 @@ def install(where: str, fire: Callable[[], None]) -> None:
     elif kind == "frame":
         from mjcbf.app.gl import OffscreenRenderer
 
-        _wrap(OffscreenRenderer, "render", nth(int(arg) + 1))
+        # read: once a frame, after its panels are drawn (render() reads through it too)
+        _wrap(OffscreenRenderer, "read", nth(int(arg) + 1))
     elif kind == "metrics":
         import mjcbf.app.runner as runner
 
