@@ -135,3 +135,31 @@ def test_robustness_table_regenerates_from_the_shipped_sweep(tmp_path: Path) -> 
     keys = ("min_barrier", "min_sigma", "rms_task_error", "final_task_error")
     assert len(none) == 3 and all(r[k] == none[0][k] for r in none for k in keys)
     assert "links x 0.9" in page and "10 steps (100 ms)" in page
+
+
+def test_compare_holds_every_method_to_the_same_faults() -> None:
+    """mjcbf compare under a saturation fault: the applied inputs of every method are clipped."""
+    from mjcbf.app.compare import compare_scenario
+
+    three_link = ROOT / "scenarios" / "three_link_singularity.yaml"
+    scn = load_scenario(three_link, ["simulation.duration=2.0", "faults.actuator_limit=0.3"])
+    result = compare_scenario(scn, ["pinv", "cbf"])
+    for method in ("pinv", "cbf"):
+        rollout, _ = result["_rollouts"][method]
+        assert np.abs(rollout.u).max() <= 0.3 and rollout.u_command.shape == rollout.u.shape
+    assert np.abs(result["_rollouts"]["pinv"][0].u_command).max() > 0.3  # it did clip
+
+
+def test_live_viewer_session_applies_the_faults() -> None:
+    """mjcbf view's live loop (no display needed for the session itself) delays the command."""
+    from mjcbf.app.build import build
+    from mjcbf.app.view import LiveSession
+
+    scn = load_scenario(TWO_LINK, ["faults.control_delay=5"])
+    session = LiveSession(build(scn), duration=1.0)
+    x0 = session.setup.system.state()
+    for _ in range(5):
+        session.step()
+    assert np.array_equal(session.setup.system.state(), x0)  # 5 steps of the zero command
+    session.step()
+    assert not np.array_equal(session.setup.system.state(), x0)

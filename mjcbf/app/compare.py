@@ -155,6 +155,7 @@ def _run_method(
         make_controller,
         resolve_settings,
     )
+    from mjcbf.sim.faults import FaultInjector
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
 
@@ -183,6 +184,8 @@ def _run_method(
         scn.control_dt,
         safety_filter=setup.safety_filter,
         monitor_barriers=setup.barriers,
+        faults=FaultInjector.of(scn.faults, system.n_input),  # every method, the same faults
+        plant=setup.plant,
     )
     err = np.array([system.task_error(zr, z) for zr, z in zip(r.z_ref, r.z, strict=True)]).reshape(
         r.z.shape

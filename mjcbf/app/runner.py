@@ -50,18 +50,11 @@ def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, Setup]:
         scn.control_dt,
         safety_filter=setup.safety_filter,
         monitor_barriers=setup.barriers,
-        faults=fault_injector(scn, setup.system.n_input),
+        faults=FaultInjector.of(scn.faults, setup.system.n_input),
         plant=setup.plant,
     )
     wall = time.perf_counter() - t0
     return rollout, run_metrics(scn, setup, rollout, cbf, wall), setup
-
-
-def fault_injector(scn: Scenario, n_input: int) -> FaultInjector | None:
-    """The run's noise, delay and saturation (None where the scenario has none of them)."""
-    if scn.faults is None or not scn.faults.on_the_loop:
-        return None
-    return FaultInjector(scn.faults, n_input)
 
 
 def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: float) -> dict:

@@ -192,6 +192,11 @@ class LiveSession(Session):
         self.barrier_on = barrier_on and setup.safety_filter is not None
         self.labels = [label for b in setup.barriers for label in b.labels]
         self.steps = 0
+        from mjcbf.sim.faults import FaultInjector
+
+        # the scenario's faults, as mjcbf run applies them (the viewer shows setup.system)
+        self.faults = FaultInjector.of(setup.scenario.faults, setup.system.n_input)
+        self.plant = setup.plant or setup.system
 
     @property
     def t(self) -> float:
@@ -230,21 +235,23 @@ class LiveSession(Session):
 
     def step(self) -> None:
         """One control step; sets ``stop_reason`` instead where the run cannot go on."""
-        system, t = self.setup.system, self.t
-        x = system.state()
+        plant, t = self.plant, self.t
+        x = plant.state()
         if not np.isfinite(x).all():
             self.stop_reason = f"non-finite state at t = {t:.4f} s: {x.tolist()}"
             return
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
-                u, _ = self._inputs(x)
+                u, _ = self._inputs(x if self.faults is None else self.faults.measure(x))
             except NoSolutionFound as exc:
                 self.stop_reason = f"QP failed at t = {t:.4f} s: {exc}"
                 return
             if not np.isfinite(u).all():
                 self.stop_reason = f"non-finite input at t = {t:.4f} s"
                 return
-            system.step(u, self.dt)
+            plant.step(u if self.faults is None else self.faults.actuate(u), self.dt)
+            if plant is not self.setup.system:  # shown: the model at the plant's joints
+                self.setup.system.set_state(plant.state())
         self.steps += 1
 
     def status(self) -> Status:

@@ -26,6 +26,12 @@ __all__ = ["FaultInjector", "FaultsConfig"]
 class FaultInjector:
     """One run's faults: a seeded noise generator and the queue of delayed commands."""
 
+    @classmethod
+    def of(cls, cfg: FaultsConfig | None, n_input: int) -> FaultInjector | None:
+        """The injector of a scenario's ``faults`` (None where it has no noise, delay or
+        saturation: the loop then runs as without faults)."""
+        return cls(cfg, n_input) if cfg is not None and cfg.on_the_loop else None
+
     def __init__(self, cfg: FaultsConfig, n_input: int) -> None:
         self.cfg = cfg
         self._rng = np.random.default_rng(cfg.seed)
