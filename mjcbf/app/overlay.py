@@ -33,6 +33,17 @@ def font(size: int) -> Any:
         return ImageFont.load_default()
 
 
+_MEASURE = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
+
+
+@functools.lru_cache(maxsize=4096)
+def text_box(text: str, size: int) -> tuple[int, int, int, int]:
+    """The bounding box (x0, y0, x1, y1) [px] of ``text`` drawn at (0, 0) in ``font(size)``:
+    a video's labels repeat every frame, so they are measured once."""
+    x0, y0, x1, y1 = _MEASURE.textbbox((0, 0), text, font=font(size))
+    return int(x0), int(y0), int(x1), int(y1)
+
+
 class Canvas:
     """Drawing on one RGB frame (H, W, 3) uint8, in place (``finish`` writes it back)."""
 
@@ -61,13 +72,14 @@ class Canvas:
     ) -> tuple[int, int, int, int]:
         """Lines of text on a translucent box with its top-left corner at (x, y) [px] (its
         bottom-left corner for ``anchor="bottom"``); returns the box (x0, y0, x1, y1)."""
-        f = font(self.px(size))
+        px = self.px(size)
+        f = font(px)
         pad, gap = self.px(6), self.px(3)
         widths, heights = [], []
         for text, _ in lines:
-            x0, y0, x1, y1 = self.draw.textbbox((0, 0), text, font=f)
-            widths.append(int(x1 - x0))
-            heights.append(int(y1 - y0))
+            x0, y0, x1, y1 = text_box(text, px)
+            widths.append(x1 - x0)
+            heights.append(y1 - y0)
         line_h = max(heights, default=0)
         height = len(lines) * (line_h + gap) + pad
         if anchor == "bottom":

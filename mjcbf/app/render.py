@@ -71,17 +71,17 @@ def add_sphere(scene: mujoco.MjvScene, pos: Any, radius: float, rgba: Any) -> No
     scene.ngeom += 1
 
 
+_ZERO3 = np.zeros(3)
+_EYE9 = np.eye(3).ravel()
+
+
 def add_segment(scene: mujoco.MjvScene, p0: Any, p1: Any, width: float, rgba: Any) -> None:
     if scene.ngeom >= scene.maxgeom:
         return
     g = scene.geoms[scene.ngeom]
+    # size, position and frame are the connector's: placeholders until then
     mujoco.mjv_initGeom(
-        g,
-        mujoco.mjtGeom.mjGEOM_CAPSULE,
-        np.zeros(3),
-        np.zeros(3),
-        np.eye(3).ravel(),
-        np.asarray(rgba, dtype=np.float32),
+        g, mujoco.mjtGeom.mjGEOM_CAPSULE, _ZERO3, _ZERO3, _EYE9, np.asarray(rgba, np.float32)
     )
     mujoco.mjv_connector(
         g,
@@ -103,9 +103,12 @@ def add_polyline(
     pts = points[::step]
     if not np.array_equal(pts[-1], points[-1]):
         pts = np.vstack([pts, points[-1]])
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
-        if np.linalg.norm(b - a) > 1e-9:
-            add_segment(scene, a, b, width, rgba)
+    pts = np.asarray(pts, dtype=float)
+    color = np.asarray(rgba, dtype=np.float32)
+    lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    for a, b, length in zip(pts[:-1], pts[1:], lengths.tolist(), strict=True):
+        if length > 1e-9:
+            add_segment(scene, a, b, width, color)
 
 
 def open_mp4_writer(path: str | Path, fps: float, preset: str) -> Any:
@@ -122,6 +125,44 @@ def open_mp4_writer(path: str | Path, fps: float, preset: str) -> Any:
         ffmpeg_params=["-preset", preset, "-crf", "20"],
         ffmpeg_log_level="error",
     )
+
+
+class BackgroundWriter:
+    """An MP4 writer fed from a thread: the pipe to ffmpeg blocks while ffmpeg encodes, and
+    in a thread that wait overlaps the next frame's rendering (a blocked write holds no GIL).
+    At most ``depth`` frames wait; a write error is raised at the next ``append_data`` or at
+    ``close``, which writes what is queued and closes the writer."""
+
+    def __init__(self, writer: Any, depth: int = 4) -> None:
+        import queue
+        import threading
+
+        self._writer = writer
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._drain, name="mp4-writer", daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._writer.append_data(frame)
+                except BaseException as exc:  # raised in the caller's thread
+                    self._error = exc
+
+    def append_data(self, frame: np.ndarray) -> None:
+        """Queue ``frame`` (not copied: the caller must not change it afterwards)."""
+        if self._error is not None:
+            raise self._error
+        self._queue.put(frame)
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        self._writer.close()
+        if self._error is not None:
+            raise self._error
 
 
 def video_options(video: VideoConfig) -> dict:
@@ -241,7 +282,7 @@ def render_panels(
     data = mujoco.MjData(model)
     try:
         with atomic_path(path) as tmp:
-            writer = open_mp4_writer(tmp, fps, preset)
+            writer = BackgroundWriter(open_mp4_writer(tmp, fps, preset))
             try:
                 for k, idx in enumerate(frames):
                     checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
