@@ -201,30 +201,50 @@ def _step(
             return f"QP failed at t = {t:.4f} s: {exc}"
         u = res.u
         rec.h.append(res.h)
-        rec.active.append(res.active)
-        rec.status.append(STATUS_CODES[res.status])
-        rec.time_us.append(res.time_s * 1e6)
-        rec.slack.append(res.slack)
-        rec.violation.append(res.max_violation)
+        _record_filter(rec, res)
     else:
         u = u_ref
         if len(barriers) == 1:
             rec.h.append(barriers[0].evaluate(system, x).h)
         elif barriers:
             rec.h.append(np.concatenate([b.evaluate(system, x).h for b in barriers]))
+    _record_and_step(rec, system, barriers, x, u_ref, z_ref, u, dt)
+    return None
+
+
+def _record_filter(rec: _Record, res: Any) -> None:
+    """The filter's per-step report (its h is recorded by the caller: the truth may differ)."""
+    rec.active.append(res.active)
+    rec.status.append(STATUS_CODES[res.status])
+    rec.time_us.append(res.time_s * 1e6)
+    rec.slack.append(res.slack)
+    rec.violation.append(res.max_violation)
+
+
+def _record_and_step(
+    rec: _Record,
+    plant: ControlAffineSystem,
+    barriers: list[Barrier],
+    x: np.ndarray,
+    u_ref: np.ndarray,
+    z_ref: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+) -> None:
+    """Record the step's state, references, task point, phi and applied input u on the
+    plant, then step the plant (and record its substeps)."""
     rec.x.append(x)
     if rec.mujoco:
-        rec.qpos.append(system.data.qpos.copy())
+        rec.qpos.append(plant.data.qpos.copy())
     rec.u_ref.append(_kept(u_ref))
     rec.z_ref.append(_kept(z_ref))
-    rec.z.append(_kept(system.task(x)))
-    rec.phi.append(_kept(system.compute_phi(x)))
+    rec.z.append(_kept(plant.task(x)))
+    rec.phi.append(_kept(plant.compute_phi(x)))
     rec.u.append(u if u is not u_ref else rec.u_ref[-1])
-    system.step(u, dt)
-    subs = system.substep_states
+    plant.step(u, dt)
+    subs = plant.substep_states
     if subs is not None:
-        _record_substeps(rec, system, barriers, subs)
-    return None
+        _record_substeps(rec, plant, barriers, subs)
 
 
 def _faulty_step(
@@ -254,29 +274,14 @@ def _faulty_step(
         except NoSolutionFound as exc:
             return f"QP failed at t = {t:.4f} s: {exc}"
         command = res.u
-        rec.active.append(res.active)
-        rec.status.append(STATUS_CODES[res.status])
-        rec.time_us.append(res.time_s * 1e6)
-        rec.slack.append(res.slack)
-        rec.violation.append(res.max_violation)
+        _record_filter(rec, res)
     else:
         command = u_ref
     u = faults.actuate(command) if faults is not None else command
     if barriers:  # the truth: the barriers at the plant's state, on the plant
         rec.h.append(np.concatenate([b.values(plant, x) for b in barriers]))
-    rec.x.append(x)
-    if rec.mujoco:
-        rec.qpos.append(plant.data.qpos.copy())
-    rec.u_ref.append(np.array(u_ref))
-    rec.z_ref.append(np.array(z_ref))
-    rec.z.append(np.array(plant.task(x)))
-    rec.phi.append(np.array(plant.compute_phi(x)))
-    rec.u.append(np.array(u, dtype=float))
     rec.u_command.append(np.array(command, dtype=float))
-    plant.step(u, dt)
-    subs = plant.substep_states
-    if subs is not None:
-        _record_substeps(rec, plant, barriers, subs)
+    _record_and_step(rec, plant, barriers, x, u_ref, z_ref, u, dt)
     return None
 
 
