@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-#: a limit this large clips nothing: the sweeps' way of saying "no saturation"
-NO_LIMIT = 1e8
+#: [ms] control_dt of both swept scenarios (a delay of k steps is k times this)
+CONTROL_DT_MS = 10
 
 
 @dataclass(frozen=True)
@@ -39,13 +39,17 @@ class Table:
     sigma_of: str
 
 
+def _delay(row: dict[str, str]) -> str:
+    k = int(float(row["faults.control_delay"]))
+    return f"{k} step{'s' if k > 1 else ''} ({CONTROL_DT_MS * k} ms)"
+
+
 def _two_link_magnitude(row: dict[str, str]) -> str:
     fault = row["fault"]
     if fault == "measurement_noise":
         return f"{float(row['faults.measurement_noise']):g} rad"
     if fault == "control_delay":
-        k = int(float(row["faults.control_delay"]))
-        return f"{k} step{'s' if k > 1 else ''} ({10 * k} ms)"
+        return _delay(row)
     if fault == "actuator_limit":
         return f"{float(row['faults.actuator_limit']):g} rad/s"
     if fault == "link_scale":
@@ -59,8 +63,7 @@ def _needle_magnitude(row: dict[str, str]) -> str:
         v = _vector(row, "faults.measurement_noise")
         return f"{v[0] * 1e3:g} mm, {v[2]:g} rad"
     if fault == "control_delay":
-        k = int(float(row["faults.control_delay"]))
-        return f"{k} step{'s' if k > 1 else ''} ({10 * k} ms)"
+        return _delay(row)
     if fault == "actuator_limit":
         return f"{float(row['faults.actuator_limit']):g} A"
     if fault == "coil_moment":

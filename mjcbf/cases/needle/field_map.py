@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from mjcbf.cases.needle.magnetics import CoilArray
 from mjcbf.cases.needle.npz_cache import (
     BadMapFile,
+    cached,
     check_layout,
     load_entry,
     verify_checksum,
@@ -360,24 +361,11 @@ def build_field_map(
     written.
     """
     key = field_map_key(coils, winding, grid)
+
+    def compute() -> FieldMap:
+        samples = compute_solenoid_fields(coils, winding, grid.node_points(), progress=progress)
+        values = samples.reshape(grid.nodes, grid.nodes, _N_FIELDS, coils.count)
+        return FieldMap(grid, values, coils, winding, key=key)
+
     cache_file = _cache_path(cache_dir, key) if cache_dir is not None else None
-    if cache_file is not None and os.path.lexists(cache_file):
-        try:
-            cached = FieldMap.load(cache_file)
-            if cached.key != key:  # the file name holds only a key prefix
-                raise BadMapFile("holds the map of other inputs (its stored key differs)")
-        except BadMapFile as exc:
-            if warn is not None:
-                warn(f"{cache_file}: {exc}; rebuilt")
-        else:
-            return cached
-    samples = compute_solenoid_fields(coils, winding, grid.node_points(), progress=progress)
-    values = samples.reshape(grid.nodes, grid.nodes, _N_FIELDS, coils.count)
-    fmap = FieldMap(grid, values, coils, winding, key=key)
-    if cache_file is not None:
-        try:
-            fmap.save(cache_file)
-        except OSError as exc:  # a read-only or full cache: the map is still good
-            if warn is not None:
-                warn(f"{cache_file}: cannot write ({exc.strerror or exc}); the map is not cached")
-    return fmap
+    return cached(cache_file, key, FieldMap.load, compute, warn)[0]

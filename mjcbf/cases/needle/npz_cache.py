@@ -17,7 +17,7 @@ import tempfile
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from mjcbf.io import publish
 __all__ = [
     "BadMapFile",
     "atomic_temp",
+    "cached",
     "check_layout",
     "checksum",
     "load_entry",
@@ -36,6 +37,17 @@ __all__ = [
 ]
 
 T = TypeVar("T")
+
+
+class Entry(Protocol):
+    """What a cached map offers: its full key and a writer."""
+
+    key: str
+
+    def save(self, path: str | os.PathLike[str]) -> Path: ...
+
+
+E = TypeVar("E", bound=Entry)
 MAX_ENTRY_BYTES = 1 << 30  # an entry's arrays, uncompressed: above any map's (sanity bound)
 
 
@@ -126,3 +138,34 @@ def load_entry(path: str | os.PathLike[str], parse: Callable[[dict[str, np.ndarr
         raise BadMapFile(f"unreadable ({type(exc).__name__}: {exc})") from None
     except zipfile.BadZipFile as exc:
         raise BadMapFile(f"not a complete .npz file ({exc})") from None
+
+
+def cached(
+    cache_file: Path | None,
+    key: str,
+    load: Callable[[Path], E],
+    build: Callable[[], E],
+    warn: Callable[[str], None] | None = None,
+) -> tuple[E, bool]:
+    """(the entry, whether it came from the cache): ``load(cache_file)`` when the file holds
+    the entry of ``key``, else ``build()`` written to ``cache_file``. A bad entry is rebuilt
+    and one that cannot be written is not cached, each with one ``warn`` line."""
+    if cache_file is not None and os.path.lexists(cache_file):
+        try:
+            entry = load(cache_file)
+            # The file name holds only a key prefix; the stored full key rules out collisions.
+            if entry.key != key:
+                raise BadMapFile("holds the map of other inputs (its stored key differs)")
+        except BadMapFile as exc:
+            if warn is not None:
+                warn(f"{cache_file}: {exc}; rebuilt")
+        else:
+            return entry, True
+    entry = build()
+    if cache_file is not None:
+        try:
+            entry.save(cache_file)
+        except OSError as exc:  # e.g. a read-only or full cache: the map is still good
+            if warn is not None:
+                warn(f"{cache_file}: cannot write ({exc.strerror or exc}); the map is not cached")
+    return entry, False

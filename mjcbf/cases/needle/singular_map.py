@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from mjcbf.cases.needle.magnetics import CoilArray, CoilField, compute_actuation_matrix
 from mjcbf.cases.needle.npz_cache import (
     BadMapFile,
+    cached,
     check_layout,
     load_entry,
     verify_checksum,
@@ -314,49 +315,37 @@ def build_singular_map(
     """
     token = field.cache_token() if field is not None else {}
     key = map_cache_key(coils, needle_moment, c_t, c_r, grid, threshold, token)
-    cache_file = _cache_path(cache_dir, key) if cache_dir is not None else None
-    if cache_file is not None and os.path.lexists(cache_file):
-        try:
-            cached = SingularMap.load(cache_file)
-            # The file name holds only a key prefix; the stored full key rules out collisions.
-            if cached.key != key:
-                raise BadMapFile("holds the map of other inputs (its stored key differs)")
-        except BadMapFile as exc:
-            if warn is not None:
-                warn(f"{cache_file}: {exc}; rebuilt")
-        else:
-            if progress is not None:
-                progress(1.0)
-            return cached
 
-    poses = grid.poses()
-    sigma = compute_sigma_min(coils, poses, needle_moment, c_t, c_r, progress=progress, field=field)
-    below = sigma < threshold
-    parameters = {
-        "coil_positions": coils.positions.tolist(),
-        "coil_moments_per_amp": coils.moments_per_amp.tolist(),
-        "needle_moment": float(needle_moment),
-        "c_t": float(c_t),
-        "c_r": float(c_r),
-        **token,
-    }
-    smap = SingularMap(
-        points=poses[below],
-        sigma=sigma[below],
-        threshold=float(threshold),
-        grid=grid,
-        grid_sigma_min=float(sigma.min()) if sigma.size else float("nan"),
-        grid_sigma_max=float(sigma.max()) if sigma.size else float("nan"),
-        grid_size=int(sigma.size),
-        parameters=parameters,
-        key=key,
-    )
-    if cache_file is not None:
-        try:
-            smap.save(cache_file)
-        except OSError as exc:  # e.g. a read-only or full cache: the map is still good
-            if warn is not None:
-                warn(f"{cache_file}: cannot write ({exc.strerror or exc}); the map is not cached")
+    def compute() -> SingularMap:
+        poses = grid.poses()
+        sigma = compute_sigma_min(
+            coils, poses, needle_moment, c_t, c_r, progress=progress, field=field
+        )
+        below = sigma < threshold
+        parameters = {
+            "coil_positions": coils.positions.tolist(),
+            "coil_moments_per_amp": coils.moments_per_amp.tolist(),
+            "needle_moment": float(needle_moment),
+            "c_t": float(c_t),
+            "c_r": float(c_r),
+            **token,
+        }
+        return SingularMap(
+            points=poses[below],
+            sigma=sigma[below],
+            threshold=float(threshold),
+            grid=grid,
+            grid_sigma_min=float(sigma.min()) if sigma.size else float("nan"),
+            grid_sigma_max=float(sigma.max()) if sigma.size else float("nan"),
+            grid_size=int(sigma.size),
+            parameters=parameters,
+            key=key,
+        )
+
+    cache_file = _cache_path(cache_dir, key) if cache_dir is not None else None
+    smap, from_cache = cached(cache_file, key, SingularMap.load, compute, warn)
+    if from_cache and progress is not None:
+        progress(1.0)
     return smap
 
 
