@@ -17,6 +17,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from mjcbf.app.arguments import add_set_argument
 from mjcbf.exceptions import ScenarioError, VideoUnavailable
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -24,7 +25,6 @@ ERROR_CHARS = 900  # of an error line: with 'mjcbf: error: ', within 1 kB whatev
 
 Command = Callable[[argparse.Namespace], int]
 SCENARIO_HELP = "scenario file (YAML; see scenarios/)"
-SET_HELP = "override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -120,14 +120,7 @@ def _add_run_parser(sub: Any) -> None:
         "video.layout); single: the run alone",
     )
     r.add_argument("--no-cbf", action="store_true", help="run the nominal controller only")
-    r.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help=SET_HELP,
-    )
+    add_set_argument(r)
 
 
 def _add_inspect_parser(sub: Any) -> None:
@@ -142,14 +135,7 @@ def _add_inspect_parser(sub: Any) -> None:
         help="the state x, one value per component (e.g. the joint angles [rad])",
     )
     i.add_argument("--json", action="store_true", help="machine-readable output (strict JSON)")
-    i.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help=SET_HELP,
-    )
+    add_set_argument(i)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

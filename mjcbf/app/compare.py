@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
+from mjcbf.app.arguments import add_set_argument
 from mjcbf.scenario.model import Scenario
 
 if TYPE_CHECKING:
@@ -47,14 +48,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="DIR",
         help="output root (default runs/): writes DIR/<scenario name>-compare/",
     )
-    c.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, e.g. --set baselines.dls_damping=0.1 (repeatable)",
-    )
+    add_set_argument(c, "baselines.dls_damping=0.1")
     c.add_argument(
         "--methods",
         default=None,

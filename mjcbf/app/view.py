@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mjcbf.app.arguments import add_set_argument
 from mjcbf.exceptions import NoSolutionFound, ScenarioError
 
 if TYPE_CHECKING:
@@ -86,14 +87,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="PNG",
         help="at the end, save the screen as a PNG and close the viewer (for tests and docs)",
     )
-    v.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, e.g. --set barrier.eps=0.02 (repeatable)",
-    )
+    add_set_argument(v)
     return v
 
 

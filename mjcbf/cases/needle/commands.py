@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mjcbf.app.arguments import add_set_argument
+
 EXIT_OK = 0
 COIL_MODEL_CHOICES = ("dipole", "solenoid", "both")
 
@@ -23,14 +25,7 @@ def add_map_parser(subparsers: Any) -> None:
         metavar="DIR",
         help="output directory (default runs/<scenario name>-map/)",
     )
-    mp.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, e.g. --set barrier.map.nx=41 (repeatable)",
-    )
+    add_set_argument(mp, "barrier.map.nx=41")
     mp.add_argument(
         "--coil-model",
         choices=COIL_MODEL_CHOICES,
