@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjcbf import kernels
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.linalg import singular_values
 from mjcbf.singularity import gram_side
@@ -53,6 +54,7 @@ class EigenvalueBarrier(Barrier):
         self.side = gram_side(d, m)
         self.n_rows = min(d, m)
         self.labels = [f"lambda_{i + 1}" for i in range(self.n_rows)]
+        self._kernel = kernels.compiled().eigenvalue_rows if kernels.wanted(d, m) else None
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         return eigenvalue_display(self.eps, units)
@@ -60,6 +62,9 @@ class EigenvalueBarrier(Barrier):
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         u, s, vt = system.phi_svd(x)  # (d, k), (k,) descending, (k, m)
         dphi = system.compute_phi_derivatives(x)  # (n, d, m)
+        if self._kernel is not None:  # the same in one compiled call (mjcbf.kernels)
+            h, grad = self._kernel(u, s, vt, dphi, self.eps)
+            return BarrierValues(h=h, grad=grad)
         # s_i u_i^T dphi_j v_i for every (i, j), then ascending order
         grad = np.einsum("jim,im->ij", (u * s).T @ dphi, vt)[::-1]
         grad *= 2.0

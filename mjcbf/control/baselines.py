@@ -145,7 +145,7 @@ class DampedLeastSquaresController(_Nominal):
         self.lam2 = float(damping) ** 2
 
     def command(self, x, phi, v):
-        return damped_solve(phi, v, self.lam2)
+        return damped_solve(phi, v, self.lam2) if self.lam2 > 0.0 else self.pinv_times(x, v)
 
 
 class AdaptiveDampedLeastSquaresController(_Nominal):
@@ -160,7 +160,8 @@ class AdaptiveDampedLeastSquaresController(_Nominal):
         return self.lambda_max2 * (1.0 - (w / self.w0) ** 2) if w < self.w0 else 0.0
 
     def command(self, x, phi, v):
-        return damped_solve(phi, v, self.damping2(phi))
+        lam2 = self.damping2(phi)
+        return damped_solve(phi, v, lam2) if lam2 > 0.0 else self.pinv_times(x, v)
 
 
 def manipulability_gradient(system: ControlAffineSystem, x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -181,9 +182,9 @@ class NullSpaceManipulabilityController(_Nominal):
         self._eye = np.eye(system.n_input)
 
     def command(self, x, phi, v):
-        pinv = np.linalg.pinv(phi)
-        u = pinv @ v
+        u = self.pinv_times(x, v)
         if self.gain > 0.0 and phi.shape[0] < phi.shape[1]:
+            pinv = np.linalg.pinv(phi)
             _, grad = manipulability_gradient(self.system, x)
             u = u + self.gain * (self._eye - pinv @ phi) @ (self.system.input_matrix(x).T @ grad)
         return u
@@ -217,7 +218,7 @@ class VelocityScalingController(_Nominal):
         return min(max((sigma - self.stop) / (self.start - self.stop), 0.0), 1.0)
 
     def command(self, x, phi, v):
-        u = np.linalg.pinv(phi) @ v
+        u = self.pinv_times(x, v)
         return self.scale(x, u) * u
 
 

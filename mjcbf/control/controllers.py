@@ -6,8 +6,9 @@ from typing import Any
 
 import numpy as np
 
+from mjcbf import kernels
 from mjcbf.control.references import Reference
-from mjcbf.linalg import pinv_from_svd
+from mjcbf.linalg import PINV_RCOND, pinv_from_svd
 from mjcbf.systems.base import ControlAffineSystem
 
 
@@ -22,6 +23,9 @@ class TaskSpaceController:
         self.system = system
         self.reference = reference
         self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (system.n_task,)).copy()
+        # phi^+ zdot in one compiled call where the SVD is the kernel's (mjcbf.kernels)
+        fast = kernels.wanted(system.n_task, system.n_input)
+        self._pinv_times = kernels.compiled().pinv_times if fast else None
 
     def task_velocity(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(z_ref, desired task velocity) at time t [s] and state x."""
@@ -35,6 +39,13 @@ class TaskSpaceController:
         sys = self.system
         if not sys.driftless:
             zdot_des = zdot_des - sys.task_jacobian(x) @ sys.drift(x)
-        # numpy.linalg.pinv's arithmetic, from the SVD the system caches for this state
-        u_ref = pinv_from_svd(*sys.phi_svd(x)) @ zdot_des
-        return u_ref, z_ref
+        return self.pinv_times(x, zdot_des), z_ref
+
+    def pinv_times(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """phi(x)^+ v (m,), from the SVD the system caches for this state: numpy.linalg.pinv's
+        arithmetic, or the compiled kernel's for 3x3 and larger phi where numba is installed.
+        The baselines' plain pseudo-inverse steps come here too, so methods that agree on
+        paper agree bit for bit."""
+        if self._pinv_times is not None:
+            return self._pinv_times(*self.system.phi_svd(x), v, PINV_RCOND)
+        return pinv_from_svd(*self.system.phi_svd(x)) @ v

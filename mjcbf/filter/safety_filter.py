@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjcbf import kernels
 from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import ModelError, NoSolutionFound, QpError
@@ -208,6 +209,15 @@ class SafetyFilter:
             self._C[:, m] = 1.0
             self._H[m, m] = 1.0
             self._g[m] = slack_penalty
+        # The QP's assembly as one compiled call where numba is installed (mjcbf.kernels)
+        self._assemble = self._margins = self._least_margin = None
+        if kernels.wanted(d, m):
+            self._assemble = kernels.compiled().assemble_qp
+            self._margins = kernels.compiled().clipped_margins
+            self._least_margin = kernels.compiled().least_margin
+        self._assembled_finite = False
+        self._weight_c = np.ascontiguousarray(self.weight)
+        self._gamma_c = np.zeros((m, m)) if self.gamma_reg is None else self.gamma_reg.copy()
 
     # ----------------------------------------------------------------------------------------
     def compute_cost_matrix(self, x: np.ndarray) -> np.ndarray:
@@ -270,6 +280,29 @@ class SafetyFilter:
     def _fill(self, x: np.ndarray, v: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Write the normalized QP into the reused buffers; returns the row scales (k,)."""
         m = self._m
+        if self._assemble is not None:
+            scale = np.empty(self.n_rows)
+            flags = self._assemble(
+                A,
+                b,
+                self.system.compute_phi(x),
+                self._weight_c,
+                self._gamma_c,
+                self.regularization,
+                v,
+                self._C,
+                self._l,
+                self._H,
+                self._g,
+                scale,
+            )
+            self._assembled_finite = not flags & kernels.NOT_FINITE
+            self._any_unreachable = bool(flags & kernels.UNREACHABLE)
+            if self._any_unreachable:  # rare: the rows' own norms tell which
+                self._unreachable = np.sqrt(np.einsum("ij,ij->i", A, A)) < 1e-12
+            else:
+                self._unreachable = self._no_rows
+            return scale
         scale = np.sqrt(np.einsum("ij,ij->i", A, A))
         # rows no input can change (rare: the mask is made only when there is one)
         self._any_unreachable = bool(scale.min() < 1e-12)
@@ -325,9 +358,12 @@ class SafetyFilter:
         # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
         # Checked on the raw rows, before the cost is even formed (positive row scaling does not
         # change which rows hold).
-        margin = A @ v
-        margin -= b
-        least = float(margin.min())
+        if self._least_margin is not None:
+            least = self._least_margin(A, b, v)
+        else:
+            margin = A @ v
+            margin -= b
+            least = float(margin.min())
         if least >= 0.0 and (not self.has_bounds or self._within_bounds(v)):
             return _exact(v.copy(), h, self._no_rows, "inactive", t0)
         if self._one_row:
@@ -393,6 +429,12 @@ class SafetyFilter:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """(u, C u - l): the input part of a solver's answer clipped into the bounds (the solver
         meets them only to its tolerance) and its normalized row margins; None if not finite."""
+        if self._margins is not None:  # the same in one compiled call
+            u, margin = np.empty(self._m), np.empty(self.n_rows)
+            bounds = self.lower, self.upper, self.has_bounds
+            if not self._margins(x, *bounds, Cu, self._l, u, margin):
+                return None
+            return u, margin
         u = x[: self._m]
         if not _all_finite(u):
             return None
@@ -413,13 +455,19 @@ class SafetyFilter:
         # Cheap first: a finite least margin of the raw rows at v (A v - b) means v, A and b hold
         # no NaN and no inf that reaches a row; a finite sum of the normalized rows, none in
         # them (nor so in l = b / scale). The exact checks run only when that fails.
-        cheap = math.isfinite(least_margin) and math.isfinite(Cu.sum())
+        # (The compiled assembly has already summed C, l's NaNs and H: one flag.)
+        if self._assemble is not None and self._assembled_finite:
+            cheap = math.isfinite(least_margin)
+        else:
+            cheap = math.isfinite(least_margin) and math.isfinite(Cu.sum())
         if not cheap and not (
             np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()
         ):
             return "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
         # e.g. phi^T W phi overflowed: ProxSuite never returns (one sum first, as above)
-        if not math.isfinite(self._H.sum()) and not np.isfinite(self._H).all():
+        if not (self._assemble is not None and self._assembled_finite) and (
+            not math.isfinite(self._H.sum()) and not np.isfinite(self._H).all()
+        ):
             return "non_finite_cost"
         if self.slack_penalty is not None:
             return None

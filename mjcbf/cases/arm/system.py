@@ -20,6 +20,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from mjcbf import kernels
 from mjcbf.cases.arm.orientation import (
     POSITION_COMPONENTS,
     TASK_COMPONENTS,
@@ -108,6 +109,8 @@ class MujocoArm(ControlAffineSystem):
         )
         # rotation-vector entry (0-2) of each rotation row, for the SO(3) error
         self._rot_axes = self._axes[rot] - 3
+        self._rot_index_i64 = np.array(rot, dtype=np.int64)
+        self._rot_axes_i64 = self._rot_axes.astype(np.int64)
 
         self.n_state = self.n_input = len(self.joint_ids)
         self.n_task = len(self.components)
@@ -128,6 +131,10 @@ class MujocoArm(ControlAffineSystem):
         # qvel = u in one assignment when the chosen joints are all the model's dofs, in order
         self._all_dofs = bool(np.array_equal(self.dof_adr, np.arange(model.nv)))
         self._derivatives = JacobianDerivatives(model, self.dof_adr, self._axes)
+        # the SVD: the compiled Jacobi kernel for 3x3 and up where numba is installed
+        fast = kernels.wanted(self.n_task, self.n_input)
+        self._svd_of = kernels.SmallSvd(self.n_task, self.n_input) if fast else svd_thin
+        self._pose_error = kernels.compiled().pose_error if rot and fast else None
         if plant not in PLANTS:
             raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
         self.plant = plant
@@ -303,6 +310,16 @@ class MujocoArm(ControlAffineSystem):
         """z_ref - z for position rows; the rotation vector of R_ref R^T for rotation rows."""
         if not self._has_rotation:
             return z_ref - z
+        if self._pose_error is not None:  # the same in one compiled call
+            err = np.empty(self.n_task)
+            self._pose_error(
+                np.asarray(z_ref, dtype=float),
+                np.asarray(z, dtype=float),
+                self._rot_index_i64,
+                self._rot_axes_i64,
+                err,
+            )
+            return err
         err = np.asarray(z_ref, dtype=float) - z
         rot = self.rotation_index
         r_ref, r = [0.0] * 3, [0.0] * 3
@@ -320,7 +337,7 @@ class MujocoArm(ControlAffineSystem):
         """Thin SVD (U, s, Vt) of phi(x) = J(x), cached per state (read-only)."""
         self._prepare(x)
         if self._svd is None:
-            self._svd = svd_thin(self._J)
+            self._svd = self._svd_of(self._J)
             for a in self._svd:
                 a.flags.writeable = False
         return self._svd
@@ -511,11 +528,20 @@ class JacobianDerivatives:
         )  # the chosen dofs' Jacobian columns: a view when they are the first n
         self._blocks = _twist_blocks()
         self._all_rows = bool(np.array_equal(self.rows, np.arange(6)))
+        fast = kernels.wanted(len(self.rows), n)
+        self._kernel = kernels.compiled().jacobian_derivatives if fast else None
+        self._turns_2d = np.ascontiguousarray(turns)
+        self._dof_cols = np.ascontiguousarray(self.dofs, dtype=np.int64)
+        self._rows_i64 = np.ascontiguousarray(self.rows, dtype=np.int64)
 
     def __call__(self, jac: np.ndarray) -> np.ndarray:
         """dJ/dq_k (n, d, n) of the task rows (a new array), from the point's full Jacobian
         ``jac`` (6, nv): linear rows first."""
         n = self.n
+        if self._kernel is not None:
+            out = np.empty((n, self.rows.size, n))
+            self._kernel(jac, self._dof_cols, self._turns_2d, self._rows_i64, out)
+            return out
         cols = jac[:, self._cols]  # (6, n): v_i over w_i
         # per joint k: X_k = diag([w_k]x, [w_k]x) and Y_k = [[0, [-v_k]x], [0, 0]], so that
         # X_k J_i = (w_k x v_i, w_k x w_i) and Y_k J_i = (w_i x v_k, 0)
