@@ -226,8 +226,8 @@ def _compile() -> Any:
         """The filter's normalized QP in place (see SafetyFilter._fill): scale_i = |a_i|
         (1 where below 1e-12), C[:, :m] = a / scale, l = b / scale (at least -1e20 where b is
         -inf), H[:m, :m] = Q / (trace Q / m) + reg I with Q = phi^T W phi + gamma (I when Q is
-        0), g[:m] = -H v. Returns UNREACHABLE if a row has no input gradient, plus
-        NOT_FINITE if C or H holds an inf or NaN (or l a NaN)."""
+        0), g[:m] = -H v. Returns (flags, size): UNREACHABLE if a row has no input gradient,
+        plus NOT_FINITE if C or H holds an inf or NaN (or l a NaN); size = max(|v|, l, 0)."""
         k, m = a.shape
         d = phi.shape[0]
         unreachable = False
@@ -281,26 +281,37 @@ def _compile() -> Any:
                 total += hij
                 acc += hij * v[j]
             g[i] = -acc
-        return (UNREACHABLE if unreachable else 0) | (0 if math.isfinite(total) else NOT_FINITE)
+        # the size of the answer (see SafetyFilter.filter): |v| or a row's demand
+        size = 0.0
+        for j in range(m):
+            size = max(size, abs(v[j]))
+        for i in range(k):
+            size = max(size, l[i])
+        flags = (UNREACHABLE if unreachable else 0) | (0 if math.isfinite(total) else NOT_FINITE)
+        return flags, size
 
     @jit
     def clipped_margins(x, lower, upper, bounded, C, l, u, margin):  # pragma: no cover
         """u = x[:m] clipped into [lower, upper] (when bounded) and margin = C[:, :m] u - l
-        (see SafetyFilter._clipped_margins). False when x[:m] is not finite."""
+        (see SafetyFilter._clipped_margins); returns the least margin (+inf without rows), NaN
+        when x[:m] is not finite."""
         m = u.shape[0]
         for j in range(m):
             xj = x[j]
             if not math.isfinite(xj):
-                return False
+                return math.nan
             if bounded:
                 xj = min(max(xj, lower[j]), upper[j])
             u[j] = xj
+        worst = math.inf
         for i in range(C.shape[0]):
             acc = 0.0
             for j in range(m):
                 acc += C[i, j] * u[j]
-            margin[i] = acc - l[i]
-        return True
+            mi = acc - l[i]
+            margin[i] = mi
+            worst = min(worst, mi)
+        return worst
 
     @jit
     def pinv_times(u, s, vt, z, rcond):  # pragma: no cover - compiled

@@ -216,6 +216,7 @@ class SafetyFilter:
             self._margins = kernels.compiled().clipped_margins
             self._least_margin = kernels.compiled().least_margin
         self._assembled_finite = False
+        self._size = 0.0  # max(|v|, the rows' demands), from the compiled assembly
         self._weight_c = np.ascontiguousarray(self.weight)
         self._gamma_c = np.zeros((m, m)) if self.gamma_reg is None else self.gamma_reg.copy()
 
@@ -282,7 +283,7 @@ class SafetyFilter:
         m = self._m
         if self._assemble is not None:
             scale = np.empty(self.n_rows)
-            flags = self._assemble(
+            flags, self._size = self._assemble(
                 A,
                 b,
                 self.system.compute_phi(x),
@@ -380,12 +381,15 @@ class SafetyFilter:
         m = self._m
         Cu = self._C[:, :m]
         # The size of the answer: v, or a row's demand (a negative bound demands nothing).
-        sigma = max(max(map(abs, v.tolist())), float(self._l.max(initial=0.0)))
+        if self._assemble is not None:
+            sigma = self._size  # the compiled assembly's
+        else:
+            sigma = max(max(map(abs, v.tolist())), float(self._l.max(initial=0.0)))
         l_qp, lb_qp = self._without_unreachable_rows()
         sol = self._solve(self.solver, self._H, self._g, self._C, l_qp, lb_qp, self._ub, sigma)
         slack = max(float(sol.x[m]), 0.0) if self.slack_penalty is not None else 0.0
         checked = self._clipped_margins(sol.x, Cu) if sol.solved else None
-        if checked is None or -float(checked[1].min()) > slack + ACCURACY * max(1.0, sigma):
+        if checked is None or -checked[2] > slack + ACCURACY * max(1.0, sigma):
             # The solver failed, or its answer fails a row: never applied. The fallback
             # (counted): the least violation any input within the bounds can reach, by an LP,
             # then the input closest to v at that violation.
@@ -402,8 +406,7 @@ class SafetyFilter:
             self.fallback_steps += 1
             checked = self._clipped_margins(x, Cu)
             assert checked is not None  # the fallback's answers are finite
-        u, margin = checked
-        worst = float(margin.min())
+        u, margin, worst = checked
         relaxed = slack > self.active_tolerance
         return FilterResult(
             u=u,
@@ -426,22 +429,22 @@ class SafetyFilter:
 
     def _clipped_margins(
         self, x: np.ndarray, Cu: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """(u, C u - l): the input part of a solver's answer clipped into the bounds (the solver
-        meets them only to its tolerance) and its normalized row margins; None if not finite."""
+    ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """(u, C u - l, its least entry): the input part of a solver's answer clipped into the
+        bounds (the solver meets them only to its tolerance) and its normalized row margins;
+        None if not finite."""
         if self._margins is not None:  # the same in one compiled call
             u, margin = np.empty(self._m), np.empty(self.n_rows)
             bounds = self.lower, self.upper, self.has_bounds
-            if not self._margins(x, *bounds, Cu, self._l, u, margin):
-                return None
-            return u, margin
+            worst = self._margins(x, *bounds, Cu, self._l, u, margin)
+            return None if math.isnan(worst) else (u, margin, worst)
         u = x[: self._m]
         if not _all_finite(u):
             return None
         u = np.minimum(np.maximum(u, self.lower), self.upper) if self.has_bounds else u.copy()
         margin = Cu @ u
         margin -= self._l
-        return u, margin
+        return u, margin, float(margin.min(initial=np.inf))
 
     def _problem(self, h: np.ndarray, scale: np.ndarray, v: np.ndarray) -> CbfProblem:
         return CbfProblem(self._H, self._g, self._C, self._l, self._lb, self._ub, h, scale, v)
