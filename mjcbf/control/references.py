@@ -26,8 +26,11 @@ class WaypointReference:
             raise ValueError("at least one waypoint is required")
         self.waypoints = list(waypoints)
         self._ends = [float(w.until) for w in self.waypoints]
+        # read-only: the loop records a target as it is, without a copy
         self._targets = np.array([w.target for w in self.waypoints], dtype=float)
+        self._targets.flags.writeable = False
         self._zero = np.zeros(self._targets.shape[1])
+        self._zero.flags.writeable = False
 
     def segment(self, t: float) -> int:
         """Index of the active waypoint at time t [s]."""

@@ -36,6 +36,14 @@ from mjcbf.qp import INF, QpSolution, QpSolver
 def _project_2(H: np.ndarray, v0: float, v1: float, a: np.ndarray, b: float):
     """project_onto_row for two inputs, in plain floats; v = (v0, v1)."""
     (h00, h01), (h10, h11) = H.tolist()
+    return project_2(h00, h01, h10, h11, v0, v1, a, b)
+
+
+def project_2(
+    h00: float, h01: float, h10: float, h11: float, v0: float, v1: float, a: np.ndarray, b: float
+):
+    """project_onto_row for two inputs with H = [[h00, h01], [h10, h11]] and v = (v0, v1)
+    given as floats."""
     a0, a1 = a.tolist()
     gap = b - (a0 * v0 + a1 * v1)
     if not gap > 0.0:

@@ -41,7 +41,7 @@ from mjcbf import kernels
 from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import ModelError, NoSolutionFound, QpError
-from mjcbf.filter.active_set import GuessThenSolve, project_onto_row
+from mjcbf.filter.active_set import GuessThenSolve, project_2, project_onto_row
 from mjcbf.qp import INF, QpSolution, QpSolver, make_solver
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -507,6 +507,14 @@ class SafetyFilter:
         if aa < 1e-24:
             return None
         Q = self.compute_cost_matrix(x)
+        if self._m == 2:  # the same operations in plain floats (numpy's calls cost ~1 us each)
+            (q00, q01), (q10, q11) = Q.tolist()
+            q_scale = (q00 + q11) / 2  # the trace's sum and division, bit for bit
+            if q_scale > 0:
+                q00, q01, q10, q11 = q00 / q_scale, q01 / q_scale, q10 / q_scale, q11 / q_scale
+            reg = self.regularization  # + reg I: diagonal + reg, off-diagonal + 0.0
+            v0, v1 = v.tolist()
+            return project_2(q00 + reg, q01 + 0.0, q10 + 0.0, q11 + reg, v0, v1, a, b)
         q_scale = Q.trace() / self._m
         if q_scale > 0:
             Q /= q_scale
