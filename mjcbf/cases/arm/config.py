@@ -43,12 +43,18 @@ class ArmConfig:
     plant_given: bool = False
 
     def arm(self, data: Any = None) -> MujocoArm:
-        """A MujocoArm of the model as read (the shared probe model: for kinematics only)."""
+        """A MujocoArm of the model as read (the shared probe model: for kinematics only;
+        without ``data``, the probe arm shared by every scenario of this model and task)."""
         from mjcbf.cases.arm.system import MujocoArm
         from mjcbf.models import probe_model
 
+        model = probe_model(self.model, "", "system.model")
+        if data is None:
+            return _probe_arm(
+                model, self.site, self.chosen_joints, self.components, self.body, self.offset
+            )
         return MujocoArm(
-            probe_model(self.model, "", "system.model"),
+            model,
             site=self.site,
             joints=self.chosen_joints,
             components=self.components,
@@ -113,19 +119,41 @@ def parse_arm(sec: Section, base: Path) -> ArmConfig:
     return cfg
 
 
-def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
-    """The probe arm; a ModelError becomes the error of the key it is about."""
+#: probe arms by (model, task point, joints, components): a sweep reads one scenario per run,
+#: and each arm makes two MjData (~0.5 ms each in the bindings)
+_PROBE_ARMS: dict[tuple, MujocoArm] = {}
+_MAX_PROBE_ARMS = 16
+
+
+def _probe_arm(model: Any, site, joints, components, body, offset) -> MujocoArm:
+    """The shared probe arm of ``model`` (for names, ranges and forward kinematics only: a
+    caller sets the state it reads)."""
     from mjcbf.cases.arm.system import MujocoArm
 
-    try:
-        return MujocoArm(
-            model,
-            site=cfg.site,
-            joints=cfg.joints,
-            components=cfg.components,
-            body=cfg.body,
-            offset=cfg.offset,
+    key = (
+        id(model),
+        site,
+        None if joints is None else tuple(joints),
+        tuple(components),
+        body,
+        None if offset is None else tuple(float(v) for v in offset),
+    )
+    arm = _PROBE_ARMS.get(key)
+    if arm is None or arm.model is not model:
+        arm = MujocoArm(
+            model, site=site, joints=joints, components=components, body=body, offset=offset
         )
+        if len(_PROBE_ARMS) >= _MAX_PROBE_ARMS:
+            _PROBE_ARMS.pop(next(iter(_PROBE_ARMS)))
+        _PROBE_ARMS[key] = arm
+    return arm
+
+
+def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
+    """The probe arm; a ModelError becomes the error of the key it is about."""
+
+    try:
+        return _probe_arm(model, cfg.site, cfg.joints, cfg.components, cfg.body, cfg.offset)
     except ModelError as exc:
         text = str(exc)
         key = next(
