@@ -4,12 +4,15 @@ to rounding, the same refusals, and the paper's planar case left on numpy's exac
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("numba")
+if os.environ.get("MJCBF_KERNELS", "").strip().lower() == "numpy":
+    pytest.skip("MJCBF_KERNELS=numpy: the kernels are off", allow_module_level=True)
 
 from mjcbf import kernels  # noqa: E402
 from mjcbf.barriers.eigenvalue import EigenvalueBarrier  # noqa: E402
