@@ -29,9 +29,25 @@ except (ImportError, AttributeError):  # pragma: no cover - depends on numpy's i
 PINV_RCOND = 1e-15
 
 
+#: arrays up to this size are summed in Python floats (a list's sum of a few floats costs a
+#: quarter of numpy's reduction call); larger ones by numpy
+SMALL_SUM = 64
+
+
+def entries_sum(a: np.ndarray) -> float:
+    """The sum of a's entries (in any order: only its finiteness is used)."""
+    return sum(a.ravel().tolist()) if a.size <= SMALL_SUM else float(a.sum())
+
+
 def _finite(a: np.ndarray) -> bool:
     """Every entry finite (a huge but finite sum counts as not: numpy's path decides then)."""
-    return math.isfinite(float(a.sum()))
+    return math.isfinite(entries_sum(a))
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """No inf or NaN in a: one sum first, the exact check only when the sum is not finite
+    (inf - inf, or finite entries whose sum overflows)."""
+    return math.isfinite(entries_sum(a)) or bool(np.isfinite(a).all())
 
 
 def svd_thin(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -42,6 +42,7 @@ from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import ModelError, NoSolutionFound, QpError
 from mjcbf.filter.active_set import GuessThenSolve, project_2, project_onto_row
+from mjcbf.linalg import all_finite, entries_sum
 from mjcbf.qp import INF, QpSolution, QpSolver, make_solver
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -502,7 +503,7 @@ class SafetyFilter:
         solver would get. None where it does not apply (non-finite data, a row no input
         changes): the general path then reports it."""
         aa = float(a @ a)  # finite only if a is
-        if not (math.isfinite(b) and math.isfinite(aa) and math.isfinite(float(v.sum()))):
+        if not (math.isfinite(b) and math.isfinite(aa) and math.isfinite(entries_sum(v))):
             return None
         if aa < 1e-24:
             return None
@@ -614,9 +615,7 @@ class SafetyFilter:
         }
 
 
-def _all_finite(a: np.ndarray) -> bool:
-    """No inf or NaN in a: one sum first, the exact check only when the sum overflows."""
-    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+_all_finite = all_finite
 
 
 def _matrix_arg(name: str, value: np.ndarray | None, size: int, unit: str) -> np.ndarray:

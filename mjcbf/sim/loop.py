@@ -12,7 +12,7 @@ from mjcbf.barriers.base import Barrier
 from mjcbf.exceptions import NoSolutionFound
 from mjcbf.filter.safety_filter import SafetyFilter
 from mjcbf.io import checkpoint, interrupt_handled
-from mjcbf.linalg import singular_values
+from mjcbf.linalg import all_finite, entries_sum, singular_values
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
 from mjcbf.systems.base import ControlAffineSystem
@@ -86,10 +86,7 @@ def simulate(
     return r
 
 
-def _all_finite(a: np.ndarray) -> bool:
-    """No inf or NaN in a: one sum (NaN or inf when any entry is), exact check only when the
-    sum itself overflows."""
-    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+_all_finite = all_finite
 
 
 def _kept(a: np.ndarray) -> np.ndarray:
@@ -188,7 +185,8 @@ def _step(
     if not _all_finite(x):
         return f"non-finite state at t = {t:.4f} s: {x.tolist()}"
     u_ref, z_ref = controller.compute(t, x)
-    if not math.isfinite(z_ref.sum() + u_ref.sum()):  # one test for both, then which one
+    # one test for both, then which one
+    if not math.isfinite(entries_sum(z_ref) + entries_sum(u_ref)):
         if not _all_finite(z_ref):
             return f"non-finite reference at t = {t:.4f} s"
         if not _all_finite(u_ref):
