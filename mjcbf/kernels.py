@@ -4,12 +4,15 @@ A 6- or 7-joint step is a few dozen numpy calls on 6x6 arrays, each ~1 us of Pyt
 dispatch overhead around nanoseconds of arithmetic. Where numba is installed (``pip install
 'mjcbf[fast]'``) the hot pieces run as compiled functions instead, each one call:
 
-- ``svd`` a thin SVD by one-sided Jacobi rotations (LAPACK's dgesdd costs ~10 us on a 6x6, most
-  of it workspace queries and allocation; Jacobi ~2 us, and its singular values are as accurate
-  relative to each one, not only to the largest);
+- ``svd_into`` (through :class:`SmallSvd`) a thin SVD by one-sided Jacobi rotations (LAPACK's
+  dgesdd costs ~10 us on a 6x6, most of it workspace queries and allocation; Jacobi ~3 us, and
+  each singular value comes out accurate relative to itself, not only to the largest);
 - ``jacobian_derivatives`` dJ/dq_k of a MuJoCo arm from its Jacobian's columns;
 - ``eigenvalue_rows`` the eigenvalue barrier's values and gradients from the SVD and dphi/dx;
-- ``assemble_qp`` the filter's normalized QP (row scales, rows, cost, linear term).
+- ``assemble_qp`` the filter's normalized QP (row scales, rows, cost, linear term), with its
+  finiteness flags and the answer's size; ``least_margin`` and ``clipped_margins`` the rows'
+  margins before and after the solve;
+- ``pinv_times`` phi^+ v from the SVD; ``pose_error`` the SO(3) task error.
 
 Each has a numpy reference with the same meaning in the module that uses it; tests check that
 the two agree to rounding (``tests/test_kernels.py``). The answers differ from numpy's in the
@@ -19,7 +22,7 @@ their path once, when built: ``enabled()`` says which. ``MJCBF_KERNELS=numpy`` i
 environment turns the kernels off (to compare, or where numba misbehaves).
 
 Kernels are compiled on first use and cached on disk by numba (``__pycache__`` beside this file,
-or numba's user cache): the first process pays ~5 s, later ones ~0.3 s to load.
+or numba's user cache): the first process pays ~5 s, later ones ~1 s to load them.
 """
 
 from __future__ import annotations
