@@ -440,7 +440,7 @@ class SafetyFilter:
             worst = self._margins(x, *bounds, Cu, self._l, u, margin)
             return None if math.isnan(worst) else (u, margin, worst)
         u = x[: self._m]
-        if not _all_finite(u):
+        if not all_finite(u):
             return None
         u = np.minimum(np.maximum(u, self.lower), self.upper) if self.has_bounds else u.copy()
         margin = Cu @ u
@@ -460,16 +460,14 @@ class SafetyFilter:
         # no NaN and no inf that reaches a row; a finite sum of the normalized rows, none in
         # them (nor so in l = b / scale). The exact checks run only when that fails.
         # (The compiled assembly has already summed C, l's NaNs and H: one flag.)
-        if self._assemble is not None and self._assembled_finite:
-            cheap = math.isfinite(least_margin)
-        else:
-            cheap = math.isfinite(least_margin) and math.isfinite(Cu.sum())
+        assembled_finite = self._assemble is not None and self._assembled_finite
+        cheap = math.isfinite(least_margin) and (assembled_finite or math.isfinite(Cu.sum()))
         if not cheap and not (
             np.isfinite(v).all() and np.isfinite(Cu).all() and not np.isnan(self._l).any()
         ):
             return "non_finite_input_or_barrier_row"  # no solver can give a meaningful answer
         # e.g. phi^T W phi overflowed: ProxSuite never returns (one sum first, as above)
-        if not (self._assemble is not None and self._assembled_finite) and (
+        if not assembled_finite and (
             not math.isfinite(self._H.sum()) and not np.isfinite(self._H).all()
         ):
             return "non_finite_cost"
@@ -526,7 +524,7 @@ class SafetyFilter:
         """x finite and (clipped into the bounds) no row failing by more than the slack plus
         ACCURACY * max(1, sigma)."""
         u = x[: self._m]
-        if not _all_finite(u):
+        if not all_finite(u):
             return False
         if self.has_bounds:
             u = np.minimum(np.maximum(u, self.lower), self.upper)
@@ -613,9 +611,6 @@ class SafetyFilter:
             "input_bounds": bool(self.has_bounds),
             "fallback_steps": self.fallback_steps,
         }
-
-
-_all_finite = all_finite
 
 
 def _matrix_arg(name: str, value: np.ndarray | None, size: int, unit: str) -> np.ndarray:

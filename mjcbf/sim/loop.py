@@ -86,9 +86,6 @@ def simulate(
     return r
 
 
-_all_finite = all_finite
-
-
 def _kept(a: np.ndarray) -> np.ndarray:
     """``a`` as the record keeps it: a read-only array is a cache entry that never changes (the
     systems' convention), anything else is copied."""
@@ -182,14 +179,14 @@ def _step(
 ) -> str | None:
     """The control step at time t [s], recorded into rec; the stop reason, or None to go on."""
     x = system.state()
-    if not _all_finite(x):
+    if not all_finite(x):
         return f"non-finite state at t = {t:.4f} s: {x.tolist()}"
     u_ref, z_ref = controller.compute(t, x)
     # one test for both, then which one
     if not math.isfinite(entries_sum(z_ref) + entries_sum(u_ref)):
-        if not _all_finite(z_ref):
+        if not all_finite(z_ref):
             return f"non-finite reference at t = {t:.4f} s"
-        if not _all_finite(u_ref):
+        if not all_finite(u_ref):
             return f"non-finite nominal input at t = {t:.4f} s"
     u: Any
     if safety_filter is not None:
@@ -259,12 +256,12 @@ def _faulty_step(
     """:func:`_step` with faults: the controller and the filter act on the measured state with
     the model; the plant applies the faulty command; the record holds the plant's truth."""
     x = plant.state()
-    if not _all_finite(x):
+    if not all_finite(x):
         return f"non-finite state at t = {t:.4f} s: {x.tolist()}"
     seen = faults.measure(x) if faults is not None else x
     u_ref, z_ref = controller.compute(t, seen)
-    if not (_all_finite(z_ref) and _all_finite(u_ref)):
-        what = "reference" if not _all_finite(z_ref) else "nominal input"
+    if not (all_finite(z_ref) and all_finite(u_ref)):
+        what = "reference" if not all_finite(z_ref) else "nominal input"
         return f"non-finite {what} at t = {t:.4f} s"
     if safety_filter is not None:
         try:
