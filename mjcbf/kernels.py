@@ -30,6 +30,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import warnings
 from typing import Any
 
 import numpy as np
@@ -50,6 +51,7 @@ SVD_TOLERANCE = 1e-15
 UNREACHABLE, NOT_FINITE = 1, 2
 
 _ENABLED: bool | None = None
+_LOAD_ERROR: str | None = None  # why an installed numba could not be used
 _K: Any = None  # the compiled functions (a namespace), once made
 
 
@@ -60,6 +62,21 @@ def enabled() -> bool:
     if _ENABLED is None:
         wanted = os.environ.get("MJCBF_KERNELS", "auto").strip().lower()
         _ENABLED = wanted != "numpy" and importlib.util.find_spec("numba") is not None
+        if _ENABLED:
+            try:  # an installed numba that cannot load (e.g. built for another numpy): numpy
+                compiled()
+            except Exception as exc:  # noqa: BLE001 - any failure to load means numpy
+                global _LOAD_ERROR
+                _LOAD_ERROR = (
+                    f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+                )
+                warnings.warn(
+                    f"mjcbf: numba is installed but could not be loaded ({_LOAD_ERROR}); the "
+                    "control step runs on numpy",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                _ENABLED = False
     return _ENABLED
 
 
@@ -81,7 +98,10 @@ def set_enabled(on: bool | None) -> None:
 def describe() -> str:
     """The kernels in use, in words (for reports)."""
     if not enabled():
-        why = "MJCBF_KERNELS=numpy" if importlib.util.find_spec("numba") else "no numba"
+        if _LOAD_ERROR is not None:
+            why = f"numba failed to load: {_LOAD_ERROR}"
+        else:
+            why = "MJCBF_KERNELS=numpy" if importlib.util.find_spec("numba") else "no numba"
         return f"numpy ({why})"
     import numba
 

@@ -252,3 +252,28 @@ def test_the_switch(monkeypatch):
         monkeypatch.delenv("MJCBF_KERNELS")
         kernels.set_enabled(None)
     assert kernels.enabled() and kernels.describe().startswith("numba ")
+
+
+def test_a_numba_that_cannot_load_means_numpy(monkeypatch):
+    """An installed numba that fails to import (built for another numpy, say): one warning,
+    then numpy, and describe() says why."""
+
+    def broken():
+        raise ImportError("numba needs numpy < 2.5")
+
+    monkeypatch.setattr(kernels, "_K", None)
+    monkeypatch.setattr(kernels, "_compile", broken)
+    kernels.set_enabled(None)
+    try:
+        with pytest.warns(RuntimeWarning, match="could not be loaded .*numpy < 2.5"):
+            assert not kernels.enabled()
+        assert not kernels.wanted(6, 6)
+        assert (
+            kernels.describe()
+            == "numpy (numba failed to load: ImportError: numba needs numpy < 2.5)"
+        )
+    finally:
+        monkeypatch.undo()
+        kernels._LOAD_ERROR = None
+        kernels.set_enabled(None)
+    assert kernels.enabled()
