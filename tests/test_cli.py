@@ -10,7 +10,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-import yaml
+from scenario_files import edited_arm_scenario
 
 from mjcbf.app.cli import EXIT_INTERNAL, EXIT_OK, EXIT_USAGE, main
 
@@ -204,12 +204,7 @@ def test_inspect_text(capsys) -> None:
 
 # --- user errors -----------------------------------------------------------------------------
 def _write_scenario(tmp_path: Path, edit, name: str = "bad.yaml") -> Path:
-    data = yaml.safe_load(ARM.read_text())
-    data["system"]["model"] = str(MODEL)  # absolute: the file lives elsewhere
-    edit(data)
-    path = tmp_path / name
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return edited_arm_scenario(tmp_path, edit, name)
 
 
 def _assert_user_error(rc: int, stdout: str, stderr: str, *needles: str) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scenario_files import edited_arm_scenario
 
 import mjcbf
 from mjcbf.app.cli import EXIT_OK, EXIT_USAGE, main, make_parser, version_text
@@ -61,12 +62,7 @@ def _error(argv: list) -> str:
 
 
 def _scenario(tmp_path: Path, edit, name: str = "s.yaml") -> Path:
-    data = yaml.safe_load(ARM.read_text())
-    data["system"]["model"] = str(MODEL)  # absolute: the file lives elsewhere
-    edit(data)
-    path = tmp_path / name
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return edited_arm_scenario(tmp_path, edit, name)
 
 
 def _strict_load(path: Path) -> object:
