@@ -53,7 +53,7 @@ def simulate(
     labels = [label for b in barriers for label in b.labels]
     faulty = faults is not None or (plant is not None and plant is not system)
     plant = plant or system
-    rec = _Record(safety_filter is not None, plant.data is not None)
+    rec = _Record(plant, len(labels), steps, safety_filter is not None, plant.data is not None)
     every = max(1, steps // 50)
     done, i = steps, 0
     stop_reason, interrupted = "", False
@@ -86,69 +86,65 @@ def simulate(
     return r
 
 
-def _kept(a: np.ndarray) -> np.ndarray:
-    """``a`` as the record keeps it: a read-only array is a cache entry that never changes (the
-    systems' convention), anything else is copied."""
-    return a if not a.flags.writeable else a.copy()
-
-
 class _Record:
-    """A run's per-step values as lists (an append costs less than a row write into
-    preallocated arrays), stacked into a Rollout at the end. sigma_min is computed then too,
-    for all steps at once from the recorded phi (the same LAPACK call per matrix, so the same
-    values)."""
+    """A run's per-step values written into arrays allocated once for the whole run (nothing
+    per step is kept alive but these rows), made a Rollout at the end. sigma_min is computed
+    then, for all steps at once from the recorded phi (the same LAPACK call per matrix, so the
+    same values)."""
 
-    def __init__(self, filtered: bool, mujoco: bool) -> None:
-        self.filtered, self.mujoco = filtered, mujoco
-        self.x: list = []
-        self.qpos: list = []
-        self.u: list = []
-        self.u_ref: list = []
-        self.z: list = []
-        self.z_ref: list = []
-        self.phi: list = []
-        self.h: list = []
-        self.active: list = []
-        self.status: list = []
-        self.time_us: list = []
-        self.slack: list = []
-        self.violation: list = []
+    def __init__(
+        self, system: ControlAffineSystem, k: int, steps: int, filtered: bool, mujoco: bool
+    ) -> None:
+        n, m, d = system.n_state, system.n_input, system.n_task
+        self.filtered, self.mujoco, self.i = filtered, mujoco, 0
+        self.x = np.empty((steps, n))
+        self.qpos = np.empty((steps, system.data.qpos.size if mujoco else 0))
+        self.u = np.empty((steps, m))
+        self.u_ref = np.empty((steps, m))
+        self.z = np.empty((steps, d))
+        self.z_ref = np.empty((steps, d))
+        self.phi = np.empty((steps, d, m))
+        self.h = np.zeros((steps, k))
+        self.active = np.zeros((steps, k), dtype=bool)
+        self.status = np.zeros(steps, dtype=np.int8)
+        self.time_us = np.full(steps, np.nan)
+        self.slack = np.zeros(steps)
+        self.violation = np.zeros(steps)
         self.sub_h: list = []  # per step: each row's least value over its substeps
         self.sub_sigma: list = []  # per step: the least sigma_min over its substeps
         self.u_command: list = []  # with faults: the filter's command (u is what was applied)
 
     def rollout(self, system: ControlAffineSystem, labels: list[str], dt: float, steps: int):
         """The first ``steps`` steps as a Rollout (a step stopped half-way is not kept)."""
-        n, m, d, k = system.n_state, system.n_input, system.n_task, len(labels)
-        nq = system.data.qpos.size if self.mujoco else 0
+        m, k = system.n_input, len(labels)
 
-        def stack(values: list, shape: tuple, dtype: type = float) -> np.ndarray:
-            out = np.empty((steps, *shape), dtype=dtype)
+        def stack(values: list, shape: tuple) -> np.ndarray:
+            out = np.empty((steps, *shape))
             if steps:
-                out[...] = values[:steps] if values else 0
+                out[...] = values[:steps]
             return out
 
-        sigma = _smallest_singular_values(stack(self.phi, (d, m)))
-        h = stack(self.h, (k,))
+        sigma = _smallest_singular_values(self.phi[:steps])
+        h = self.h[:steps]
         sub_h, sub_sigma = h.copy(), sigma.copy()
         if self.sub_h:  # the plant has substeps: their least values, the samples included
             np.minimum(sub_h, stack(self.sub_h, (k,)), out=sub_h)
             np.fmin(sub_sigma, stack(self.sub_sigma, ()), out=sub_sigma)
         r = Rollout(
             t=np.arange(steps) * dt,
-            x=stack(self.x, (n,)),
-            u=stack(self.u, (m,)),
-            u_ref=stack(self.u_ref, (m,)),
-            z=stack(self.z, (d,)),
-            z_ref=stack(self.z_ref, (d,)),
+            x=self.x[:steps],
+            u=self.u[:steps],
+            u_ref=self.u_ref[:steps],
+            z=self.z[:steps],
+            z_ref=self.z_ref[:steps],
             h=h,
             sigma_min=sigma,
-            qpos=stack(self.qpos, (nq,)),
-            filter_status=stack(self.status, (), np.int8),
-            filter_time_us=stack(self.time_us, ()) if self.filtered else np.full(steps, np.nan),
-            active=stack(self.active, (k,), bool),
-            slack=stack(self.slack, ()),
-            max_violation=stack(self.violation, ()),
+            qpos=self.qpos[:steps],
+            filter_status=self.status[:steps],
+            filter_time_us=self.time_us[:steps],
+            active=self.active[:steps],
+            slack=self.slack[:steps],
+            max_violation=self.violation[:steps],
             substep_min_h=sub_h,
             substep_min_sigma=sub_sigma,
             u_command=stack(self.u_command, (m,)) if self.u_command else np.zeros((0, m)),
@@ -195,25 +191,26 @@ def _step(
         except NoSolutionFound as exc:
             return f"QP failed at t = {t:.4f} s: {exc}"
         u = res.u
-        rec.h.append(res.h)
+        rec.h[rec.i] = res.h
         _record_filter(rec, res)
     else:
         u = u_ref
         if len(barriers) == 1:
-            rec.h.append(barriers[0].evaluate(system, x).h)
+            rec.h[rec.i] = barriers[0].evaluate(system, x).h
         elif barriers:
-            rec.h.append(np.concatenate([b.evaluate(system, x).h for b in barriers]))
+            rec.h[rec.i] = np.concatenate([b.evaluate(system, x).h for b in barriers])
     _record_and_step(rec, system, barriers, x, u_ref, z_ref, u, dt)
     return None
 
 
 def _record_filter(rec: _Record, res: Any) -> None:
     """The filter's per-step report (its h is recorded by the caller: the truth may differ)."""
-    rec.active.append(res.active)
-    rec.status.append(STATUS_CODES[res.status])
-    rec.time_us.append(res.time_s * 1e6)
-    rec.slack.append(res.slack)
-    rec.violation.append(res.max_violation)
+    i = rec.i
+    rec.active[i] = res.active
+    rec.status[i] = STATUS_CODES[res.status]
+    rec.time_us[i] = res.time_s * 1e6
+    rec.slack[i] = res.slack
+    rec.violation[i] = res.max_violation
 
 
 def _record_and_step(
@@ -228,14 +225,16 @@ def _record_and_step(
 ) -> None:
     """Record the step's state, references, task point, phi and applied input u on the
     plant, then step the plant (and record its substeps)."""
-    rec.x.append(x)
+    i = rec.i
+    rec.x[i] = x
     if rec.mujoco:
-        rec.qpos.append(plant.data.qpos.copy())
-    rec.u_ref.append(_kept(u_ref))
-    rec.z_ref.append(_kept(z_ref))
-    rec.z.append(_kept(plant.task(x)))
-    rec.phi.append(_kept(plant.compute_phi(x)))
-    rec.u.append(u if u is not u_ref else rec.u_ref[-1])
+        rec.qpos[i] = plant.data.qpos
+    rec.u_ref[i] = u_ref
+    rec.z_ref[i] = z_ref
+    rec.z[i] = plant.task(x)
+    rec.phi[i] = plant.compute_phi(x)
+    rec.u[i] = u
+    rec.i = i + 1
     plant.step(u, dt)
     subs = plant.substep_states
     if subs is not None:
@@ -274,7 +273,7 @@ def _faulty_step(
         command = u_ref
     u = faults.actuate(command) if faults is not None else command
     if barriers:  # the truth: the barriers at the plant's state, on the plant
-        rec.h.append(np.concatenate([b.values(plant, x) for b in barriers]))
+        rec.h[rec.i] = np.concatenate([b.values(plant, x) for b in barriers])
     rec.u_command.append(np.array(command, dtype=float))
     _record_and_step(rec, plant, barriers, x, u_ref, z_ref, u, dt)
     return None
