@@ -18,7 +18,7 @@ from mjcbf import kernels  # noqa: E402
 from mjcbf.barriers.eigenvalue import EigenvalueBarrier  # noqa: E402
 from mjcbf.cases.arm.system import MujocoArm  # noqa: E402
 from mjcbf.filter.safety_filter import SafetyFilter  # noqa: E402
-from mjcbf.linalg import pinv_from_svd, svd_thin  # noqa: E402
+from mjcbf.linalg import pinv_from_svd  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RNG = np.random.default_rng(7)
@@ -211,8 +211,9 @@ def test_non_finite_rows_are_refused_alike():
 
 
 def test_the_planar_case_keeps_numpy():
-    """2 joints, 2 task rows: every object on numpy's path (its sweep is compared byte for
-    byte); the kernels need 3 or more on each side."""
+    """2 joints, 2 task rows: no object uses these kernels (its sweep is compared byte for
+    byte; numpy's own calls, compiled or not, keep its bits: tests/test_exact_kernels.py); the
+    kernels need 3 or more on each side."""
     from mjcbf.app.build import build
     from mjcbf.scenario import load_scenario
 
@@ -221,7 +222,8 @@ def test_the_planar_case_keeps_numpy():
     assert not kernels.wanted(2, 2) and kernels.wanted(3, 4)
     assert setup.safety_filter._assemble is None
     assert setup.controller._pinv_times is None
-    assert setup.system._svd_of is svd_thin
+    setup.system.phi_svd(setup.system.state())
+    assert not isinstance(setup.system._svd_of, kernels.SmallSvd)
 
 
 def test_whole_run_agrees_with_numpy():

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from mjcbf import kernels
+from mjcbf import exact_kernels, kernels
 from mjcbf.control.references import Reference
 from mjcbf.linalg import PINV_RCOND, pinv_from_svd
 from mjcbf.systems.base import ControlAffineSystem
@@ -24,8 +24,14 @@ class TaskSpaceController:
         self.reference = reference
         self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (system.n_task,)).copy()
         # phi^+ zdot in one compiled call where the SVD is the kernel's (mjcbf.kernels)
-        fast = kernels.wanted(system.n_task, system.n_input)
-        self._pinv_times = kernels.compiled().pinv_times if fast else None
+        # (numpy's own arithmetic through compiled calls where phi is 2 x m: mjcbf.exact_kernels)
+        d, m = system.n_task, system.n_input
+        self._pinv_times = kernels.compiled().pinv_times if kernels.wanted(d, m) else None
+        exact = exact_kernels.usable(d, m)
+        self._exact_pinv_times = exact_kernels.pinv_times if exact else None
+        # the task velocity and phi^+ in one call where the task error is a plain difference
+        fused = exact and system.driftless and system.task_error_is_difference
+        self._tracking = exact_kernels.pinv_times_tracking if fused else None
 
     def task_velocity(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(z_ref, desired task velocity) at time t [s] and state x."""
@@ -35,6 +41,10 @@ class TaskSpaceController:
 
     def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_ref (m,), z_ref (d,))."""
+        if self._tracking is not None:  # the same arithmetic, one compiled call
+            z_ref, zdot_ref = self.reference(t)
+            sys = self.system
+            return self._tracking(*sys.phi_svd(x), zdot_ref, self.kp, z_ref, sys.task(x)), z_ref
         z_ref, zdot_des = self.task_velocity(t, x)
         sys = self.system
         if not sys.driftless:
@@ -48,4 +58,6 @@ class TaskSpaceController:
         paper agree bit for bit."""
         if self._pinv_times is not None:
             return self._pinv_times(*self.system.phi_svd(x), v, PINV_RCOND)
+        if self._exact_pinv_times is not None:
+            return self._exact_pinv_times(*self.system.phi_svd(x), v)
         return pinv_from_svd(*self.system.phi_svd(x)) @ v

@@ -34,10 +34,11 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from mjcbf import kernels
+from mjcbf import exact_kernels, kernels
 from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import ModelError, NoSolutionFound, QpError
@@ -216,6 +217,17 @@ class SafetyFilter:
             self._assemble = kernels.compiled().assemble_qp
             self._margins = kernels.compiled().clipped_margins
             self._least_margin = kernels.compiled().least_margin
+        # One row, two inputs (the planar arm): the step's numpy arithmetic in one compiled
+        # call of numpy's own BLAS (mjcbf.exact_kernels), where available
+        self._exact_one_row: Any = None
+        if (
+            self._one_row
+            and m == 2
+            and self._unit_weight
+            and system.identity_input
+            and exact_kernels.usable(d, m)
+        ):
+            self._exact_one_row = exact_kernels.compiled().one_row_two_inputs
         self._assembled_finite = False
         self._size = 0.0  # max(|v|, the rows' demands), from the compiled assembly
         self._weight_c = np.ascontiguousarray(self.weight)
@@ -357,21 +369,13 @@ class SafetyFilter:
             raise ModelError("filter() needs the nominal input v or task_velocity")
         v = np.asarray(v, dtype=float)
         h, A, b = self._rows(x)
-        # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
-        # Checked on the raw rows, before the cost is even formed (positive row scaling does not
-        # change which rows hold).
-        if self._least_margin is not None:
-            least = self._least_margin(A, b, v)
+        if self._exact_one_row is not None:
+            early = self._one_row_compiled(x, v, h, A, b, t0)
         else:
-            margin = A @ v
-            margin -= b
-            least = float(margin.min())
-        if least >= 0.0 and (not self.has_bounds or self._within_bounds(v)):
-            return _exact(v.copy(), h, self._no_rows, "inactive", t0)
-        if self._one_row:
-            u = self._project_one_row(x, v, A[0], float(b[0]))
-            if u is not None:
-                return _exact(u, h, self._active_row, "solved", t0)
+            early = self._inactive_or_projected(x, v, h, A, b, t0)
+        if isinstance(early, FilterResult):
+            return early
+        least = early
         scale = self._fill(x, v, A, b)
         reason = self._refusal(v, least)
         if reason is not None:
@@ -420,6 +424,45 @@ class SafetyFilter:
             iterations=sol.iterations,
             time_s=time.perf_counter() - t0,
         )
+
+    def _inactive_or_projected(
+        self, x: np.ndarray, v: np.ndarray, h: np.ndarray, A: np.ndarray, b: np.ndarray, t0: float
+    ) -> FilterResult | float:
+        """The step's answer where no QP is needed, else the rows' least margin at v."""
+        # u = v is optimal (zero cost) when it already meets every row and bound: no QP needed.
+        # Checked on the raw rows, before the cost is even formed (positive row scaling does not
+        # change which rows hold).
+        if self._least_margin is not None:
+            least = self._least_margin(A, b, v)
+        else:
+            margin = A @ v
+            margin -= b
+            least = float(margin.min())
+        if least >= 0.0 and (not self.has_bounds or self._within_bounds(v)):
+            return _exact(v.copy(), h, self._no_rows, "inactive", t0)
+        if self._one_row:
+            u = self._project_one_row(x, v, A[0], float(b[0]))
+            if u is not None:
+                return _exact(u, h, self._active_row, "solved", t0)
+        return least
+
+    def _one_row_compiled(
+        self, x: np.ndarray, v: np.ndarray, h: np.ndarray, A: np.ndarray, b: np.ndarray, t0: float
+    ) -> FilterResult | float:
+        """``_inactive_or_projected`` for one row and two inputs in one compiled call, with the
+        same arithmetic (mjcbf.exact_kernels)."""
+        u = np.empty(2)
+        phi = self.system.compute_phi(x)
+        answer, least = self._exact_one_row(
+            A, b, v, phi, self._gamma_c, self.gamma_reg is not None, self.regularization, u
+        )
+        if answer == exact_kernels.INACTIVE:
+            return _exact(u, h, self._no_rows, "inactive", t0)
+        if answer == exact_kernels.PROJECTED:
+            return _exact(u, h, self._active_row, "solved", t0)
+        if answer == exact_kernels.NOT_HANDLED:
+            return self._inactive_or_projected(x, v, h, A, b, t0)
+        return least
 
     def _within_bounds(self, v: np.ndarray) -> bool:
         """lower <= v <= upper (False for NaN), in plain floats: cheaper than four array ops."""

@@ -88,6 +88,11 @@ class ControlAffineSystem(ABC):
         """z_ref - z (d,); systems with angular task components wrap them here."""
         return z_ref - z
 
+    @property
+    def task_error_is_difference(self) -> bool:
+        """Whether ``task_error`` is exactly z_ref - z (compiled paths may then fuse it)."""
+        return type(self).task_error is ControlAffineSystem.task_error
+
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
         """phi(x) = J(x) g(x) (d, m), the input-to-task-velocity map."""
         return self.task_jacobian(x) @ self.input_matrix(x)

@@ -13,14 +13,14 @@ is formed on SO(3), see mjcbf.orientation), in any order and combination.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from mjcbf import kernels
+from mjcbf import exact_kernels, kernels
 from mjcbf.cases.arm.orientation import (
     POSITION_COMPONENTS,
     TASK_COMPONENTS,
@@ -133,7 +133,10 @@ class MujocoArm(ControlAffineSystem):
         self._derivatives = JacobianDerivatives(model, self.dof_adr, self._axes)
         # the SVD: the compiled Jacobi kernel for 3x3 and up where numba is installed
         fast = kernels.wanted(self.n_task, self.n_input)
-        self._svd_of = kernels.SmallSvd(self.n_task, self.n_input) if fast else svd_thin
+        # the SVD's implementation, chosen on first use (an arm only probed for its sizes and
+        # limits never loads the compiled code)
+        self._svd_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None
+        self._svd_of = None
         self._pose_error = kernels.compiled().pose_error if rot and fast else None
         if plant not in PLANTS:
             raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
@@ -330,6 +333,10 @@ class MujocoArm(ControlAffineSystem):
             err[i] = e[a]
         return err
 
+    @property
+    def task_error_is_difference(self) -> bool:
+        return not self._has_rotation
+
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
         return self.task_jacobian(x)  # g = I
 
@@ -337,6 +344,8 @@ class MujocoArm(ControlAffineSystem):
         """Thin SVD (U, s, Vt) of phi(x) = J(x), cached per state (read-only)."""
         self._prepare(x)
         if self._svd is None:
+            if self._svd_of is None:
+                self._svd_of = _svd_function(self.n_task, self.n_input)
             self._svd = self._svd_of(self._J)
             for a in self._svd:
                 a.flags.writeable = False
@@ -390,6 +399,17 @@ class MujocoArm(ControlAffineSystem):
         return tuple(
             float(np.linalg.norm(b - a)) for a, b in zip(anchors[:-1], anchors[1:], strict=True)
         )
+
+
+def _svd_function(d: int, m: int) -> Callable[[np.ndarray], tuple]:
+    """The thin SVD for (d, m) Jacobians: the compiled Jacobi kernel for 3x3 and up where numba
+    is installed (mjcbf.kernels), numpy's LAPACK call through compiled code for 2 x m
+    (mjcbf.exact_kernels: numpy's bits), else numpy's."""
+    if kernels.wanted(d, m):
+        return kernels.SmallSvd(d, m)
+    if exact_kernels.usable(d, m):
+        return exact_kernels.ExactSvd(d, m)
+    return svd_thin
 
 
 def scaled_links(arm: MujocoArm, scale: float) -> mujoco.MjModel:

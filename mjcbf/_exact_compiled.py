@@ -1,0 +1,190 @@
+"""The compiled functions of :mod:`mjcbf.exact_kernels` (imported by it, once the library
+calls' symbols are registered with LLVM; numba caches them on disk by these names)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit, types
+
+from mjcbf.exact_kernels import GENERAL, INACTIVE, NOT_HANDLED, PROJECTED, SYMBOLS
+
+_p, _f8, _i4 = types.intp, types.float64, types.int32
+#: Fortran's dgesdd: every argument by address (pointers as integers), the string length last
+_dgesdd: Any = types.ExternalFunction(SYMBOLS["dgesdd"][1], types.void(*([_p] * 14), _p))
+#: cblas_dgemm(order, transa, transb, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc)
+_dgemm: Any = types.ExternalFunction(
+    SYMBOLS["dgemm"][1], types.void(_i4, _i4, _i4, _p, _p, _p, _f8, _p, _p, _p, _p, _f8, _p, _p)
+)
+#: cblas_dgemv(order, trans, m, n, alpha, a, lda, x, incx, beta, y, incy)
+_dgemv: Any = types.ExternalFunction(
+    SYMBOLS["dgemv"][1], types.void(_i4, _i4, _p, _p, _f8, _p, _p, _p, _p, _f8, _p, _p)
+)
+#: cblas_ddot(n, x, incx, y, incy)
+_ddot: Any = types.ExternalFunction(SYMBOLS["ddot"][1], types.float64(_p, _p, _p, _p, _p))
+#: cblas_dsyrk(order, uplo, trans, n, k, alpha, a, lda, beta, c, ldc)
+_dsyrk: Any = types.ExternalFunction(
+    SYMBOLS["dsyrk"][1], types.void(_i4, _i4, _i4, _p, _p, _f8, _p, _p, _f8, _p, _p)
+)
+#: CBLAS's enumerations
+_ROW_MAJOR, _COL_MAJOR, _TRANS, _UPPER = 101, 102, 112, 121
+
+_jit = njit(cache=True, nogil=True)
+
+
+@_jit
+def svd_into(a, scratch, iwork, ints, u, s, vt):  # pragma: no cover - compiled
+    """dgesdd('S') of a (d, m) into u (d, k), s (k,), vt (k, m). scratch holds a, u and vt in
+    column-major order, then the workspace; ints: d, m, lda, ldu, ldvt, lwork, info, jobz.
+    Returns LAPACK's info, or -1000 if a is not finite (then nothing is called)."""
+    d, m = a.shape
+    k = s.size
+    total = 0.0
+    for j in range(m):
+        for i in range(d):
+            total += a[i, j]
+            scratch[i + d * j] = a[i, j]
+    if not np.isfinite(total) and not np.isfinite(a).all():
+        return -1000
+    ip = ints.ctypes.data
+    at = scratch.ctypes.data
+    ua = at + 8 * d * m
+    va = ua + 8 * d * k
+    wa = va + 8 * k * m
+    _dgesdd(
+        ip + 56, ip, ip + 8, at, ip + 16, s.ctypes.data, ua, ip + 24, va, ip + 32, wa,
+        ip + 40, iwork.ctypes.data, ip + 48, 1,
+    )  # fmt: skip
+    if ints[6] != 0:
+        return ints[6]
+    for i in range(d):
+        for j in range(k):
+            u[i, j] = scratch[d * m + i + d * j]
+    for i in range(k):
+        for j in range(m):
+            vt[i, j] = scratch[d * m + d * k + i + k * j]
+    return 0
+
+
+@_jit
+def pinv_times(u, s, vt, v, rcond):  # pragma: no cover - compiled
+    """pinv_from_svd(u, s, vt) @ v bit for bit: u (d, k), s (k,), vt (k, m), v (d,)."""
+    d, k = u.shape
+    m = vt.shape[1]
+    largest = s[0]
+    for i in range(k):
+        largest = max(largest, s[i])
+    cutoff = rcond * largest
+    # numpy: inv[:, None] * u.T, column-major (k, d); a cut value is 0 times the entry
+    b = np.empty(k * d)
+    for j in range(d):
+        for i in range(k):
+            b[i + k * j] = (1.0 / s[i]) * u[j, i] if s[i] > cutoff else 0.0 * u[j, i]
+    # numpy.matmul(vt.T, b): both operands transposed views, the (m, d) product row-major
+    # (vt copied in row-major order, whatever its own layout)
+    vtc = np.empty(k * m)
+    for i in range(k):
+        for j in range(m):
+            vtc[i * m + j] = vt[i, j]
+    pm = np.empty(m * d)
+    _dgemm(
+        _ROW_MAJOR, _TRANS, _TRANS, m, d, k, 1.0, vtc.ctypes.data, m, b.ctypes.data, k, 0.0,
+        pm.ctypes.data, d,
+    )  # fmt: skip
+    # (m, d) @ v: numpy.matmul's matrix-vector call
+    vc = np.empty(d)
+    for i in range(d):
+        vc[i] = v[i]
+    out = np.empty(m)
+    _dgemv(
+        _COL_MAJOR, _TRANS, d, m, 1.0, pm.ctypes.data, d, vc.ctypes.data, 1, 0.0,
+        out.ctypes.data, 1,
+    )  # fmt: skip
+    return out
+
+
+@_jit
+def pinv_times_tracking(u, s, vt, zdot_ref, kp, z_ref, z, rcond):  # pragma: no cover
+    """phi^+ (zdot_ref + kp (z_ref - z)) as pinv_times, the task velocity in numpy's order of
+    operations (a difference, a product, a sum: no fused multiply-add)."""
+    v = np.empty(z.size)
+    for i in range(z.size):
+        v[i] = zdot_ref[i] + kp[i] * (z_ref[i] - z[i])
+    return pinv_times(u, s, vt, v, rcond)
+
+
+@_jit
+def dot(a, b):  # pragma: no cover - compiled
+    """a @ b of two contiguous vectors as numpy computes it: 0.0 + cblas_ddot."""
+    return 0.0 + _ddot(a.size, a.ctypes.data, 1, b.ctypes.data, 1)
+
+
+@_jit
+def gram(phi, out):  # pragma: no cover - compiled
+    """phi.T @ phi (m, m) of a C-ordered phi (d, m) into out, as numpy.matmul computes it
+    (a matrix times its own transpose: cblas_dsyrk, upper triangle, then mirrored)."""
+    d, m = phi.shape
+    _dsyrk(_ROW_MAJOR, _UPPER, _TRANS, m, d, 1.0, phi.ctypes.data, m, 0.0, out.ctypes.data, m)
+    for i in range(m):
+        for j in range(i + 1, m):
+            out[j, i] = out[i, j]
+
+
+@_jit
+def one_row_two_inputs(a_rows, b, v, phi, gamma, has_gamma, reg, u):  # pragma: no cover
+    """The safety filter's step for one row and two inputs (no bounds, no slack, unit task
+    weight), with SafetyFilter's numpy arithmetic: (answer, least margin), u (2,) written.
+
+    INACTIVE: v meets the row (u = v); PROJECTED: the exact projection onto the row in the
+    normalized cost's metric (mjcbf.filter.active_set.project_2); GENERAL: the projection does
+    not apply (the caller's general path, with this least margin); NOT_HANDLED: a layout this
+    function does not reproduce numpy's arithmetic for (the caller's numpy path)."""
+    if not (
+        a_rows.strides[1] == 8 and v.strides[0] == 8 and phi.strides[1] == 8
+        and phi.strides[0] == 8 * phi.shape[1]
+    ):  # fmt: skip
+        return NOT_HANDLED, np.nan
+    a = a_rows[0]
+    bb = b[0]
+    least = dot(a, v) - bb  # margin = A @ v; margin -= b; margin.min()
+    v0, v1 = v[0], v[1]
+    if least >= 0.0:
+        u[0], u[1] = v0, v1
+        return INACTIVE, least
+    # SafetyFilter._project_one_row
+    aa = dot(a, a)
+    if not (np.isfinite(bb) and np.isfinite(aa) and np.isfinite(v0 + v1)) or aa < 1e-24:
+        return GENERAL, least
+    q = np.empty((2, 2))
+    gram(phi, q)
+    if has_gamma:
+        for i in range(2):
+            for j in range(2):
+                q[i, j] += gamma[i, j]
+    q00, q01, q10, q11 = q[0, 0], q[0, 1], q[1, 0], q[1, 1]
+    q_scale = (q00 + q11) / 2
+    if q_scale > 0:
+        q00, q01, q10, q11 = q00 / q_scale, q01 / q_scale, q10 / q_scale, q11 / q_scale
+    h00, h01, h10, h11 = q00 + reg, q01 + 0.0, q10 + 0.0, q11 + reg
+    # active_set.project_2
+    a0, a1 = a[0], a[1]
+    gap = bb - (a0 * v0 + a1 * v1)
+    if not gap > 0.0:
+        if gap <= 0.0:
+            u[0], u[1] = v0, v1
+            return PROJECTED, least
+        return GENERAL, least
+    det = h00 * h11 - h01 * h10
+    if not (det > 0.0 and h00 > 0.0):
+        return GENERAL, least
+    w0, w1 = (h11 * a0 - h01 * a1) / det, (h00 * a1 - h10 * a0) / det
+    aw = a0 * w0 + a1 * w1
+    if not (aw > 0.0 and np.isfinite(aw)):
+        return GENERAL, least
+    k = gap / aw
+    u0, u1 = v0 + k * w0, v1 + k * w1
+    if not np.isfinite(u0 + u1):
+        return GENERAL, least
+    u[0], u[1] = u0, u1
+    return PROJECTED, least

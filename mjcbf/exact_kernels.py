@@ -1,0 +1,169 @@
+"""Compiled calls into numpy's own LAPACK and BLAS: numpy's results bit for bit, without the
+per-call overhead of its Python wrappers (numba, optional, with the kernels of mjcbf.kernels).
+
+The compiled kernels of :mod:`mjcbf.kernels` do their own arithmetic, so their last bits differ
+from numpy's; they are used where both sides of phi are 3 or more. A planar 2-joint arm (phi
+2x2, the paper's first case) keeps numpy's arithmetic exactly, because its shipped sweep's
+results are compared byte for byte. On that arm most of the time of numpy's SVD and
+pseudo-inverse is spent around the library calls, not in them. These functions make the same
+library calls numpy makes, with the same arguments:
+
+- :class:`ExactSvd`: LAPACK's dgesdd as ``numpy.linalg.svd(a, full_matrices=False)`` calls it
+  (a copied to column-major order, numpy's workspace size, the factors copied back);
+- :func:`pinv_times`: phi^+ v as ``mjcbf.linalg.pinv_from_svd(u, s, vt) @ v``, i.e.
+  ``numpy.linalg.pinv``'s arithmetic: the reciprocals in plain floats, then the two products
+  through cblas_dgemm and cblas_dgemv with the layouts and flags numpy.matmul passes.
+
+They are used for phi with min(d, m) == 2 (the 2x2 arm; a 2-D task on more joints) when the
+kernels are enabled (``mjcbf.kernels.enabled()``) and numpy's library exports these calls under
+the names of numpy's PyPI wheels (scipy-openblas64). Each shape is checked once per process
+against numpy on seeded random matrices, some nearly singular; a shape whose results differ in
+one bit is left to numpy. ``tests/test_exact_kernels.py`` checks the same on many more.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+import numpy as np
+
+from mjcbf import kernels
+from mjcbf.linalg import PINV_RCOND, pinv_from_svd, svd_thin
+
+#: the library calls, as numpy's PyPI wheels (scipy-openblas64, 64-bit integers) name them:
+#: (numpy's extension module that links them, symbol)
+SYMBOLS = {
+    "dgesdd": ("numpy.linalg._umath_linalg", "scipy_dgesdd_64_"),
+    "dgemm": ("numpy._core._multiarray_umath", "scipy_cblas_dgemm64_"),
+    "dgemv": ("numpy._core._multiarray_umath", "scipy_cblas_dgemv64_"),
+    "ddot": ("numpy._core._multiarray_umath", "scipy_cblas_ddot64_"),
+    "dsyrk": ("numpy._core._multiarray_umath", "scipy_cblas_dsyrk64_"),
+}
+#: one_row_two_inputs' answers (as mjcbf._exact_compiled numbers them)
+INACTIVE, PROJECTED, GENERAL, NOT_HANDLED = 0, 1, 2, 3
+#: random matrices per shape in the check before a shape is used
+CHECK_SAMPLES = 64
+
+_K: Any = None  # the compiled functions (a namespace), once made; False if they cannot be
+_CHECKED: dict[tuple[int, int], bool] = {}
+
+
+def _addresses() -> dict[str, int] | None:
+    """The calls' addresses in the library numpy itself uses, or None where one is missing."""
+    import importlib
+
+    found = {}
+    for module, symbol in SYMBOLS.values():
+        try:
+            lib = ctypes.CDLL(importlib.import_module(module).__file__)
+            found[symbol] = ctypes.cast(getattr(lib, symbol), ctypes.c_void_p).value
+        except (ImportError, OSError, AttributeError, TypeError):
+            return None
+    return found  # type: ignore[return-value]
+
+
+def compiled() -> Any:
+    """The compiled functions, or None where they cannot be used (no numba or kernels turned
+    off, or numpy's library does not export the calls)."""
+    global _K
+    if _K is None:
+        addresses = _addresses() if kernels.enabled() else None
+        if addresses:
+            import llvmlite.binding as llvm
+
+            for symbol, address in addresses.items():  # the names the compiled code (and its
+                llvm.add_symbol(symbol, address)  # cache) links against
+            from mjcbf import _exact_compiled
+
+            _K = _exact_compiled
+        else:
+            _K = False
+    return _K or None
+
+
+def usable(d: int, m: int) -> bool:
+    """Whether phi of shape (d, m) goes through these functions: min(d, m) == 2, the
+    functions available, and this shape's check against numpy passed."""
+    if min(d, m) != 2 or not kernels.enabled() or compiled() is None:
+        return False
+    if (d, m) not in _CHECKED:
+        _CHECKED[(d, m)] = _agrees_with_numpy(d, m)
+    return _CHECKED[(d, m)]
+
+
+class ExactSvd:
+    """Thin SVDs of (d, m) matrices of one shape, ``mjcbf.linalg.svd_thin`` bit for bit:
+    (U (d, k), s (k,) descending, Vt (k, m)), fresh arrays each call. A non-finite matrix, or
+    one LAPACK does not converge on, goes through numpy (which raises LinAlgError)."""
+
+    def __init__(self, d: int, m: int) -> None:
+        k = min(d, m)
+        self.d, self.m, self.k = d, m, k
+        self._f = compiled().svd_into
+        # d, m, lda, ldu, ldvt, lwork, info, jobz; lwork -1 asks for numpy's workspace size
+        self._ints = np.array([d, m, d, d, k, -1, 0, ord("S")], dtype=np.int64)
+        self._iwork = np.zeros(8 * k, dtype=np.int64)
+        self._scratch = np.zeros(d * m + d * k + k * m + 1)
+        self._f(np.eye(d, m), self._scratch, self._iwork, self._ints, *self._empty())
+        self._ints[5] = int(self._scratch[-1])  # numpy takes the query's answer as it is
+        self._scratch = np.zeros(d * m + d * k + k * m + int(self._ints[5]))
+
+    def _empty(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.empty((self.d, self.k)), np.empty(self.k), np.empty((self.k, self.m))
+
+    def __call__(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u, s, vt = self._empty()
+        if self._f(a, self._scratch, self._iwork, self._ints, u, s, vt) != 0:
+            return svd_thin(a)
+        return u, s, vt
+
+
+def pinv_times(u: np.ndarray, s: np.ndarray, vt: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """phi^+ v (m,) from ``svd_thin``'s factors, as ``pinv_from_svd(u, s, vt) @ v``."""
+    return compiled().pinv_times(u, s, vt, v, PINV_RCOND)
+
+
+def pinv_times_tracking(
+    u: np.ndarray,
+    s: np.ndarray,
+    vt: np.ndarray,
+    zdot_ref: np.ndarray,
+    kp: np.ndarray,
+    z_ref: np.ndarray,
+    z: np.ndarray,
+) -> np.ndarray:
+    """phi^+ (zdot_ref + kp (z_ref - z)) (m,): the tracking controller's input where the task
+    error is the plain difference, as ``pinv_from_svd(u, s, vt) @ (zdot_ref + kp * (z_ref -
+    z))``."""
+    return compiled().pinv_times_tracking(u, s, vt, zdot_ref, kp, z_ref, z, PINV_RCOND)
+
+
+def _agrees_with_numpy(d: int, m: int) -> bool:
+    """The compiled SVD, phi^+ v, the tracking input and the filter's products equal numpy's,
+    bit for bit, on CHECK_SAMPLES seeded matrices of shape (d, m) over eight decades, every
+    fourth with two nearly equal rows."""
+    rng = np.random.default_rng(20261216)
+    svd = ExactSvd(d, m)
+    for i in range(CHECK_SAMPLES):
+        a = rng.standard_normal((d, m)) * 10.0 ** rng.uniform(-4, 4)
+        if i % 4 == 0:
+            a[1] = a[0] * (1 + 1e-9 * rng.standard_normal(m))
+        v, zdot_ref, kp, z_ref, z = rng.standard_normal((5, d))
+        ours, theirs = svd(a), svd_thin(a)
+        if not all(np.array_equal(x, y) for x, y in zip(ours, theirs, strict=True)):
+            return False
+        if not np.array_equal(pinv_times(*ours, v), pinv_from_svd(*theirs) @ v):
+            return False
+        tracking = pinv_from_svd(*theirs) @ (zdot_ref + kp * (z_ref - z))
+        if not np.array_equal(pinv_times_tracking(*ours, zdot_ref, kp, z_ref, z), tracking):
+            return False
+        # the filter's products: a row times v, phi^T phi
+        row, w = rng.standard_normal((1, m)), rng.standard_normal(m)
+        if compiled().dot(row[0], w) != float((row @ w)[0]):
+            return False
+        gram = np.empty((m, m))
+        compiled().gram(a, gram)
+        if not np.array_equal(gram, a.T @ a):
+            return False
+    return True

@@ -1,0 +1,184 @@
+"""The compiled calls into numpy's own LAPACK and BLAS (mjcbf.exact_kernels) against numpy:
+the same bits, everywhere they are used, and the planar arm's whole run unchanged."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+if os.environ.get("MJCBF_KERNELS", "").strip().lower() == "numpy":
+    pytest.skip("MJCBF_KERNELS=numpy: the kernels are off", allow_module_level=True)
+
+from mjcbf import exact_kernels, kernels  # noqa: E402
+from mjcbf.exceptions import NoSolutionFound  # noqa: E402
+from mjcbf.linalg import PINV_RCOND, pinv_from_svd, svd_thin  # noqa: E402
+
+if exact_kernels.compiled() is None:
+    pytest.skip("numpy's library does not export the calls by these names", allow_module_level=True)
+
+ROOT = Path(__file__).resolve().parents[1]
+SHAPES = [(2, 2), (2, 3), (3, 2), (2, 7), (5, 2)]
+
+
+def _matrices(shape, n=400, seed=3):
+    """Random matrices over eight decades, with nearly and exactly dependent rows among them."""
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        a = rng.standard_normal(shape) * 10.0 ** rng.uniform(-4, 4)
+        if i % 5 == 1:
+            a[1] = a[0] * (1 + 1e-12 * rng.standard_normal(shape[1]))
+        elif i % 5 == 2:
+            a[1] = 3.0 * a[0]  # rank 1: a zero singular value, the cut-off branch of pinv
+        elif i % 50 == 3:
+            a[:] = 0.0
+        yield a
+
+
+def _same(x, y) -> bool:
+    return all(np.array_equal(p, q) for p, q in zip(x, y, strict=True))
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_svd_and_pseudo_inverse_are_numpys(shape):
+    assert exact_kernels.usable(*shape)
+    svd = exact_kernels.ExactSvd(*shape)
+    rng = np.random.default_rng(5)
+    for a in _matrices(shape):
+        ours, theirs = svd(a), svd_thin(a)
+        assert _same(ours, theirs)
+        v, zdot_ref, kp, z_ref, z = rng.standard_normal((5, shape[0]))
+        assert np.array_equal(exact_kernels.pinv_times(*ours, v), pinv_from_svd(*theirs) @ v)
+        tracking = pinv_from_svd(*theirs) @ (zdot_ref + kp * (z_ref - z))
+        ours_tracking = exact_kernels.pinv_times_tracking(*ours, zdot_ref, kp, z_ref, z)
+        assert np.array_equal(ours_tracking, tracking)
+
+
+def test_svd_results_are_fresh_and_refuse_what_numpy_refuses():
+    svd = exact_kernels.ExactSvd(2, 2)
+    a = np.array([[1.0, 2.0], [3.0, 4.0]])
+    first = svd(a)
+    second = svd(a + 1.0)
+    assert not any(np.shares_memory(p, q) for p, q in zip(first, second, strict=True))
+    assert _same(first, svd_thin(a))  # the second call did not overwrite the first's arrays
+    with pytest.raises(np.linalg.LinAlgError):  # as numpy: NaN does not converge
+        svd(np.array([[1.0, np.nan], [0.0, 1.0]]))
+    inf = np.array([[1.0, np.inf], [0.0, 1.0]])
+    with np.errstate(invalid="ignore"):  # as numpy: an inf gives NaN factors
+        ours, theirs = svd(inf), svd_thin(inf)
+    assert all(np.array_equal(p, q, equal_nan=True) for p, q in zip(ours, theirs, strict=True))
+
+
+def test_products_for_the_filter_are_numpys():
+    k = exact_kernels.compiled()
+    rng = np.random.default_rng(11)
+    for a in _matrices((2, 2)):
+        gram = np.empty((2, 2))
+        k.gram(a, gram)
+        assert np.array_equal(gram, a.T @ a)
+        row, v = rng.standard_normal((1, 2)) * 1e3, rng.standard_normal(2)
+        assert k.dot(row[0], v) == float((row @ v)[0])
+        assert k.dot(row[0], row[0]) == float(row[0] @ row[0])
+
+
+def test_only_two_sided_shapes_that_passed_the_check():
+    assert not exact_kernels.usable(3, 3)  # the Jacobi kernels' (mjcbf.kernels)
+    assert not exact_kernels.usable(1, 4)
+    kernels.set_enabled(False)
+    try:
+        assert not exact_kernels.usable(2, 2)  # MJCBF_KERNELS=numpy turns these off too
+    finally:
+        kernels.set_enabled(None)
+
+
+def test_a_shape_that_fails_the_check_stays_on_numpy(monkeypatch):
+    from mjcbf.app.build import build
+    from mjcbf.scenario import load_scenario
+
+    monkeypatch.setitem(exact_kernels._CHECKED, (2, 2), False)
+    setup = build(load_scenario(ROOT / "scenarios/two_link_singularity.yaml"), cbf=True)
+    x = setup.system.state()
+    setup.system.phi_svd(x)
+    assert setup.system._svd_of is svd_thin
+    assert setup.controller._tracking is None and setup.controller._exact_pinv_times is None
+    assert setup.safety_filter._exact_one_row is None
+
+
+def _two_link(cbf_on: bool):
+    from mjcbf.app.build import build
+    from mjcbf.scenario import load_scenario
+
+    kernels.set_enabled(cbf_on)
+    try:
+        return build(load_scenario(ROOT / "scenarios/two_link_singularity.yaml"), cbf=True)
+    finally:
+        kernels.set_enabled(None)
+
+
+def test_the_one_row_filter_step_is_numpys():
+    """Random states and nominal inputs on the planar arm, both of the compiled step's answers
+    (v meets the row; the projection) and the general path's refusals, against numpy's path."""
+    ref, fast = _two_link(False), _two_link(True)
+    assert ref.safety_filter._exact_one_row is None
+    assert fast.safety_filter._exact_one_row is not None
+    rng = np.random.default_rng(2)
+    statuses = set()
+    for i in range(3000):
+        q = rng.uniform(-np.pi, np.pi, 2)
+        if i % 3 == 0:
+            q[1] = rng.normal(0.0, 0.05)  # near the singular elbow
+        v = rng.standard_normal(2) * 10.0 ** rng.uniform(-2, 2)
+        a, b = ref.safety_filter.filter(q, v), fast.safety_filter.filter(q, v)
+        assert np.array_equal(a.u, b.u) and a.status == b.status
+        assert np.array_equal(a.active, b.active) and np.array_equal(a.h, b.h)
+        statuses.add(a.status)
+    assert statuses == {"inactive", "solved"}
+    for v in (np.array([np.nan, 1.0]), np.array([np.inf, 0.0])):
+        reasons = []
+        for f in (ref.safety_filter, fast.safety_filter):
+            with pytest.raises(NoSolutionFound) as info, np.errstate(invalid="ignore"):
+                f.filter(np.array([0.3, 0.01]), v)
+            reasons.append(info.value.solution.status)
+        assert reasons[0] == reasons[1] == "non_finite_input_or_barrier_row"
+
+
+def test_a_layout_it_does_not_reproduce_is_left_to_numpy():
+    k = exact_kernels.compiled()
+    phi = np.asfortranarray(np.array([[1.0, 2.0], [3.0, 4.0]]))
+    answer, _ = k.one_row_two_inputs(
+        np.array([[1.0, 0.0]]), np.array([5.0]), np.zeros(2), phi, np.zeros((2, 2)), False,
+        1e-9, np.empty(2),
+    )  # fmt: skip
+    assert answer == exact_kernels.NOT_HANDLED
+
+
+def test_the_planar_arms_run_is_numpys_bit_for_bit():
+    """The paper's case with and without the compiled calls: every recorded array equal."""
+    from mjcbf.sim.loop import simulate
+
+    runs = []
+    for on in (False, True):
+        setup = _two_link(on)
+        runs.append(
+            simulate(
+                setup.system,
+                setup.controller,
+                10.0,
+                0.01,
+                safety_filter=setup.safety_filter,
+            )
+        )
+    ref, ours = runs
+    for name in ("x", "u", "u_ref", "z", "h", "sigma_min", "qpos", "active", "filter_status"):
+        assert np.array_equal(getattr(ref, name), getattr(ours, name)), name
+    assert (ref.filter_status == 2).sum() > 100  # the barrier was active for a good part
+
+
+def test_pinv_cutoff_matches_numpy_for_a_tiny_singular_value():
+    u, s, vt = svd_thin(np.array([[1.0, 0.0], [0.0, 1e-17]]))
+    v = np.array([1.0, 1.0])
+    assert s[-1] <= PINV_RCOND * s[0]
+    assert np.array_equal(exact_kernels.pinv_times(u, s, vt, v), pinv_from_svd(u, s, vt) @ v)
