@@ -27,6 +27,12 @@ _ddot: Any = types.ExternalFunction(SYMBOLS["ddot"][1], types.float64(_p, _p, _p
 _dsyrk: Any = types.ExternalFunction(
     SYMBOLS["dsyrk"][1], types.void(_i4, _i4, _i4, _p, _p, _f8, _p, _p, _f8, _p, _p)
 )
+#: mj_kinematics(m, d), mj_comPos(m, d), mj_jacSite(m, d, jacp, jacr, site)
+_mj_kinematics: Any = types.ExternalFunction(SYMBOLS["mj_kinematics"][1], types.void(_p, _p))
+_mj_com_pos: Any = types.ExternalFunction(SYMBOLS["mj_comPos"][1], types.void(_p, _p))
+_mj_jac_site: Any = types.ExternalFunction(
+    SYMBOLS["mj_jacSite"][1], types.void(_p, _p, _p, _p, _i4)
+)
 #: CBLAS's enumerations
 _ROW_MAJOR, _COL_MAJOR, _TRANS, _UPPER = 101, 102, 112, 121
 
@@ -188,3 +194,24 @@ def one_row_two_inputs(a_rows, b, v, phi, gamma, has_gamma, reg, u):  # pragma: 
         return GENERAL, least
     u[0], u[1] = u0, u1
     return PROJECTED, least
+
+
+@_jit
+def arm_site_state(x, qpos, jac, site_xpos, jacobian, z, ints):  # pragma: no cover - compiled
+    """MujocoArm._prepare for a site's position rows, MuJoCo's same calls: x (n,) written into
+    the scratch data's qpos, its kinematics, com positions and the site's Jacobian into jac
+    (6, nv); then J (d, n) = jac[axes][:, dofs] and z (d,) = site_xpos[site][axes]. ints: model
+    and data addresses, site, n, d, then the joints' qpos addresses, their dof addresses and the
+    task rows' world axes."""
+    model, data, site, n, d = ints[0], ints[1], ints[2], ints[3], ints[4]
+    q_adr, dof_adr, axes = ints[5 : 5 + n], ints[5 + n : 5 + 2 * n], ints[5 + 2 * n : 5 + 2 * n + d]
+    for i in range(n):
+        qpos[q_adr[i]] = x[i]
+    _mj_kinematics(model, data)
+    _mj_com_pos(model, data)
+    nv = jac.shape[1]
+    _mj_jac_site(model, data, jac.ctypes.data, jac.ctypes.data + 8 * 3 * nv, site)
+    for i in range(d):
+        for j in range(n):
+            jacobian[i, j] = jac[axes[i], dof_adr[j]]
+        z[i] = site_xpos[site, axes[i]]

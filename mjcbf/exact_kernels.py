@@ -1,24 +1,31 @@
-"""Compiled calls into numpy's own LAPACK and BLAS: numpy's results bit for bit, without the
-per-call overhead of its Python wrappers (numba, optional, with the kernels of mjcbf.kernels).
+"""Compiled calls into the libraries numpy and MuJoCo use: their results bit for bit, without
+the per-call overhead of the Python wrappers (numba, optional, beside mjcbf.kernels).
 
-The compiled kernels of :mod:`mjcbf.kernels` do their own arithmetic, so their last bits differ
-from numpy's; they are used where both sides of phi are 3 or more. A planar 2-joint arm (phi
-2x2, the paper's first case) keeps numpy's arithmetic exactly, because its shipped sweep's
-results are compared byte for byte. On that arm most of the time of numpy's SVD and
-pseudo-inverse is spent around the library calls, not in them. These functions make the same
-library calls numpy makes, with the same arguments:
+The kernels of :mod:`mjcbf.kernels` do their own arithmetic, so their last bits differ from
+numpy's; they are used where both sides of phi are 3 or more. A planar 2-joint arm (phi 2x2,
+the paper's first case) keeps numpy's arithmetic exactly, because its shipped sweep's results
+are compared byte for byte. On that arm most of a step was the wrappers around a few library
+calls, not the calls. These functions make the same calls, with the same arguments, from
+compiled code (mjcbf._exact_compiled):
 
 - :class:`ExactSvd`: LAPACK's dgesdd as ``numpy.linalg.svd(a, full_matrices=False)`` calls it
   (a copied to column-major order, numpy's workspace size, the factors copied back);
-- :func:`pinv_times`: phi^+ v as ``mjcbf.linalg.pinv_from_svd(u, s, vt) @ v``, i.e.
-  ``numpy.linalg.pinv``'s arithmetic: the reciprocals in plain floats, then the two products
-  through cblas_dgemm and cblas_dgemv with the layouts and flags numpy.matmul passes.
+- :func:`pinv_times`, :func:`pinv_times_tracking`: phi^+ v as ``pinv_from_svd(u, s, vt) @ v``
+  (``numpy.linalg.pinv``'s arithmetic: reciprocals in plain floats, then cblas_dgemm and
+  cblas_dgemv with the layouts and flags numpy.matmul passes), the second with the tracking
+  controller's task velocity ``zdot_ref + kp (z_ref - z)`` in numpy's order of operations;
+- ``one_row_two_inputs``: the safety filter's step for one row and two inputs (the margin
+  through cblas_ddot, phi^T phi through cblas_dsyrk as numpy.matmul does, the projection in
+  plain floats as ``active_set.project_2``);
+- ``arm_site_state``: ``MujocoArm._prepare`` for a site's position rows (mj_kinematics,
+  mj_comPos, mj_jacSite on the arm's scratch data, by the addresses its bindings give).
 
-They are used for phi with min(d, m) == 2 (the 2x2 arm; a 2-D task on more joints) when the
-kernels are enabled (``mjcbf.kernels.enabled()``) and numpy's library exports these calls under
-the names of numpy's PyPI wheels (scipy-openblas64). Each shape is checked once per process
-against numpy on seeded random matrices, some nearly singular; a shape whose results differ in
-one bit is left to numpy. ``tests/test_exact_kernels.py`` checks the same on many more.
+The linear algebra is used for phi with min(d, m) == 2 (the 2x2 arm; a 2-D task on more
+joints), the arm's state for any site task without rotation rows, when the kernels are enabled
+(``mjcbf.kernels.enabled()``) and the libraries export the calls under the names of the PyPI
+wheels (numpy's scipy-openblas64, MuJoCo's C API). Each use is checked once against the numpy
+path (each shape on seeded random matrices, some nearly singular; each arm on random states) and
+left to numpy where one bit differs. ``tests/test_exact_kernels.py`` checks many more.
 """
 
 from __future__ import annotations
@@ -39,6 +46,10 @@ SYMBOLS = {
     "dgemv": ("numpy._core._multiarray_umath", "scipy_cblas_dgemv64_"),
     "ddot": ("numpy._core._multiarray_umath", "scipy_cblas_ddot64_"),
     "dsyrk": ("numpy._core._multiarray_umath", "scipy_cblas_dsyrk64_"),
+    # MuJoCo's C API, from the library its Python bindings link
+    "mj_kinematics": ("mujoco._functions", "mj_kinematics"),
+    "mj_comPos": ("mujoco._functions", "mj_comPos"),
+    "mj_jacSite": ("mujoco._functions", "mj_jacSite"),
 }
 #: one_row_two_inputs' answers (as mjcbf._exact_compiled numbers them)
 INACTIVE, PROJECTED, GENERAL, NOT_HANDLED = 0, 1, 2, 3
@@ -82,10 +93,16 @@ def compiled() -> Any:
     return _K or None
 
 
+def available() -> bool:
+    """Whether the compiled calls can be used now (``mjcbf.kernels.enabled()``, and the
+    calls found)."""
+    return kernels.enabled() and compiled() is not None
+
+
 def usable(d: int, m: int) -> bool:
     """Whether phi of shape (d, m) goes through these functions: min(d, m) == 2, the
     functions available, and this shape's check against numpy passed."""
-    if min(d, m) != 2 or not kernels.enabled() or compiled() is None:
+    if min(d, m) != 2 or not available():
         return False
     if (d, m) not in _CHECKED:
         _CHECKED[(d, m)] = _agrees_with_numpy(d, m)

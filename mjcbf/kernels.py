@@ -105,7 +105,10 @@ def describe() -> str:
         return f"numpy ({why})"
     import numba
 
-    return f"numba {numba.__version__}"
+    from mjcbf import exact_kernels  # (it imports this module)
+
+    exact = " + numpy and MuJoCo calls from compiled code" if exact_kernels.available() else ""
+    return f"numba {numba.__version__}{exact}"
 
 
 def compiled() -> Any:

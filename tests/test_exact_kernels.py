@@ -182,3 +182,44 @@ def test_pinv_cutoff_matches_numpy_for_a_tiny_singular_value():
     v = np.array([1.0, 1.0])
     assert s[-1] <= PINV_RCOND * s[0]
     assert np.array_equal(exact_kernels.pinv_times(u, s, vt, v), pinv_from_svd(u, s, vt) @ v)
+
+
+@pytest.mark.parametrize(
+    "path, kwargs",
+    [
+        ("assets/two_link.xml", {"site": "end_effector"}),
+        ("assets/three_link.xml", {"site": "end_effector", "components": ["y", "x"]}),
+        ("assets/three_link.xml", {"site": "end_effector", "joints": ["j3", "j1"]}),
+        ("assets/ur_arm.xml", {"site": "tool", "components": ["x", "y", "z"]}),
+    ],
+)
+def test_the_arms_compiled_state_is_mujocos_bit_for_bit(path, kwargs):
+    """A site's position rows: J and z from the compiled MuJoCo calls equal the Python path's,
+    whatever the joints' order or the rows' order."""
+    from mjcbf.cases.arm.system import MujocoArm
+
+    fast = MujocoArm.from_xml(ROOT / path, **kwargs)
+    kernels.set_enabled(False)
+    try:
+        ref = MujocoArm.from_xml(ROOT / path, **kwargs)
+        rng = np.random.default_rng(4)
+        states = [rng.uniform(-np.pi, np.pi, ref.n_state) for _ in range(300)]
+        expected = [(ref.task_jacobian(q).copy(), ref.task(q).copy()) for q in states]
+    finally:
+        kernels.set_enabled(None)
+    assert ref._site_state is False
+    for q, (J, z) in zip(states, expected, strict=True):
+        assert np.array_equal(fast.task_jacobian(q), J) and np.array_equal(fast.task(q), z)
+    assert fast._site_state  # the compiled path answered
+    assert not fast.task(states[0]).flags.writeable  # cached results stay read-only
+
+
+def test_the_arms_compiled_state_leaves_rotation_and_body_points_to_python():
+    from mjcbf.cases.arm.system import MujocoArm
+
+    rot = MujocoArm.from_xml(ROOT / "assets/ur_arm.xml", site="tool", components=["x", "rz"])
+    rot.task(np.zeros(rot.n_state))
+    assert rot._site_state is False
+    body = MujocoArm.from_xml(ROOT / "assets/two_link.xml", body="link2", offset=[1.0, 0, 0])
+    body.task(np.zeros(2))
+    assert body._site_state is False

@@ -217,16 +217,11 @@ class SafetyFilter:
             self._assemble = kernels.compiled().assemble_qp
             self._margins = kernels.compiled().clipped_margins
             self._least_margin = kernels.compiled().least_margin
-        # One row, two inputs (the planar arm): the step's numpy arithmetic in one compiled
+        # One row, two inputs (the planar arm): the step's numpy arithmetic as one compiled
         # call of numpy's own BLAS (mjcbf.exact_kernels), where available
+        simple = self._one_row and m == 2 and self._unit_weight and system.identity_input
         self._exact_one_row: Any = None
-        if (
-            self._one_row
-            and m == 2
-            and self._unit_weight
-            and system.identity_input
-            and exact_kernels.usable(d, m)
-        ):
+        if simple and exact_kernels.usable(d, m):
             self._exact_one_row = exact_kernels.compiled().one_row_two_inputs
         self._assembled_finite = False
         self._size = 0.0  # max(|v|, the rows' demands), from the compiled assembly

@@ -137,6 +137,10 @@ class MujocoArm(ControlAffineSystem):
         # limits never loads the compiled code)
         self._svd_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None
         self._svd_of = None
+        # _prepare as one compiled call, chosen on first use (None: not yet; False: numpy's)
+        self._site_state: Any = None
+        self._site_state_args: tuple = ()
+        self._site_state_ints = np.zeros(0, dtype=np.int64)
         self._pose_error = kernels.compiled().pose_error if rot and fast else None
         if plant not in PLANTS:
             raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
@@ -264,8 +268,21 @@ class MujocoArm(ControlAffineSystem):
         and never stale. The controller, the filter and the recorder all ask at the same x.
         What is derived from the Jacobian (its SVD, its derivatives) is made on first use.
         """
-        key = np.asarray(x, dtype=float).tobytes()
+        # (a float64 array's own bytes without asarray: this runs ~5 times per control step)
+        plain = type(x) is np.ndarray and x.dtype is _FLOAT64
+        key = x.tobytes() if plain else np.asarray(x, dtype=float).tobytes()
         if key != self._cached_key:
+            xf = x if plain else np.asarray(x, dtype=float)
+            if self._site_state is None:
+                self._site_state = self._compiled_site_state()
+            if self._site_state:  # the same MuJoCo calls and copies, in one compiled call
+                J, z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
+                self._site_state(xf, *self._site_state_args, J, z, self._site_state_ints)
+                J.flags.writeable = z.flags.writeable = False
+                self._J, self._z = J, z
+                self._svd = self._dphi = None
+                self._cached_key = key
+                return self._scratch
             s = self._scratch
             s.qpos[self._q_slice] = x
             mujoco.mj_kinematics(self.model, s)
@@ -295,6 +312,35 @@ class MujocoArm(ControlAffineSystem):
             self._svd = self._dphi = None
             self._cached_key = key
         return self._scratch
+
+    def _compiled_site_state(self) -> Any:
+        """``_prepare``'s work for a site's position rows as one compiled call of MuJoCo's own
+        functions (mjcbf.exact_kernels), where it applies and gives this path's results bit for
+        bit on a few random states of this arm; False otherwise."""
+        if self.site_id < 0 or self._has_rotation or not exact_kernels.available():
+            return False
+        s = self._scratch
+        self._site_state_args = (s.qpos, self._jac, s.site_xpos)
+        self._site_state_ints = np.array(
+            [self.model._address, s._address, self.site_id, self.n_input, self.n_task]
+            + self.qpos_adr.tolist() + self.dof_adr.tolist() + self._axes.tolist(),
+            dtype=np.int64,
+        )  # fmt: skip
+        f = exact_kernels.compiled().arm_site_state
+        rng = np.random.default_rng(0)
+        lo, hi = self.joint_limits()
+        for _ in range(4):
+            q = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi))
+            self._site_state = False  # the numpy path, for reference
+            self._cached_key = b""
+            self._prepare(q)
+            J, z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
+            f(q, *self._site_state_args, J, z, self._site_state_ints)
+            if not (np.array_equal(J, self._J) and np.array_equal(z, self._z)):
+                self._cached_key = b""
+                return False
+        self._cached_key = b""
+        return f
 
     def task(self, x: np.ndarray) -> np.ndarray:
         self._prepare(x)
@@ -399,6 +445,9 @@ class MujocoArm(ControlAffineSystem):
         return tuple(
             float(np.linalg.norm(b - a)) for a, b in zip(anchors[:-1], anchors[1:], strict=True)
         )
+
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _svd_function(d: int, m: int) -> Callable[[np.ndarray], tuple]:
