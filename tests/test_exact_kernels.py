@@ -223,3 +223,21 @@ def test_the_arms_compiled_state_leaves_rotation_and_body_points_to_python():
     body = MujocoArm.from_xml(ROOT / "assets/two_link.xml", body="link2", offset=[1.0, 0, 0])
     body.task(np.zeros(2))
     assert body._site_state is False
+
+
+def test_a_copied_arm_computes_on_its_own_data():
+    """The compiled state holds its arm's MuJoCo addresses: a copy or an unpickled arm must
+    not write into (or read) the original's scratch data."""
+    import copy
+    import pickle
+
+    from mjcbf.cases.arm.system import MujocoArm
+
+    arm = MujocoArm.from_xml(ROOT / "assets/two_link.xml", site="end_effector")
+    q, q2 = np.array([0.3, 0.5]), np.array([1.0, -0.4])
+    z = arm.task(q).copy()
+    for other in (copy.deepcopy(arm), pickle.loads(pickle.dumps(arm))):
+        assert not np.array_equal(other.task(q2), z)
+        assert other._site_state_ints[1] == other._scratch._address
+        arm._cached_key = b""
+        assert np.array_equal(arm.task(q), z)

@@ -313,6 +313,13 @@ class MujocoArm(ControlAffineSystem):
             self._cached_key = key
         return self._scratch
 
+    def __getstate__(self) -> dict:
+        """Copies and pickles choose the compiled state again: it holds this object's
+        addresses."""
+        state = self.__dict__.copy()
+        state.update(_site_state=None, _site_state_args=(), _cached_key=b"")
+        return state
+
     def _compiled_site_state(self) -> Any:
         """``_prepare``'s work for a site's position rows as one compiled call of MuJoCo's own
         functions (mjcbf.exact_kernels), where it applies and gives this path's results bit for
