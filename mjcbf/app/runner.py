@@ -59,9 +59,13 @@ def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, Setup]:
 
 def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: float) -> dict:
     """metrics.json of one run (the keys are a public interface)."""
-    task_error = np.array(
-        [setup.system.task_error(zr, z) for zr, z in zip(rollout.z_ref, rollout.z, strict=True)]
-    ).reshape(rollout.z.shape)
+    system = setup.system
+    if system.task_error_is_difference:  # the same subtraction, all rows at once
+        task_error = rollout.z_ref - rollout.z
+    else:
+        task_error = np.array(
+            [system.task_error(zr, z) for zr, z in zip(rollout.z_ref, rollout.z, strict=True)]
+        ).reshape(rollout.z.shape)
     metrics = compute_metrics(
         rollout, scn.name, cbf, scn.controller.reference.segment_ends, task_error=task_error
     )

@@ -123,7 +123,6 @@ class MujocoArm(ControlAffineSystem):
         self._point = np.zeros(3)  # task point position [m], world frame
         self._quat = np.zeros(4)  # task frame orientation (w, x, y, z)
         self._cached_key = b""
-        self._qpos0_data: mujoco.MjData | None = None
         self._svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._dphi: np.ndarray | None = None
         self._eye = np.eye(self.n_input)
@@ -429,12 +428,14 @@ class MujocoArm(ControlAffineSystem):
         return out
 
     def _at_qpos0(self) -> mujoco.MjData:
-        """Kinematics at the model's qpos0, made once (the arm's geometry is read from it)."""
-        if self._qpos0_data is None:
-            s = mujoco.MjData(self.model)
-            mujoco.mj_kinematics(self.model, s)
-            self._qpos0_data = s
-        return self._qpos0_data
+        """The scratch data with its kinematics at the model's qpos0, to read the arm's
+        geometry from at once (the state cache is reset: a new MjData per arm would cost
+        ~0.5 ms, a sixth of building a scenario)."""
+        s = self._scratch
+        s.qpos[:] = self.model.qpos0
+        mujoco.mj_kinematics(self.model, s)
+        self._cached_key = b""
+        return s
 
     def first_joint_anchor(self) -> np.ndarray:
         """The first actuated joint's anchor [m] in the task's position components, in task order
