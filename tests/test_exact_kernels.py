@@ -241,3 +241,10 @@ def test_a_copied_arm_computes_on_its_own_data():
         assert other._site_state_ints[1] == other._scratch._address
         arm._cached_key = b""
         assert np.array_equal(arm.task(q), z)
+
+
+def test_libraries_without_these_names_leave_everything_to_numpy(monkeypatch):
+    """A numpy built against another BLAS (other symbol names): no addresses, no compiled
+    calls."""
+    monkeypatch.setitem(exact_kernels.SYMBOLS, "dgesdd", ("numpy.linalg._umath_linalg", "nope_"))
+    assert exact_kernels._addresses() is None

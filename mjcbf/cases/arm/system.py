@@ -326,6 +326,8 @@ class MujocoArm(ControlAffineSystem):
         if self.site_id < 0 or self._has_rotation or not exact_kernels.available():
             return False
         s = self._scratch
+        if not hasattr(self.model, "_address") or not hasattr(s, "_address"):
+            return False  # MuJoCo's bindings do not give the structs' addresses
         self._site_state_args = (s.qpos, self._jac, s.site_xpos)
         self._site_state_ints = np.array(
             [self.model._address, s._address, self.site_id, self.n_input, self.n_task]
