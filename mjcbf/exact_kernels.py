@@ -30,7 +30,9 @@ left to numpy where one bit differs. ``tests/test_exact_kernels.py`` checks many
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -56,6 +58,12 @@ INACTIVE, PROJECTED, GENERAL, NOT_HANDLED = 0, 1, 2, 3
 #: random matrices per shape in the check before a shape is used
 CHECK_SAMPLES = 64
 
+#: A run of fewer control steps, in a process that has not loaded these calls yet, keeps
+#: numpy's wrappers (the same bits): loading numba costs ~0.8 s, the calls save ~10 us a step
+#: on the planar arm, so a short run would not win the load back. See :func:`run_of`.
+MIN_STEPS = 50_000
+
+_deferred = False  # inside run_of() for a short run
 _K: Any = None  # the compiled functions (a namespace), once made; False if they cannot be
 _CHECKED: dict[tuple[int, int], bool] = {}
 
@@ -94,8 +102,35 @@ def compiled() -> Any:
 
 
 def available() -> bool:
-    """Whether the compiled calls can be used now (``mjcbf.kernels.enabled()``, and the
-    calls found)."""
+    """Whether the compiled calls are used by objects built now: ``mjcbf.kernels.enabled()``,
+    the calls found, and not a short run's objects (:func:`run_of`)."""
+    return not _deferred and kernels.enabled() and compiled() is not None
+
+
+def deferred() -> bool:
+    """Whether objects built now are a short run's (:func:`run_of`): they keep numpy's path
+    without loading numba."""
+    return _deferred
+
+
+@contextlib.contextmanager
+def run_of(steps: int) -> Iterator[None]:
+    """Objects built inside are for one run of ``steps`` control steps. A run shorter than
+    MIN_STEPS keeps numpy's wrappers unless these calls are loaded in this process already
+    (:func:`preload`: a sweep's workers and the bench do), so a single short ``mjcbf run`` does
+    not spend ~0.8 s loading numba to save a few milliseconds."""
+    global _deferred
+    before = _deferred
+    _deferred = steps < MIN_STEPS and not _K
+    try:
+        yield
+    finally:
+        _deferred = before
+
+
+def preload() -> bool:
+    """Load the compiled calls now, for a process that will make many runs (then short runs
+    use them too); whether they are available."""
     return kernels.enabled() and compiled() is not None
 
 

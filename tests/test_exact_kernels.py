@@ -248,3 +248,36 @@ def test_libraries_without_these_names_leave_everything_to_numpy(monkeypatch):
     calls."""
     monkeypatch.setitem(exact_kernels.SYMBOLS, "dgesdd", ("numpy.linalg._umath_linalg", "nope_"))
     assert exact_kernels._addresses() is None
+
+
+def test_a_short_run_alone_does_not_load_numba():
+    """``mjcbf run``'s case: one short run in a fresh process keeps numpy's wrappers (no
+    ~0.8 s of loading numba to save milliseconds); after preload() (a sweep's worker, the
+    bench) the same build uses the compiled calls."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from mjcbf import exact_kernels\n"
+        "from mjcbf.app.build import build\n"
+        "from mjcbf.scenario import load_scenario\n"
+        f"scn = load_scenario({str(ROOT / 'scenarios/two_link_singularity.yaml')!r})\n"
+        "s = build(scn, cbf=True)\n"
+        "s.system.phi_svd(s.system.state())\n"
+        "print('numba' in sys.modules, s.safety_filter._exact_one_row is None)\n"
+        "exact_kernels.preload()\n"
+        "s = build(scn, cbf=True)\n"
+        "print(s.safety_filter._exact_one_row is None, s.controller._tracking is None)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True", "False", "False"], out.stderr
+
+
+def test_a_long_run_loads_them(monkeypatch):
+    monkeypatch.setattr(exact_kernels, "_K", None)  # as in a process that has not loaded them
+    with exact_kernels.run_of(exact_kernels.MIN_STEPS - 1):
+        assert exact_kernels.deferred() and not exact_kernels.usable(2, 2)
+    with exact_kernels.run_of(exact_kernels.MIN_STEPS):
+        assert not exact_kernels.deferred() and exact_kernels.usable(2, 2)
+    assert not exact_kernels.deferred()

@@ -56,9 +56,13 @@ def default_scenarios(log: TextIO = sys.stderr) -> list[Path]:
 
 def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stderr) -> dict:
     """Run every measurement; returns the JSON-ready results."""
+    from mjcbf import exact_kernels
     from mjcbf.scenario import load_scenario
 
     t0 = time.perf_counter()
+    # many runs in one process: the compiled library calls are loaded once, as in a sweep's
+    # workers (a single short `mjcbf run` goes without them: its new-process row)
+    exact_kernels.preload()
     sections: list[dict] = []
     results: dict[str, Any] = {
         "meta": machine_info(),

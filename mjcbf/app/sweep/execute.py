@@ -49,7 +49,7 @@ def execute_run(task: dict) -> dict:
     a record with status 'failed'; a run interrupted mid-way is marked 'interrupted' (never
     stored).
     """
-    from mjcbf import registry
+    from mjcbf import exact_kernels, registry
     from mjcbf.app.runner import simulate_scenario
     from mjcbf.scenario import load_scenario
     from mjcbf.sim.metrics import spike_ratio
@@ -68,6 +68,9 @@ def execute_run(task: dict) -> dict:
         "comparison": None,
     }
     try:
+        # a worker makes many runs: its first loads the compiled library calls for the rest
+        # (a short run alone would go without them, mjcbf.exact_kernels.run_of)
+        exact_kernels.preload()
         registry.register_all(task.get("registrations", []))
         scn = load_scenario(task["base"], list(task["overrides"]))
         case_keys = scn.case.sweep_metric_keys(scn)

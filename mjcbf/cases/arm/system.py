@@ -136,6 +136,8 @@ class MujocoArm(ControlAffineSystem):
         # limits never loads the compiled code)
         self._svd_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None
         self._svd_of = None
+        # whether the first use may load the compiled library calls (not a short run's arm)
+        self._may_compile = not exact_kernels.deferred()
         # _prepare as one compiled call, chosen on first use (None: not yet; False: numpy's)
         self._site_state: Any = None
         self._site_state_args: tuple = ()
@@ -323,7 +325,9 @@ class MujocoArm(ControlAffineSystem):
         """``_prepare``'s work for a site's position rows as one compiled call of MuJoCo's own
         functions (mjcbf.exact_kernels), where it applies and gives this path's results bit for
         bit on a few random states of this arm; False otherwise."""
-        if self.site_id < 0 or self._has_rotation or not exact_kernels.available():
+        if self.site_id < 0 or self._has_rotation or not self._may_compile:
+            return False
+        if not exact_kernels.available():
             return False
         s = self._scratch
         if not hasattr(self.model, "_address") or not hasattr(s, "_address"):
@@ -399,7 +403,7 @@ class MujocoArm(ControlAffineSystem):
         self._prepare(x)
         if self._svd is None:
             if self._svd_of is None:
-                self._svd_of = _svd_function(self.n_task, self.n_input)
+                self._svd_of = _svd_function(self.n_task, self.n_input, self._may_compile)
             self._svd = self._svd_of(self._J)
             for a in self._svd:
                 a.flags.writeable = False
@@ -460,13 +464,13 @@ class MujocoArm(ControlAffineSystem):
 _FLOAT64 = np.dtype(np.float64)
 
 
-def _svd_function(d: int, m: int) -> Callable[[np.ndarray], tuple]:
+def _svd_function(d: int, m: int, may_compile: bool) -> Callable[[np.ndarray], tuple]:
     """The thin SVD for (d, m) Jacobians: the compiled Jacobi kernel for 3x3 and up where numba
     is installed (mjcbf.kernels), numpy's LAPACK call through compiled code for 2 x m
     (mjcbf.exact_kernels: numpy's bits), else numpy's."""
     if kernels.wanted(d, m):
         return kernels.SmallSvd(d, m)
-    if exact_kernels.usable(d, m):
+    if may_compile and exact_kernels.usable(d, m):
         return exact_kernels.ExactSvd(d, m)
     return svd_thin
 
