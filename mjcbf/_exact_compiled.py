@@ -46,6 +46,8 @@ def svd_into(a, scratch, iwork, ints, u, s, vt):  # pragma: no cover - compiled
     Returns LAPACK's info, or -1000 if a is not finite (then nothing is called)."""
     d, m = a.shape
     k = s.size
+    if d != ints[0] or m != ints[1]:
+        return -1001  # not the shape the workspace was sized for: numpy's path
     total = 0.0
     for j in range(m):
         for i in range(d):
@@ -78,6 +80,8 @@ def pinv_times(u, s, vt, v, rcond):  # pragma: no cover - compiled
     """pinv_from_svd(u, s, vt) @ v bit for bit: u (d, k), s (k,), vt (k, m), v (d,)."""
     d, k = u.shape
     m = vt.shape[1]
+    if v.size != d or s.size != k or vt.shape[0] != k:
+        raise ValueError("phi^+ v: the SVD's factors and v do not match in size")
     largest = s[0]
     for i in range(k):
         largest = max(largest, s[i])
@@ -114,6 +118,8 @@ def pinv_times(u, s, vt, v, rcond):  # pragma: no cover - compiled
 def pinv_times_tracking(u, s, vt, zdot_ref, kp, z_ref, z, rcond):  # pragma: no cover
     """phi^+ (zdot_ref + kp (z_ref - z)) as pinv_times, the task velocity in numpy's order of
     operations (a difference, a product, a sum: no fused multiply-add)."""
+    if not (zdot_ref.size == kp.size == z_ref.size == z.size):
+        raise ValueError("the task velocity's terms do not match in size")
     v = np.empty(z.size)
     for i in range(z.size):
         v[i] = zdot_ref[i] + kp[i] * (z_ref[i] - z[i])
@@ -147,10 +153,12 @@ def one_row_two_inputs(a_rows, b, v, phi, gamma, has_gamma, reg, u):  # pragma: 
     not apply (the caller's general path, with this least margin); NOT_HANDLED: a layout this
     function does not reproduce numpy's arithmetic for (the caller's numpy path)."""
     if not (
-        a_rows.strides[1] == 8 and v.strides[0] == 8 and phi.strides[1] == 8
+        a_rows.shape[0] == 1 and a_rows.shape[1] == 2 and b.size == 1 and v.size == 2
+        and phi.shape[1] == 2 and gamma.shape[0] == 2 and gamma.shape[1] == 2
+        and a_rows.strides[1] == 8 and v.strides[0] == 8 and phi.strides[1] == 8
         and phi.strides[0] == 8 * phi.shape[1]
     ):  # fmt: skip
-        return NOT_HANDLED, np.nan
+        return NOT_HANDLED, np.nan  # (the numpy path then, and its errors)
     a = a_rows[0]
     bb = b[0]
     least = dot(a, v) - bb  # margin = A @ v; margin -= b; margin.min()

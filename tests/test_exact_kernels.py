@@ -281,3 +281,28 @@ def test_a_long_run_loads_them(monkeypatch):
     with exact_kernels.run_of(exact_kernels.MIN_STEPS):
         assert not exact_kernels.deferred() and exact_kernels.usable(2, 2)
     assert not exact_kernels.deferred()
+
+
+def test_wrong_sizes_are_refused_as_on_numpys_path():
+    """The compiled calls do not check bounds themselves: a state, nominal input or reference
+    of the wrong size must still raise (numba would read past the end), as numpy's path does."""
+    setup = _two_link(True)
+    arm, flt, ctl = setup.system, setup.safety_filter, setup.controller
+    assert arm._site_state is None or arm._site_state  # compiled (now or on first use)
+    with pytest.raises(ValueError):
+        arm.task(np.zeros(3))
+    with pytest.raises(ValueError):
+        arm.task(np.zeros((2, 1)))
+    x = np.array([0.3, 0.2])
+    with pytest.raises(ValueError):
+        flt.filter(x, np.zeros(3))
+    k = exact_kernels.compiled()
+    u, s, vt = svd_thin(np.array([[1.0, 2.0], [3.0, 4.0]]))
+    with pytest.raises(ValueError):
+        k.pinv_times(u, s, vt, np.zeros(3), PINV_RCOND)
+    with pytest.raises(ValueError):
+        k.pinv_times_tracking(u, s, vt, np.zeros(3), np.ones(2), np.zeros(2), x, PINV_RCOND)
+    assert ctl._tracking is not None
+    ctl.reference = lambda t: (np.zeros(3), np.zeros(3))  # a reference of the wrong size
+    with pytest.raises(ValueError):
+        ctl.compute(0.0, x)

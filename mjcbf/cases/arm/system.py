@@ -276,7 +276,8 @@ class MujocoArm(ControlAffineSystem):
             xf = x if plain else np.asarray(x, dtype=float)
             if self._site_state is None:
                 self._site_state = self._compiled_site_state()
-            if self._site_state:  # the same MuJoCo calls and copies, in one compiled call
+            if self._site_state and xf.shape == self._zeros.shape:  # (else numpy's error)
+                # the same MuJoCo calls and copies, in one compiled call
                 J, z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
                 self._site_state(xf, *self._site_state_args, J, z, self._site_state_ints)
                 J.flags.writeable = z.flags.writeable = False
