@@ -87,7 +87,9 @@ def compiled() -> Any:
     off, or numpy's library does not export the calls)."""
     global _K
     if _K is None:
-        addresses = _addresses() if kernels.enabled() else None
+        if not kernels.enabled():
+            return None  # (not remembered: the kernels may be turned on again)
+        addresses = _addresses()
         if addresses:
             import llvmlite.binding as llvm
 

@@ -306,3 +306,13 @@ def test_wrong_sizes_are_refused_as_on_numpys_path():
     ctl.reference = lambda t: (np.zeros(3), np.zeros(3))  # a reference of the wrong size
     with pytest.raises(ValueError):
         ctl.compute(0.0, x)
+
+
+def test_kernels_turned_off_then_on_again(monkeypatch):
+    monkeypatch.setattr(exact_kernels, "_K", None)  # not loaded yet
+    kernels.set_enabled(False)
+    try:
+        assert exact_kernels.compiled() is None and not exact_kernels.preload()
+    finally:
+        kernels.set_enabled(None)
+    assert exact_kernels.compiled() is not None  # the first refusal was not remembered
