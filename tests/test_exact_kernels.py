@@ -103,7 +103,7 @@ def test_a_shape_that_fails_the_check_stays_on_numpy(monkeypatch):
     x = setup.system.state()
     setup.system.phi_svd(x)
     assert setup.system._svd_of is svd_thin
-    assert setup.controller._tracking is None and setup.controller._exact_pinv_times is None
+    assert setup.controller._tracking is None and setup.controller._pinv_times is None
     assert setup.safety_filter._exact_one_row is None
 
 

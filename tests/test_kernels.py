@@ -221,7 +221,7 @@ def test_the_planar_case_keeps_numpy():
     setup = build(load_scenario(ROOT / "scenarios/two_link_singularity.yaml"), cbf=True)
     assert not kernels.wanted(2, 2) and kernels.wanted(3, 4)
     assert setup.safety_filter._assemble is None
-    assert setup.controller._pinv_times is None
+    assert setup.controller._pinv_times is not kernels.compiled().pinv_times
     setup.system.phi_svd(setup.system.state())
     assert not isinstance(setup.system._svd_of, kernels.SmallSvd)
 

@@ -23,12 +23,15 @@ class TaskSpaceController:
         self.system = system
         self.reference = reference
         self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (system.n_task,)).copy()
-        # phi^+ zdot in one compiled call where the SVD is the kernel's (mjcbf.kernels)
-        # (numpy's own arithmetic through compiled calls where phi is 2 x m: mjcbf.exact_kernels)
+        # phi^+ zdot in one compiled call: the kernel's where the SVD is the kernel's
+        # (mjcbf.kernels), numpy's own arithmetic where phi is 2 x m (mjcbf.exact_kernels)
         d, m = system.n_task, system.n_input
-        self._pinv_times = kernels.compiled().pinv_times if kernels.wanted(d, m) else None
         exact = exact_kernels.usable(d, m)
-        self._exact_pinv_times = exact_kernels.pinv_times if exact else None
+        self._pinv_times = None
+        if kernels.wanted(d, m):
+            self._pinv_times = kernels.compiled().pinv_times
+        elif exact:
+            self._pinv_times = exact_kernels.compiled().pinv_times
         # the task velocity and phi^+ in one call where the task error is a plain difference
         fused = exact and system.driftless and system.task_error_is_difference
         self._tracking = exact_kernels.pinv_times_tracking if fused else None
@@ -58,6 +61,4 @@ class TaskSpaceController:
         paper agree bit for bit."""
         if self._pinv_times is not None:
             return self._pinv_times(*self.system.phi_svd(x), v, PINV_RCOND)
-        if self._exact_pinv_times is not None:
-            return self._exact_pinv_times(*self.system.phi_svd(x), v)
         return pinv_from_svd(*self.system.phi_svd(x)) @ v

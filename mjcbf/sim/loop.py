@@ -53,7 +53,7 @@ def simulate(
     labels = [label for b in barriers for label in b.labels]
     faulty = faults is not None or (plant is not None and plant is not system)
     plant = plant or system
-    rec = _Record(plant, len(labels), steps, safety_filter is not None, plant.data is not None)
+    rec = _Record(plant, len(labels), steps)
     every = max(1, steps // 50)
     done, i = steps, 0
     stop_reason, interrupted = "", False
@@ -92,13 +92,13 @@ class _Record:
     then, for all steps at once from the recorded phi (the same LAPACK call per matrix, so the
     same values)."""
 
-    def __init__(
-        self, system: ControlAffineSystem, k: int, steps: int, filtered: bool, mujoco: bool
-    ) -> None:
+    def __init__(self, system: ControlAffineSystem, k: int, steps: int) -> None:
+        """Rows for ``steps`` steps of ``system`` (the plant) with k barrier rows."""
         n, m, d = system.n_state, system.n_input, system.n_task
-        self.filtered, self.mujoco, self.i = filtered, mujoco, 0
+        self.mujoco = system.data is not None  # qpos recorded, for rendering
+        self.i = 0  # the step being recorded
         self.x = np.empty((steps, n))
-        self.qpos = np.empty((steps, system.data.qpos.size if mujoco else 0))
+        self.qpos = np.empty((steps, system.data.qpos.size if self.mujoco else 0))
         self.u = np.empty((steps, m))
         self.u_ref = np.empty((steps, m))
         self.z = np.empty((steps, d))

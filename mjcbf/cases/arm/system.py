@@ -130,8 +130,7 @@ class MujocoArm(ControlAffineSystem):
         # qvel = u in one assignment when the chosen joints are all the model's dofs, in order
         self._all_dofs = bool(np.array_equal(self.dof_adr, np.arange(model.nv)))
         self._derivatives = JacobianDerivatives(model, self.dof_adr, self._axes)
-        # the SVD: the compiled Jacobi kernel for 3x3 and up where numba is installed
-        fast = kernels.wanted(self.n_task, self.n_input)
+        fast = kernels.wanted(self.n_task, self.n_input)  # the Jacobi kernels (3x3 and up)
         # the SVD's implementation, chosen on first use (an arm only probed for its sizes and
         # limits never loads the compiled code)
         self._svd_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None
@@ -278,42 +277,42 @@ class MujocoArm(ControlAffineSystem):
                 self._site_state = self._compiled_site_state()
             if self._site_state and xf.shape == self._zeros.shape:  # (else numpy's error)
                 # the same MuJoCo calls and copies, in one compiled call
-                J, z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
-                self._site_state(xf, *self._site_state_args, J, z, self._site_state_ints)
-                J.flags.writeable = z.flags.writeable = False
-                self._J, self._z = J, z
-                self._svd = self._dphi = None
-                self._cached_key = key
-                return self._scratch
-            s = self._scratch
-            s.qpos[self._q_slice] = x
-            mujoco.mj_kinematics(self.model, s)
-            mujoco.mj_comPos(self.model, s)
-            # jacr always: the Jacobian's derivatives need the angular rows
-            if self.site_id >= 0:
-                mujoco.mj_jacSite(self.model, s, self._jacp, self._jacr, self.site_id)
-                point = s.site_xpos[self.site_id]  # a view of the scratch data
-                frame = s.site_xmat[self.site_id]
+                self._J, self._z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
+                self._site_state(xf, *self._site_state_args, self._J, self._z,
+                                 self._site_state_ints)  # fmt: skip
             else:
-                b = self.point_body
-                frame = s.xmat[b]
-                point = self._point
-                point[:] = s.xpos[b] + frame.reshape(3, 3) @ self._offset
-                mujoco.mj_jac(self.model, s, self._jacp, self._jacr, point, b)
-            # a fresh array: earlier results stay valid
-            self._J = self._jac[self._J_slice].copy() if self._J_slice else self._jac[self._ix]
-            self._J.flags.writeable = False
-            if self._has_rotation:
-                self._pose[:3] = point
-                mujoco.mju_mat2Quat(self._quat, frame)
-                self._pose[3:] = _rotvec_of(*self._quat.tolist())
-                self._z = self._pose[self._axes]
-            else:
-                self._z = point[self._rows]
-            self._z.flags.writeable = False
+                self._state_from_mujoco(x)
+            # fresh arrays: earlier results stay valid
+            self._J.flags.writeable = self._z.flags.writeable = False
             self._svd = self._dphi = None
             self._cached_key = key
         return self._scratch
+
+    def _state_from_mujoco(self, x: np.ndarray) -> None:
+        """J and z at state x through MuJoCo's Python functions, on the scratch data."""
+        s = self._scratch
+        s.qpos[self._q_slice] = x
+        mujoco.mj_kinematics(self.model, s)
+        mujoco.mj_comPos(self.model, s)
+        # jacr always: the Jacobian's derivatives need the angular rows
+        if self.site_id >= 0:
+            mujoco.mj_jacSite(self.model, s, self._jacp, self._jacr, self.site_id)
+            point = s.site_xpos[self.site_id]  # a view of the scratch data
+            frame = s.site_xmat[self.site_id]
+        else:
+            b = self.point_body
+            frame = s.xmat[b]
+            point = self._point
+            point[:] = s.xpos[b] + frame.reshape(3, 3) @ self._offset
+            mujoco.mj_jac(self.model, s, self._jacp, self._jacr, point, b)
+        self._J = self._jac[self._J_slice].copy() if self._J_slice else self._jac[self._ix]
+        if self._has_rotation:
+            self._pose[:3] = point
+            mujoco.mju_mat2Quat(self._quat, frame)
+            self._pose[3:] = _rotvec_of(*self._quat.tolist())
+            self._z = self._pose[self._axes]
+        else:
+            self._z = point[self._rows]
 
     def __getstate__(self) -> dict:
         """Copies and pickles choose the compiled state again: it holds this object's
@@ -342,17 +341,14 @@ class MujocoArm(ControlAffineSystem):
         f = exact_kernels.compiled().arm_site_state
         rng = np.random.default_rng(0)
         lo, hi = self.joint_limits()
+        self._cached_key = b""  # the checks leave J and z of other states behind
         for _ in range(4):
             q = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi))
-            self._site_state = False  # the numpy path, for reference
-            self._cached_key = b""
-            self._prepare(q)
+            self._state_from_mujoco(q)  # the reference
             J, z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
             f(q, *self._site_state_args, J, z, self._site_state_ints)
             if not (np.array_equal(J, self._J) and np.array_equal(z, self._z)):
-                self._cached_key = b""
                 return False
-        self._cached_key = b""
         return f
 
     def task(self, x: np.ndarray) -> np.ndarray:
