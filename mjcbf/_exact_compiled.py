@@ -6,9 +6,21 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit, types
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
-from mjcbf.exact_kernels import GENERAL, INACTIVE, NOT_HANDLED, PROJECTED, SYMBOLS
+from mjcbf.exact_kernels import (
+    BEGUN,
+    GENERAL,
+    INACTIVE,
+    LOOP_INTS,
+    NO_STEP,
+    NOT_HANDLED,
+    PROJECTED,
+    PYTHON_STEP,
+    SYMBOLS,
+)
+from mjcbf.linalg import PINV_RCOND
 
 _p, _f8, _i4 = types.intp, types.float64, types.int32
 #: Fortran's dgesdd: every argument by address (pointers as integers), the string length last
@@ -32,6 +44,10 @@ _mj_kinematics: Any = types.ExternalFunction(SYMBOLS["mj_kinematics"][1], types.
 _mj_com_pos: Any = types.ExternalFunction(SYMBOLS["mj_comPos"][1], types.void(_p, _p))
 _mj_jac_site: Any = types.ExternalFunction(
     SYMBOLS["mj_jacSite"][1], types.void(_p, _p, _p, _p, _i4)
+)
+#: mj_integratePos(m, qpos, qvel, dt)
+_mj_integrate_pos: Any = types.ExternalFunction(
+    SYMBOLS["mj_integratePos"][1], types.void(_p, _p, _p, _f8)
 )
 #: CBLAS's enumerations
 _ROW_MAJOR, _COL_MAJOR, _TRANS, _UPPER = 101, 102, 112, 121
@@ -80,6 +96,16 @@ def pinv_times(u, s, vt, v, rcond):  # pragma: no cover - compiled
     """pinv_from_svd(u, s, vt) @ v bit for bit: u (d, k), s (k,), vt (k, m), v (d,)."""
     d, k = u.shape
     m = vt.shape[1]
+    out = np.empty(m)
+    pinv_times_into(u, s, vt, v, rcond, np.empty(k * d + k * m + m * d + d), out)
+    return out
+
+
+@_jit
+def pinv_times_into(u, s, vt, v, rcond, work, out):  # pragma: no cover - compiled
+    """pinv_times into out (m,), with work (k d + k m + m d + d,) for the copies numpy makes."""
+    d, k = u.shape
+    m = vt.shape[1]
     if v.size != d or s.size != k or vt.shape[0] != k:
         raise ValueError("phi^+ v: the SVD's factors and v do not match in size")
     largest = s[0]
@@ -87,43 +113,53 @@ def pinv_times(u, s, vt, v, rcond):  # pragma: no cover - compiled
         largest = max(largest, s[i])
     cutoff = rcond * largest
     # numpy: inv[:, None] * u.T, column-major (k, d); a cut value is 0 times the entry
-    b = np.empty(k * d)
+    b = work[: k * d]
     for j in range(d):
         for i in range(k):
             b[i + k * j] = (1.0 / s[i]) * u[j, i] if s[i] > cutoff else 0.0 * u[j, i]
     # numpy.matmul(vt.T, b): both operands transposed views, the (m, d) product row-major
     # (vt copied in row-major order, whatever its own layout)
-    vtc = np.empty(k * m)
+    vtc = work[k * d : k * d + k * m]
     for i in range(k):
         for j in range(m):
             vtc[i * m + j] = vt[i, j]
-    pm = np.empty(m * d)
+    pm = work[k * d + k * m : k * d + k * m + m * d]
     _dgemm(
         _ROW_MAJOR, _TRANS, _TRANS, m, d, k, 1.0, vtc.ctypes.data, m, b.ctypes.data, k, 0.0,
         pm.ctypes.data, d,
     )  # fmt: skip
     # (m, d) @ v: numpy.matmul's matrix-vector call
-    vc = np.empty(d)
+    vc = work[k * d + k * m + m * d : k * d + k * m + m * d + d]
     for i in range(d):
         vc[i] = v[i]
-    out = np.empty(m)
     _dgemv(
         _COL_MAJOR, _TRANS, d, m, 1.0, pm.ctypes.data, d, vc.ctypes.data, 1, 0.0,
         out.ctypes.data, 1,
     )  # fmt: skip
-    return out
 
 
 @_jit
 def pinv_times_tracking(u, s, vt, zdot_ref, kp, z_ref, z, rcond):  # pragma: no cover
     """phi^+ (zdot_ref + kp (z_ref - z)) as pinv_times, the task velocity in numpy's order of
     operations (a difference, a product, a sum: no fused multiply-add)."""
+    d, k = u.shape
+    m = vt.shape[1]
+    out = np.empty(m)
+    work = np.empty(d + k * d + k * m + m * d + d)
+    tracking_into(u, s, vt, zdot_ref, kp, z_ref, z, rcond, work, out)
+    return out
+
+
+@_jit
+def tracking_into(u, s, vt, zdot_ref, kp, z_ref, z, rcond, work, out):  # pragma: no cover
+    """pinv_times_tracking into out (m,), with work (d more than pinv_times_into's)."""
     if not (zdot_ref.size == kp.size == z_ref.size == z.size):
         raise ValueError("the task velocity's terms do not match in size")
-    v = np.empty(z.size)
-    for i in range(z.size):
+    d = z.size
+    v = work[:d]
+    for i in range(d):
         v[i] = zdot_ref[i] + kp[i] * (z_ref[i] - z[i])
-    return pinv_times(u, s, vt, v, rcond)
+    pinv_times_into(u, s, vt, v, rcond, work[d:], out)
 
 
 @_jit
@@ -223,3 +259,141 @@ def arm_site_state(x, qpos, jac, site_xpos, jacobian, z, ints):  # pragma: no co
         for j in range(n):
             jacobian[i, j] = jac[axes[i], dof_adr[j]]
         z[i] = site_xpos[site, axes[i]]
+
+
+# arm_loop_step's header entries (compile-time constants)
+(
+    _MODEL, _N, _M, _D, _K, _WAYPOINTS, _DONE,
+    _P_VALUES, _ROWS, _WIDTH, _P_ACTIVE, _P_STATUS, _P_WS, _WS_SIZE,
+    _P_QPOS, _NQ, _P_QVEL, _NV, _P_SCRATCH_QPOS, _P_JAC, _P_SITE_XPOS, _NSITE,
+    _SITE, _SVD, _IWORK, _IWORK_LEN,
+    _C_X, _C_QPOS, _C_U, _C_U_REF, _C_Z, _C_Z_REF, _C_PHI, _C_H, _C_TIME_US,
+    _C_SLACK, _C_VIOLATION,
+    _W_X, _W_U_REF, _W_J, _W_Z, _W_U, _W_S, _W_VT, _W_KP, _W_TARGETS, _W_ENDS,
+    _W_ZERO, _W_SCRATCH, _W_SCRATCH_LEN, _W_WORK, _W_DT,
+) = range(len(LOOP_INTS))  # fmt: skip
+
+
+def _pointer_to(item: Any) -> Any:
+    """An intrinsic making an address (an integer) a pointer to ``item``s, for numba.carray:
+    arm_loop_step reaches its arrays by the addresses in its header, not as arguments (each
+    array argument costs the call ~0.06 us of unboxing)."""
+
+    @intrinsic
+    def at(typingctx, address):  # pragma: no cover - compiled
+        pointer = types.CPointer(item)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(pointer))
+
+        return pointer(types.intp), codegen
+
+    return at
+
+
+_f8_at, _u1_at = _pointer_to(types.float64), _pointer_to(types.uint8)
+_i1_at = _pointer_to(types.int8)
+
+
+@_jit
+def arm_loop_step(i, pending, u, h, active, status, time_us, slack, violation, ints):
+    # pragma: no cover - compiled
+    """simulate()'s work around the filter for a kinematic MujocoArm tracking a WaypointReference
+    with TaskSpaceController, the same calls as their Python code: with ``pending``, step i - 1
+    is finished (its applied input u, barrier values h and the filter's report recorded; the arm
+    moved as MujocoArm.step: qvel = u on the chosen dofs, mj_integratePos, mj_kinematics); then
+    step i is begun: x_i read from the plant's qpos, J, z and the SVD at x_i (MujocoArm._prepare
+    and phi_svd on the scratch data), z_ref (WaypointReference), u_ref (TaskSpaceController),
+    and x, qpos, u_ref, z, z_ref, phi of row i recorded. x_i, u_ref, J, z and the SVD are left in
+    the float buffer for the filter. ``ints`` holds the header LOOP_INTS (the arrays' addresses
+    among it), then the blocks it points to; the caller keeps those arrays alive.
+
+    Returns BEGUN, PYTHON_STEP (step i left to the Python loop: x_i, J, z_ref or u_ref not
+    finite, or LAPACK failed) or NO_STEP (i is past the record's last row)."""
+    n, m, d, k = ints[_N], ints[_M], ints[_D], ints[_K]
+    rec = carray(_f8_at(ints[_P_VALUES]), (ints[_ROWS], ints[_WIDTH]))
+    ws = carray(_f8_at(ints[_P_WS]), ints[_WS_SIZE])
+    qpos = carray(_f8_at(ints[_P_QPOS]), ints[_NQ])
+    site = ints[ints[_SITE] : ints[_SITE] + 5 + 2 * n + d]  # arm_site_state's block
+    q_adr, dof_adr = site[5 : 5 + n], site[5 + n : 5 + 2 * n]
+    if pending:
+        r = i - 1
+        rec_active = carray(_u1_at(ints[_P_ACTIVE]), (ints[_ROWS], k))
+        rec_status = carray(_i1_at(ints[_P_STATUS]), ints[_ROWS])
+        qvel = carray(_f8_at(ints[_P_QVEL]), ints[_NV])
+        for j in range(m):
+            rec[r, ints[_C_U] + j] = u[j]
+        for j in range(k):
+            rec[r, ints[_C_H] + j] = h[j]
+            rec_active[r, j] = 1 if active[j] else 0
+        rec_status[r] = status
+        rec[r, ints[_C_TIME_US]] = time_us
+        rec[r, ints[_C_SLACK]] = slack
+        rec[r, ints[_C_VIOLATION]] = violation
+        for j in range(qvel.size):
+            qvel[j] = 0.0
+        for j in range(m):
+            qvel[dof_adr[j]] = u[j]
+        _mj_integrate_pos(ints[_MODEL], qpos.ctypes.data, qvel.ctypes.data, ws[ints[_W_DT]])
+        ints[_DONE] = i
+    if i >= ints[_ROWS]:
+        return NO_STEP
+    wx, wj, wz = ints[_W_X], ints[_W_J], ints[_W_Z]
+    x = ws[wx : wx + n]
+    total = 0.0
+    for j in range(n):
+        x[j] = qpos[q_adr[j]]
+        total += x[j]
+    if not np.isfinite(total):
+        return PYTHON_STEP
+    jacobian = ws[wj : wj + d * m].reshape((d, m))
+    z = ws[wz : wz + d]
+    scratch_qpos = carray(_f8_at(ints[_P_SCRATCH_QPOS]), ints[_NQ])
+    jac = carray(_f8_at(ints[_P_JAC]), (6, ints[_NV]))
+    site_xpos = carray(_f8_at(ints[_P_SITE_XPOS]), (ints[_NSITE], 3))
+    arm_site_state(x, scratch_qpos, jac, site_xpos, jacobian, z, site)
+    kk = min(d, m)
+    su = ws[ints[_W_U] : ints[_W_U] + d * kk].reshape((d, kk))
+    ss = ws[ints[_W_S] : ints[_W_S] + kk]
+    svt = ws[ints[_W_VT] : ints[_W_VT] + kk * m].reshape((kk, m))
+    scratch = ws[ints[_W_SCRATCH] : ints[_W_SCRATCH] + ints[_W_SCRATCH_LEN]]
+    iwork = ints[ints[_IWORK] : ints[_IWORK] + ints[_IWORK_LEN]]
+    if svd_into(jacobian, scratch, iwork, ints[ints[_SVD] : ints[_SVD] + 8], su, ss, svt) != 0:
+        return PYTHON_STEP
+    # WaypointReference: bisect.bisect_right(ends, t), capped at the last waypoint
+    t = i * ws[ints[_W_DT]]
+    ends = ws[ints[_W_ENDS] : ints[_W_ENDS] + ints[_WAYPOINTS]]
+    lo, hi = 0, ends.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t < ends[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    seg = min(lo, ends.size - 1)
+    z_ref = ws[ints[_W_TARGETS] + seg * d : ints[_W_TARGETS] + (seg + 1) * d]
+    zero = ws[ints[_W_ZERO] : ints[_W_ZERO] + d]
+    kp = ws[ints[_W_KP] : ints[_W_KP] + d]
+    u_ref = ws[ints[_W_U_REF] : ints[_W_U_REF] + m]
+    work = ws[ints[_W_WORK] : ints[_W_WORK] + 2 * d + kk * (d + m) + m * d]
+    tracking_into(su, ss, svt, zero, kp, z_ref, z, PINV_RCOND, work, u_ref)
+    # the loop's check: one sum of both
+    total = 0.0
+    for j in range(d):
+        total += z_ref[j]
+    for j in range(m):
+        total += u_ref[j]
+    if not np.isfinite(total):
+        return PYTHON_STEP
+    for j in range(n):
+        rec[i, ints[_C_X] + j] = x[j]
+    for j in range(qpos.size):
+        rec[i, ints[_C_QPOS] + j] = qpos[j]
+    for j in range(m):
+        rec[i, ints[_C_U_REF] + j] = u_ref[j]
+    for j in range(d):
+        rec[i, ints[_C_Z] + j] = z[j]
+        rec[i, ints[_C_Z_REF] + j] = z_ref[j]
+        for c in range(m):
+            rec[i, ints[_C_PHI] + j * m + c] = jacobian[j, c]
+    return BEGUN

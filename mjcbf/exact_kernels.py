@@ -18,7 +18,10 @@ compiled code (mjcbf._exact_compiled):
   through cblas_ddot, phi^T phi through cblas_dsyrk as numpy.matmul does, the projection in
   plain floats as ``active_set.project_2``);
 - ``arm_site_state``: ``MujocoArm._prepare`` for a site's position rows (mj_kinematics,
-  mj_comPos, mj_jacSite on the arm's scratch data, by the addresses its bindings give).
+  mj_comPos, mj_jacSite on the arm's scratch data, by the addresses its bindings give);
+- ``arm_loop_step``: simulate()'s work around the filter for a kinematic arm tracking
+  waypoints, one call a step (recording, mj_integratePos, the above and the tracking input;
+  mjcbf.cases.arm.compiled_loop).
 
 The linear algebra is used for phi with min(d, m) == 2 (the 2x2 arm; a 2-D task on more
 joints), the arm's state for any site task without rotation rows, when the kernels are enabled
@@ -52,9 +55,27 @@ SYMBOLS = {
     "mj_kinematics": ("mujoco._functions", "mj_kinematics"),
     "mj_comPos": ("mujoco._functions", "mj_comPos"),
     "mj_jacSite": ("mujoco._functions", "mj_jacSite"),
+    "mj_integratePos": ("mujoco._functions", "mj_integratePos"),
 }
 #: one_row_two_inputs' answers (as mjcbf._exact_compiled numbers them)
 INACTIVE, PROJECTED, GENERAL, NOT_HANDLED = 0, 1, 2, 3
+#: arm_loop_step's answers: step i begun; not begun, the loop's Python step does it (a value
+#: is not finite, or LAPACK failed); no step i (the run's end)
+BEGUN, PYTHON_STEP, NO_STEP = 0, 1, 2
+#: arm_loop_step's int header: what each leading entry of its ``ints`` holds: sizes; the
+#: addresses of the arrays it reads and writes (the record, its buffers, the MuJoCo arrays);
+#: positions of blocks in ``ints``, of buffers in the float buffer, of the signals' first
+#: columns in a record row
+LOOP_INTS = (
+    "model", "n", "m", "d", "k", "waypoints", "done",
+    "p_values", "rows", "width", "p_active", "p_status", "p_ws", "ws_size",
+    "p_qpos", "nq", "p_qvel", "nv", "p_scratch_qpos", "p_jac", "p_site_xpos", "nsite",
+    "site", "svd", "iwork", "iwork_len",
+    "c_x", "c_qpos", "c_u", "c_u_ref", "c_z", "c_z_ref", "c_phi", "c_h", "c_time_us",
+    "c_slack", "c_violation",
+    "w_x", "w_u_ref", "w_j", "w_z", "w_u", "w_s", "w_vt", "w_kp", "w_targets", "w_ends",
+    "w_zero", "w_scratch", "w_scratch_len", "w_work", "w_dt",
+)  # fmt: skip
 #: random matrices per shape in the check before a shape is used
 CHECK_SAMPLES = 64
 

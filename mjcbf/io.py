@@ -98,6 +98,12 @@ def interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def pending_signals() -> list[int]:
+    """The signals :func:`checkpoint` raises for (a hot loop tests this list and calls
+    checkpoint only when it is not empty)."""
+    return _PENDING
+
+
 def checkpoint() -> None:
     """Raise KeyboardInterrupt if a signal came whose exception may have been lost."""
     if _PENDING:

@@ -251,8 +251,8 @@ def test_libraries_without_these_names_leave_everything_to_numpy(monkeypatch):
 
 
 def test_a_short_run_alone_does_not_load_numba():
-    """``mjcbf run``'s case: one short run in a fresh process keeps numpy's wrappers (no
-    ~0.8 s of loading numba to save milliseconds); after preload() (a sweep's worker, the
+    """``mjcbf run``'s case: one short run in a fresh process keeps numpy's wrappers and the
+    Python loop (no ~0.8 s of loading numba to save milliseconds); after preload() (a sweep's worker, the
     bench) the same build uses the compiled calls."""
     import subprocess
     import sys
@@ -263,6 +263,8 @@ def test_a_short_run_alone_does_not_load_numba():
         "from mjcbf.app.build import build\n"
         "from mjcbf.scenario import load_scenario\n"
         f"scn = load_scenario({str(ROOT / 'scenarios/two_link_singularity.yaml')!r})\n"
+        "from mjcbf.app.runner import simulate_scenario\n"
+        "simulate_scenario(scn, cbf=True)\n"
         "s = build(scn, cbf=True)\n"
         "s.system.phi_svd(s.system.state())\n"
         "print('numba' in sys.modules, s.safety_filter._exact_one_row is None)\n"

@@ -57,12 +57,22 @@ def simulate(
     every = max(1, steps // 50)
     done, i = steps, 0
     stop_reason, interrupted = "", False
+    compiled: CompiledLoop | None = None
+    if not faulty:  # (a system may run the loop compiled: the same records, faster)
+        compiled = system.compiled_loop(controller, safety_filter, barriers, rec, dt)
+
+    def python_step(i: int) -> str | None:
+        rec.i = i
+        return _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
+
     try:
         # An overflow, 0/0 or x/0 gives inf or NaN, which _step stops at and reports (one
         # line); numpy's RuntimeWarning lines would only repeat it. One errstate for the whole
         # loop: entering one costs microseconds, per step that would show in the timings.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            for i in range(steps):
+            if compiled is not None:
+                done, stop_reason = compiled.run(steps, python_step, progress, every)
+            for i in range(steps if compiled is None else 0):
                 checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
                 if faulty:
                     reason = _faulty_step(
@@ -78,12 +88,35 @@ def simulate(
     except KeyboardInterrupt:
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
         interrupt_handled()
+        if compiled is not None:
+            i = compiled.done
         done, stop_reason, interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
     r = rec.rollout(plant, labels, dt, done)
     r.complete, r.stop_reason, r.interrupted = done == steps, stop_reason, interrupted
     if progress is not None:
         progress(1.0)
     return r
+
+
+class CompiledLoop(Protocol):
+    """A system's compiled replacement of the loop below for one run (see
+    ControlAffineSystem.compiled_loop): the same records, bit for bit."""
+
+    @property
+    def done(self) -> int:
+        """The steps finished so far (recorded, the plant moved)."""
+        ...
+
+    def run(
+        self,
+        steps: int,
+        python_step: Callable[[int], str | None],
+        progress: Callable[[float], None] | None,
+        every: int,
+    ) -> tuple[int, str]:
+        """(steps finished, stop reason or ""); python_step(i) is this loop's step i, for a
+        step the compiled code leaves to Python."""
+        ...
 
 
 class _Record:
@@ -97,19 +130,24 @@ class _Record:
         n, m, d = system.n_state, system.n_input, system.n_task
         self.mujoco = system.data is not None  # qpos recorded, for rendering
         self.i = 0  # the step being recorded
-        self.x = np.empty((steps, n))
-        self.qpos = np.empty((steps, system.data.qpos.size if self.mujoco else 0))
-        self.u = np.empty((steps, m))
-        self.u_ref = np.empty((steps, m))
-        self.z = np.empty((steps, d))
-        self.z_ref = np.empty((steps, d))
-        self.phi = np.empty((steps, d, m))
-        self.h = np.zeros((steps, k))
+        nq = system.data.qpos.size if self.mujoco else 0
+        # the float signals side by side in one array (a compiled loop writes a row in one
+        # call, see ControlAffineSystem.compiled_loop), each signal a view of its columns
+        widths = {"x": n, "qpos": nq, "u": m, "u_ref": m, "z": d, "z_ref": d, "phi": d * m,
+                  "h": k, "time_us": 1, "slack": 1, "violation": 1}  # fmt: skip
+        starts = np.cumsum([0, *widths.values()])
+        #: each signal's first column in ``values``
+        self.columns = dict(zip(widths, starts[:-1].tolist(), strict=True))
+        self.values = np.zeros((steps, int(starts[-1])))
+        view = {s: self.values[:, c : c + widths[s]] for s, c in self.columns.items()}
+        self.x, self.qpos, self.u, self.u_ref = view["x"], view["qpos"], view["u"], view["u_ref"]
+        self.z, self.z_ref, self.h = view["z"], view["z_ref"], view["h"]
+        self.phi = view["phi"].reshape(steps, d, m)
+        self.time_us, self.slack = view["time_us"][:, 0], view["slack"][:, 0]
+        self.violation = view["violation"][:, 0]
+        self.time_us[:] = np.nan  # (no filter: no time)
         self.active = np.zeros((steps, k), dtype=bool)
         self.status = np.zeros(steps, dtype=np.int8)
-        self.time_us = np.full(steps, np.nan)
-        self.slack = np.zeros(steps)
-        self.violation = np.zeros(steps)
         self.sub_h: list = []  # per step: each row's least value over its substeps
         self.sub_sigma: list = []  # per step: the least sigma_min over its substeps
         self.u_command: list = []  # with faults: the filter's command (u is what was applied)
@@ -124,27 +162,30 @@ class _Record:
                 out[...] = values[:steps]
             return out
 
+        def rows(a: np.ndarray) -> np.ndarray:  # the first rows of a signal, contiguous
+            return np.ascontiguousarray(a[:steps])
+
         sigma = _smallest_singular_values(self.phi[:steps])
-        h = self.h[:steps]
+        h = rows(self.h)
         sub_h, sub_sigma = h.copy(), sigma.copy()
         if self.sub_h:  # the plant has substeps: their least values, the samples included
             np.minimum(sub_h, stack(self.sub_h, (k,)), out=sub_h)
             np.fmin(sub_sigma, stack(self.sub_sigma, ()), out=sub_sigma)
         r = Rollout(
             t=np.arange(steps) * dt,
-            x=self.x[:steps],
-            u=self.u[:steps],
-            u_ref=self.u_ref[:steps],
-            z=self.z[:steps],
-            z_ref=self.z_ref[:steps],
+            x=rows(self.x),
+            u=rows(self.u),
+            u_ref=rows(self.u_ref),
+            z=rows(self.z),
+            z_ref=rows(self.z_ref),
             h=h,
             sigma_min=sigma,
-            qpos=self.qpos[:steps],
+            qpos=rows(self.qpos),
             filter_status=self.status[:steps],
-            filter_time_us=self.time_us[:steps],
+            filter_time_us=rows(self.time_us),
             active=self.active[:steps],
-            slack=self.slack[:steps],
-            max_violation=self.violation[:steps],
+            slack=rows(self.slack),
+            max_violation=rows(self.violation),
             substep_min_h=sub_h,
             substep_min_sigma=sub_sigma,
             u_command=stack(self.u_command, (m,)) if self.u_command else np.zeros((0, m)),

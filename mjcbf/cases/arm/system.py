@@ -288,6 +288,20 @@ class MujocoArm(ControlAffineSystem):
             self._cached_key = key
         return self._scratch
 
+    def compiled_loop(
+        self,
+        controller: Any,
+        safety_filter: Any,
+        barriers: Sequence[Any],
+        record: Any,
+        dt: float,
+    ) -> Any:
+        """The run's loop in one compiled call per step around the filter, where it applies
+        (mjcbf.cases.arm.compiled_loop); None otherwise."""
+        from mjcbf.cases.arm.compiled_loop import CompiledArmLoop
+
+        return CompiledArmLoop.of(self, controller, safety_filter, barriers, record, dt)
+
     def _state_from_mujoco(self, x: np.ndarray) -> None:
         """J and z at state x through MuJoCo's Python functions, on the scratch data."""
         s = self._scratch
