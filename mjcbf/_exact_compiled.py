@@ -18,6 +18,8 @@ from mjcbf.exact_kernels import (
     NOT_HANDLED,
     PROJECTED,
     PYTHON_STEP,
+    SVD_INTS,
+    SVD_STEPS_RANGE,
     SYMBOLS,
 )
 from mjcbf.linalg import PINV_RCOND
@@ -25,6 +27,12 @@ from mjcbf.linalg import PINV_RCOND
 _p, _f8, _i4 = types.intp, types.float64, types.int32
 #: Fortran's dgesdd: every argument by address (pointers as integers), the string length last
 _dgesdd: Any = types.ExternalFunction(SYMBOLS["dgesdd"][1], types.void(*([_p] * 14), _p))
+#: dgebrd(m, n, a, lda, d, e, tauq, taup, work, lwork, info)
+_dgebrd: Any = types.ExternalFunction(SYMBOLS["dgebrd"][1], types.void(*([_p] * 11)))
+#: dbdsdc(uplo, compq, n, d, e, u, ldu, vt, ldvt, q, iq, work, iwork, info), 2 string lengths
+_dbdsdc: Any = types.ExternalFunction(SYMBOLS["dbdsdc"][1], types.void(*([_p] * 14), _p, _p))
+#: dormbr(vect, side, trans, m, n, k, a, lda, tau, c, ldc, work, lwork, info), 3 lengths
+_dormbr: Any = types.ExternalFunction(SYMBOLS["dormbr"][1], types.void(*([_p] * 14), _p, _p, _p))
 #: cblas_dgemm(order, transa, transb, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc)
 _dgemm: Any = types.ExternalFunction(
     SYMBOLS["dgemm"][1], types.void(_i4, _i4, _i4, _p, _p, _p, _f8, _p, _p, _p, _p, _f8, _p, _p)
@@ -82,6 +90,82 @@ def svd_into(a, scratch, iwork, ints, u, s, vt):  # pragma: no cover - compiled
     )  # fmt: skip
     if ints[6] != 0:
         return ints[6]
+    for i in range(d):
+        for j in range(k):
+            u[i, j] = scratch[d * m + i + d * j]
+    for i in range(k):
+        for j in range(m):
+            vt[i, j] = scratch[d * m + d * k + i + k * j]
+    return 0
+
+
+# SVD_INTS' positions (compile-time constants)
+(
+    _I_D, _I_M, _I_LDA, _I_LDU, _I_LDVT, _I_LWORK, _I_INFO, _I_JOBZ, _I_LWORK_REST, _I_ONE,
+    _I_INFO2, _I_STEPS, _I_U, _I_I, _I_N, _I_Q, _I_L, _I_P, _I_R, _I_T,
+) = range(len(SVD_INTS))  # fmt: skip
+_STEPS_LOW, _STEPS_HIGH = SVD_STEPS_RANGE
+
+
+@_jit
+def svd_steps_into(a, scratch, iwork, ints, u, s, vt, values):  # pragma: no cover - compiled
+    """svd_into, and the singular values as dgesdd('N') gives them into values (k,) (NaN
+    where not computed). Where dgesdd takes its path 5 (ints' "steps": d >= m, not much
+    larger) and needs no scaling, its own steps are made instead of the call, with its
+    arguments and workspace offsets: dgebrd; dlaset of u; dbdsdc('U', 'I'); dormbr('Q', 'L',
+    'N') and dormbr('P', 'R', 'T'). dgesdd itself spends most of a 2 x 2 call on the
+    workspace queries of routines this path never calls. dgesdd('N') takes the same path
+    with the same dgebrd (unblocked below 128 columns, whatever the workspace), then
+    dbdsdc('U', 'N'): the values come from a copy of the bidiagonal form."""
+    values[:] = np.nan
+    if ints[_I_STEPS] == 0:
+        return svd_into(a, scratch, iwork, ints, u, s, vt)
+    d, m = a.shape
+    k = s.size
+    if d != ints[_I_D] or m != ints[_I_M] or k != m:
+        return -1001  # not the shape the workspace was sized for: numpy's path
+    largest = 0.0
+    for j in range(m):
+        for i in range(d):
+            scratch[i + d * j] = a[i, j]
+            largest = max(largest, abs(a[i, j]))  # (NaN does not raise it: checked below)
+    if not (_STEPS_LOW <= largest <= _STEPS_HIGH) or not np.isfinite(a).all():
+        return svd_into(a, scratch, iwork, ints, u, s, vt)  # dgesdd itself, scaling and all
+    ip = ints.ctypes.data
+    at = scratch.ctypes.data
+    ua = at + 8 * d * m
+    va = ua + 8 * d * k
+    wa = va + 8 * k * m  # dgesdd's WORK: e, tauq, taup, then the rest
+    ea, tqa, tpa, rest = wa, wa + 8 * m, wa + 16 * m, wa + 24 * m
+    extra = (d * m + d * k + k * m + ints[_I_LWORK]) * 8 + at  # values' d, e, workspace
+    sa = s.ctypes.data
+    _dgebrd(ip + 8 * _I_D, ip + 8 * _I_M, at, ip + 8 * _I_LDA, sa, ea, tqa, tpa, rest,
+            ip + 8 * _I_LWORK_REST, ip + 8 * _I_INFO2)  # fmt: skip
+    # the values-only SVD of a copy of the bidiagonal form
+    vd, ve, vw = extra, extra + 8 * k, extra + 16 * k
+    for i in range(k):
+        scratch[(extra - at) // 8 + i] = s[i]
+        scratch[(extra - at) // 8 + k + i] = scratch[(ea - at) // 8 + i]
+    _dbdsdc(ip + 8 * _I_U, ip + 8 * _I_N, ip + 8 * _I_M, vd, ve, vw, ip + 8 * _I_ONE, vw,
+            ip + 8 * _I_ONE, vw, iwork.ctypes.data, vw, iwork.ctypes.data,
+            ip + 8 * _I_INFO2, 1, 1)  # fmt: skip
+    if ints[_I_INFO2] == 0:
+        for i in range(k):
+            values[i] = scratch[(extra - at) // 8 + i]
+    # path 5s
+    for i in range(d * k):
+        scratch[d * m + i] = 0.0  # dlaset('F', m, n, 0, 0, u, ldu)
+    _dbdsdc(ip + 8 * _I_U, ip + 8 * _I_I, ip + 8 * _I_M, sa, ea, ua, ip + 8 * _I_LDU, va,
+            ip + 8 * _I_LDVT, rest, iwork.ctypes.data, rest, iwork.ctypes.data,
+            ip + 8 * _I_INFO, 1, 1)  # fmt: skip
+    if ints[_I_INFO] != 0:
+        return ints[_I_INFO]
+    _dormbr(ip + 8 * _I_Q, ip + 8 * _I_L, ip + 8 * _I_N, ip + 8 * _I_D, ip + 8 * _I_M,
+            ip + 8 * _I_M, at, ip + 8 * _I_LDA, tqa, ua, ip + 8 * _I_LDU, rest,
+            ip + 8 * _I_LWORK_REST, ip + 8 * _I_INFO2, 1, 1, 1)  # fmt: skip
+    _dormbr(ip + 8 * _I_P, ip + 8 * _I_R, ip + 8 * _I_T, ip + 8 * _I_M, ip + 8 * _I_M,
+            ip + 8 * _I_M, at, ip + 8 * _I_LDA, tpa, va, ip + 8 * _I_LDVT, rest,
+            ip + 8 * _I_LWORK_REST, ip + 8 * _I_INFO2, 1, 1, 1)  # fmt: skip
     for i in range(d):
         for j in range(k):
             u[i, j] = scratch[d * m + i + d * j]
@@ -268,8 +352,8 @@ def arm_site_state(x, qpos, jac, site_xpos, jacobian, z, ints):  # pragma: no co
     _P_QPOS, _NQ, _P_QVEL, _NV, _P_SCRATCH_QPOS, _P_JAC, _P_SITE_XPOS, _NSITE,
     _SITE, _SVD, _IWORK, _IWORK_LEN,
     _C_X, _C_QPOS, _C_U, _C_U_REF, _C_Z, _C_Z_REF, _C_PHI, _C_H, _C_TIME_US,
-    _C_SLACK, _C_VIOLATION,
-    _W_X, _W_U_REF, _W_J, _W_Z, _W_U, _W_S, _W_VT, _W_KP, _W_TARGETS, _W_ENDS,
+    _C_SLACK, _C_VIOLATION, _C_SIGMA,
+    _W_X, _W_U_REF, _W_J, _W_Z, _W_U, _W_S, _W_VT, _W_VALUES, _W_KP, _W_TARGETS, _W_ENDS,
     _W_ZERO, _W_SCRATCH, _W_SCRATCH_LEN, _W_WORK, _W_DT,
 ) = range(len(LOOP_INTS))  # fmt: skip
 
@@ -304,7 +388,8 @@ def arm_loop_step(i, pending, u, h, active, status, time_us, slack, violation, i
     moved as MujocoArm.step: qvel = u on the chosen dofs, mj_integratePos, mj_kinematics); then
     step i is begun: x_i read from the plant's qpos, J, z and the SVD at x_i (MujocoArm._prepare
     and phi_svd on the scratch data), z_ref (WaypointReference), u_ref (TaskSpaceController),
-    and x, qpos, u_ref, z, z_ref, phi of row i recorded. x_i, u_ref, J, z and the SVD are left in
+    and x, qpos, u_ref, z, z_ref, phi and sigma_min (as the record computes it, where
+    svd_steps_into gives it) of row i recorded. x_i, u_ref, J, z and the SVD are left in
     the float buffer for the filter. ``ints`` holds the header LOOP_INTS (the arrays' addresses
     among it), then the blocks it points to; the caller keeps those arrays alive.
 
@@ -358,7 +443,9 @@ def arm_loop_step(i, pending, u, h, active, status, time_us, slack, violation, i
     svt = ws[ints[_W_VT] : ints[_W_VT] + kk * m].reshape((kk, m))
     scratch = ws[ints[_W_SCRATCH] : ints[_W_SCRATCH] + ints[_W_SCRATCH_LEN]]
     iwork = ints[ints[_IWORK] : ints[_IWORK] + ints[_IWORK_LEN]]
-    if svd_into(jacobian, scratch, iwork, ints[ints[_SVD] : ints[_SVD] + 8], su, ss, svt) != 0:
+    svd_ints = ints[ints[_SVD] : ints[_SVD] + len(SVD_INTS)]
+    values = ws[ints[_W_VALUES] : ints[_W_VALUES] + kk]
+    if svd_steps_into(jacobian, scratch, iwork, svd_ints, su, ss, svt, values) != 0:
         return PYTHON_STEP
     # WaypointReference: bisect.bisect_right(ends, t), capped at the last waypoint
     t = i * ws[ints[_W_DT]]
@@ -385,6 +472,7 @@ def arm_loop_step(i, pending, u, h, active, status, time_us, slack, violation, i
         total += u_ref[j]
     if not np.isfinite(total):
         return PYTHON_STEP
+    rec[i, ints[_C_SIGMA]] = values[kk - 1]  # (NaN if not computed: the record's own SVD)
     for j in range(n):
         rec[i, ints[_C_X] + j] = x[j]
     for j in range(qpos.size):

@@ -9,7 +9,10 @@ calls, not the calls. These functions make the same calls, with the same argumen
 compiled code (mjcbf._exact_compiled):
 
 - :class:`ExactSvd`: LAPACK's dgesdd as ``numpy.linalg.svd(a, full_matrices=False)`` calls it
-  (a copied to column-major order, numpy's workspace size, the factors copied back);
+  (a copied to column-major order, numpy's workspace size, the factors copied back); for
+  2 x 2, dgesdd's own steps on its path for that shape (dgebrd, dbdsdc, dormbr), which skip
+  its ten workspace queries and also give the values ``numpy.linalg.svd(a,
+  compute_uv=False)`` computes;
 - :func:`pinv_times`, :func:`pinv_times_tracking`: phi^+ v as ``pinv_from_svd(u, s, vt) @ v``
   (``numpy.linalg.pinv``'s arithmetic: reciprocals in plain floats, then cblas_dgemm and
   cblas_dgemv with the layouts and flags numpy.matmul passes), the second with the tracking
@@ -41,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from mjcbf import kernels
-from mjcbf.linalg import PINV_RCOND, pinv_from_svd, svd_thin
+from mjcbf.linalg import PINV_RCOND, pinv_from_svd, singular_values, svd_thin
 
 #: the library calls, as numpy's PyPI wheels (scipy-openblas64, 64-bit integers) name them:
 #: (numpy's extension module that links them, symbol)
@@ -56,7 +59,20 @@ SYMBOLS = {
     "mj_comPos": ("mujoco._functions", "mj_comPos"),
     "mj_jacSite": ("mujoco._functions", "mj_jacSite"),
     "mj_integratePos": ("mujoco._functions", "mj_integratePos"),
+    # dgesdd's own steps on its path for small, near-square matrices (see svd_steps_into)
+    "dgebrd": ("numpy.linalg._umath_linalg", "scipy_dgebrd_64_"),
+    "dbdsdc": ("numpy.linalg._umath_linalg", "scipy_dbdsdc_64_"),
+    "dormbr": ("numpy.linalg._umath_linalg", "scipy_dormbr_64_"),
 }
+#: ExactSvd's int block: dgesdd's integer and character arguments by position (characters as
+#: their codes), then those of the routines its own steps call
+SVD_INTS = (
+    "d", "m", "lda", "ldu", "ldvt", "lwork", "info", "jobz", "lwork_rest", "one", "info2",
+    "steps", "U", "I", "N", "Q", "L", "P", "R", "T",
+)  # fmt: skip
+#: dgesdd scales a matrix whose largest entry lies outside [sqrt(tiny) / eps, its inverse]
+#: (~[6.7e-139, 1.5e138]); its own steps are taken only well inside, where it does not
+SVD_STEPS_RANGE = (1e-130, 1e130)
 #: one_row_two_inputs' answers (as mjcbf._exact_compiled numbers them)
 INACTIVE, PROJECTED, GENERAL, NOT_HANDLED = 0, 1, 2, 3
 #: arm_loop_step's answers: step i begun; not begun, the loop's Python step does it (a value
@@ -72,8 +88,8 @@ LOOP_INTS = (
     "p_qpos", "nq", "p_qvel", "nv", "p_scratch_qpos", "p_jac", "p_site_xpos", "nsite",
     "site", "svd", "iwork", "iwork_len",
     "c_x", "c_qpos", "c_u", "c_u_ref", "c_z", "c_z_ref", "c_phi", "c_h", "c_time_us",
-    "c_slack", "c_violation",
-    "w_x", "w_u_ref", "w_j", "w_z", "w_u", "w_s", "w_vt", "w_kp", "w_targets", "w_ends",
+    "c_slack", "c_violation", "c_sigma",
+    "w_x", "w_u_ref", "w_j", "w_z", "w_u", "w_s", "w_vt", "w_values", "w_kp", "w_targets", "w_ends",
     "w_zero", "w_scratch", "w_scratch_len", "w_work", "w_dt",
 )  # fmt: skip
 #: random matrices per shape in the check before a shape is used
@@ -170,26 +186,38 @@ def usable(d: int, m: int) -> bool:
 class ExactSvd:
     """Thin SVDs of (d, m) matrices of one shape, ``mjcbf.linalg.svd_thin`` bit for bit:
     (U (d, k), s (k,) descending, Vt (k, m)), fresh arrays each call. A non-finite matrix, or
-    one LAPACK does not converge on, goes through numpy (which raises LinAlgError)."""
+    one LAPACK does not converge on, goes through numpy (which raises LinAlgError). For 2 x 2
+    matrices dgesdd's own steps are made instead of the call (``svd_steps_into``: the same
+    routines, without its workspace queries), which also give the values alone."""
 
     def __init__(self, d: int, m: int) -> None:
         k = min(d, m)
         self.d, self.m, self.k = d, m, k
-        self._f = compiled().svd_into
-        # d, m, lda, ldu, ldvt, lwork, info, jobz; lwork -1 asks for numpy's workspace size
-        self._ints = np.array([d, m, d, d, k, -1, 0, ord("S")], dtype=np.int64)
+        self._f = compiled().svd_steps_into
+        # lwork -1 asks for numpy's workspace size; numpy takes the query's answer as it is.
+        # dgesdd's own steps where it takes path 5 (d >= m, d < int(m * 11 / 6): a 2 x 2 phi)
+        named = {"d": d, "m": m, "lda": d, "ldu": d, "ldvt": k, "lwork": -1, "info": 0,
+                 "jobz": ord("S"), "lwork_rest": 0, "one": 1, "info2": 0,
+                 "steps": int(m <= d < int(m * 11.0 / 6.0)),
+                 **{c: ord(c) for c in "UINQLPRT"}}  # fmt: skip
+        self._ints = np.array([named[name] for name in SVD_INTS], dtype=np.int64)
         self._iwork = np.zeros(8 * k, dtype=np.int64)
         self._scratch = np.zeros(d * m + d * k + k * m + 1)
-        self._f(np.eye(d, m), self._scratch, self._iwork, self._ints, *self._empty())
-        self._ints[5] = int(self._scratch[-1])  # numpy takes the query's answer as it is
-        self._scratch = np.zeros(d * m + d * k + k * m + int(self._ints[5]))
+        compiled().svd_into(np.eye(d, m), self._scratch, self._iwork, self._ints, *self._empty())
+        lwork = int(self._scratch[-1])
+        self._ints[5], self._ints[8] = lwork, lwork - 3 * k
+        # a, u, vt (column-major), dgesdd's workspace, then the singular values alone
+        self._scratch = np.zeros(d * m + d * k + k * m + lwork + 9 * k)
+        #: the last matrix's singular values as dgesdd('N') gives them (numpy's svd without
+        #: vectors), where dgesdd's own steps were taken; NaN otherwise
+        self.values = np.full(k, np.nan)
 
     def _empty(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.empty((self.d, self.k)), np.empty(self.k), np.empty((self.k, self.m))
 
     def __call__(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         u, s, vt = self._empty()
-        if self._f(a, self._scratch, self._iwork, self._ints, u, s, vt) != 0:
+        if self._f(a, self._scratch, self._iwork, self._ints, u, s, vt, self.values) != 0:
             return svd_thin(a)
         return u, s, vt
 
@@ -227,6 +255,9 @@ def _agrees_with_numpy(d: int, m: int) -> bool:
         v, zdot_ref, kp, z_ref, z = rng.standard_normal((5, d))
         ours, theirs = svd(a), svd_thin(a)
         if not all(np.array_equal(x, y) for x, y in zip(ours, theirs, strict=True)):
+            return False
+        values = svd.values  # dgesdd('N')'s, where its own steps gave them
+        if not np.isnan(values).any() and not np.array_equal(values, singular_values(a)):
             return False
         if not np.array_equal(pinv_times(*ours, v), pinv_from_svd(*theirs) @ v):
             return False

@@ -57,6 +57,33 @@ def test_svd_and_pseudo_inverse_are_numpys(shape):
         assert np.array_equal(ours_tracking, tracking)
 
 
+def test_dgesdds_own_steps_give_its_factors_and_its_values_alone():
+    """On a 2 x 2 phi the SVD makes dgesdd's own steps (path 5, no workspace queries): the
+    factors equal dgesdd('S')'s and the values dgesdd('N')'s (numpy's svd without vectors,
+    which the record's sigma_min is), bit for bit; matrices dgesdd would scale go to dgesdd."""
+    from mjcbf.linalg import singular_values
+
+    svd = exact_kernels.ExactSvd(2, 2)
+    assert svd._ints[exact_kernels.SVD_INTS.index("steps")] == 1
+    f, values = exact_kernels.compiled().svd_steps_into, np.empty(2)
+    taken = 0
+    scales = [1e-160, 1e-135, 1e135, 1e160]  # around dgesdd's scaling thresholds
+    for i, a in enumerate(_matrices((2, 2), n=3000, seed=11)):
+        if i % 300 == 7:
+            a = a / np.abs(a).max() * scales[(i // 300) % 4] if a.any() else a
+        u, s, vt = np.empty((2, 2)), np.empty(2), np.empty((2, 2))
+        assert f(a, svd._scratch, svd._iwork, svd._ints, u, s, vt, values) == 0
+        assert _same((u, s, vt), svd_thin(a))
+        if not np.isnan(values).any():
+            taken += 1
+            assert np.array_equal(values, singular_values(a))
+        else:  # dgesdd itself: a zero matrix or one it scales
+            assert not (1e-130 <= np.abs(a).max() <= 1e130)
+    assert taken > 2900
+    for shape in [(2, 3), (3, 2), (5, 2)]:  # not dgesdd's path 5: dgesdd itself
+        assert exact_kernels.ExactSvd(*shape)._ints[exact_kernels.SVD_INTS.index("steps")] == 0
+
+
 def test_svd_results_are_fresh_and_refuse_what_numpy_refuses():
     svd = exact_kernels.ExactSvd(2, 2)
     a = np.array([[1.0, 2.0], [3.0, 4.0]])
@@ -252,8 +279,8 @@ def test_libraries_without_these_names_leave_everything_to_numpy(monkeypatch):
 
 def test_a_short_run_alone_does_not_load_numba():
     """``mjcbf run``'s case: one short run in a fresh process keeps numpy's wrappers and the
-    Python loop (no ~0.8 s of loading numba to save milliseconds); after preload() (a sweep's worker, the
-    bench) the same build uses the compiled calls."""
+    Python loop (no ~0.8 s of loading numba to save milliseconds); after preload() (a sweep's
+    worker, the bench) the same build uses the compiled calls."""
     import subprocess
     import sys
 

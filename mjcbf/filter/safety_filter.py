@@ -86,17 +86,9 @@ ACCURACY = 1e-6
 
 def _exact(u: np.ndarray, h: np.ndarray, active: np.ndarray, status: str, t0: float):
     """A result found without the solver (u = v, or the one-row projection): rows met exactly."""
-    return FilterResult(
-        u=u,
-        h=h,
-        active=active,
-        status=status,
-        solver_called=False,
-        slack=0.0,
-        max_violation=0.0,
-        iterations=0,
-        time_s=time.perf_counter() - t0,
-    )
+    # (positional: a dataclass built from nine keywords costs ~0.3 us more, every step)
+    # u, h, active, status, solver_called, slack, max_violation, iterations, time_s
+    return FilterResult(u, h, active, status, False, 0.0, 0.0, 0, time.perf_counter() - t0)
 
 
 class SafetyFilter:
@@ -408,16 +400,16 @@ class SafetyFilter:
             assert checked is not None  # the fallback's answers are finite
         u, margin, worst = checked
         relaxed = slack > self.active_tolerance
-        return FilterResult(
-            u=u,
-            h=h,
-            active=margin <= self.active_tolerance,
-            status="relaxed" if relaxed else "solved",
-            solver_called=True,
-            slack=slack,
-            max_violation=-worst if worst < 0.0 else 0.0,
-            iterations=sol.iterations,
-            time_s=time.perf_counter() - t0,
+        return FilterResult(  # (positional, as in _exact)
+            u,
+            h,
+            margin <= self.active_tolerance,  # active
+            "relaxed" if relaxed else "solved",
+            True,  # solver_called
+            slack,
+            -worst if worst < 0.0 else 0.0,  # max_violation
+            sol.iterations,
+            time.perf_counter() - t0,  # time_s
         )
 
     def _inactive_or_projected(

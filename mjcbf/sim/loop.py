@@ -61,8 +61,8 @@ def simulate(
     if not faulty:  # (a system may run the loop compiled: the same records, faster)
         compiled = system.compiled_loop(controller, safety_filter, barriers, rec, dt)
 
-    def python_step(i: int) -> str | None:
-        rec.i = i
+    def python_step(i: int) -> str | None:  # (a step the compiled loop leaves to Python)
+        rec.i, rec.sigma[i] = i, np.nan  # (the rollout computes this row's sigma_min)
         return _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
 
     try:
@@ -134,7 +134,7 @@ class _Record:
         # the float signals side by side in one array (a compiled loop writes a row in one
         # call, see ControlAffineSystem.compiled_loop), each signal a view of its columns
         widths = {"x": n, "qpos": nq, "u": m, "u_ref": m, "z": d, "z_ref": d, "phi": d * m,
-                  "h": k, "time_us": 1, "slack": 1, "violation": 1}  # fmt: skip
+                  "h": k, "time_us": 1, "slack": 1, "violation": 1, "sigma": 1}  # fmt: skip
         starts = np.cumsum([0, *widths.values()])
         #: each signal's first column in ``values``
         self.columns = dict(zip(widths, starts[:-1].tolist(), strict=True))
@@ -145,7 +145,9 @@ class _Record:
         self.phi = view["phi"].reshape(steps, d, m)
         self.time_us, self.slack = view["time_us"][:, 0], view["slack"][:, 0]
         self.violation = view["violation"][:, 0]
-        self.time_us[:] = np.nan  # (no filter: no time)
+        # sigma_min where a compiled loop computed it as below, NaN where the rollout does
+        self.sigma = view["sigma"][:, 0]
+        self.time_us[:] = self.sigma[:] = np.nan  # (no filter: no time)
         self.active = np.zeros((steps, k), dtype=bool)
         self.status = np.zeros(steps, dtype=np.int8)
         self.sub_h: list = []  # per step: each row's least value over its substeps
@@ -165,7 +167,10 @@ class _Record:
         def rows(a: np.ndarray) -> np.ndarray:  # the first rows of a signal, contiguous
             return np.ascontiguousarray(a[:steps])
 
-        sigma = _smallest_singular_values(self.phi[:steps])
+        sigma = rows(self.sigma)
+        missing = np.isnan(sigma)
+        if missing.any():
+            sigma[missing] = _smallest_singular_values(self.phi[:steps][missing])
         h = rows(self.h)
         sub_h, sub_sigma = h.copy(), sigma.copy()
         if self.sub_h:  # the plant has substeps: their least values, the samples included

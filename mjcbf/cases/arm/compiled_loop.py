@@ -61,8 +61,8 @@ class CompiledArmLoop:
         ends = np.array([float(w.until) for w in reference.waypoints])
         # the float buffers, one after another in ws
         sizes = {"w_x": n, "w_u_ref": m, "w_j": d * m, "w_z": d, "w_u": d * k, "w_s": k,
-                 "w_vt": k * m, "w_kp": d, "w_targets": targets.size, "w_ends": ends.size,
-                 "w_zero": d, "w_scratch": svd._scratch.size,
+                 "w_vt": k * m, "w_values": k, "w_kp": d, "w_targets": targets.size,
+                 "w_ends": ends.size, "w_zero": d, "w_scratch": svd._scratch.size,
                  "w_work": 2 * d + k * (d + m) + m * d, "w_dt": 1}  # fmt: skip
         w = dict(zip(sizes, np.cumsum([0, *sizes.values()])[:-1].tolist(), strict=True))
         self.ws = np.zeros(sum(sizes.values()))
