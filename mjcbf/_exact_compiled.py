@@ -385,7 +385,8 @@ def arm_loop_step(i, pending, u, h, active, status, time_us, slack, violation, i
     """simulate()'s work around the filter for a kinematic MujocoArm tracking a WaypointReference
     with TaskSpaceController, the same calls as their Python code: with ``pending``, step i - 1
     is finished (its applied input u, barrier values h and the filter's report recorded; the arm
-    moved as MujocoArm.step: qvel = u on the chosen dofs, mj_integratePos, mj_kinematics); then
+    moved as MujocoArm.step: qvel = u on the chosen dofs, mj_integratePos; the plant data's
+    kinematics, of which nothing but qpos is read until the run ends, left to the caller); then
     step i is begun: x_i read from the plant's qpos, J, z and the SVD at x_i (MujocoArm._prepare
     and phi_svd on the scratch data), z_ref (WaypointReference), u_ref (TaskSpaceController),
     and x, qpos, u_ref, z, z_ref, phi and sigma_min (as the record computes it, where
