@@ -90,13 +90,19 @@ def svd_into(a, scratch, iwork, ints, u, s, vt):  # pragma: no cover - compiled
     )  # fmt: skip
     if ints[6] != 0:
         return ints[6]
+    _factors_from_columns(scratch, d, m, k, u, vt)
+    return 0
+
+
+@_jit
+def _factors_from_columns(scratch, d, m, k, u, vt):  # pragma: no cover - compiled
+    """u (d, k) and vt (k, m) from their column-major copies after a in scratch."""
     for i in range(d):
         for j in range(k):
             u[i, j] = scratch[d * m + i + d * j]
     for i in range(k):
         for j in range(m):
             vt[i, j] = scratch[d * m + d * k + i + k * j]
-    return 0
 
 
 # SVD_INTS' positions (compile-time constants)
@@ -166,12 +172,7 @@ def svd_steps_into(a, scratch, iwork, ints, u, s, vt, values):  # pragma: no cov
     _dormbr(ip + 8 * _I_P, ip + 8 * _I_R, ip + 8 * _I_T, ip + 8 * _I_M, ip + 8 * _I_M,
             ip + 8 * _I_M, at, ip + 8 * _I_LDA, tpa, va, ip + 8 * _I_LDVT, rest,
             ip + 8 * _I_LWORK_REST, ip + 8 * _I_INFO2, 1, 1, 1)  # fmt: skip
-    for i in range(d):
-        for j in range(k):
-            u[i, j] = scratch[d * m + i + d * j]
-    for i in range(k):
-        for j in range(m):
-            vt[i, j] = scratch[d * m + d * k + i + k * j]
+    _factors_from_columns(scratch, d, m, k, u, vt)
     return 0
 
 

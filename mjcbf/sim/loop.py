@@ -72,24 +72,25 @@ def simulate(
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             if compiled is not None:
                 done, stop_reason = compiled.run(steps, python_step, progress, every)
-            for i in range(steps if compiled is None else 0):
-                checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-                if faulty:
-                    reason = _faulty_step(
-                        rec, i * dt, dt, system, plant, controller, safety_filter, barriers, faults
-                    )
-                else:
-                    reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
-                if reason is not None:
-                    done, stop_reason = i, reason
-                    break
-                if progress is not None and i % every == 0:
-                    progress((i + 1) / steps)
+            else:
+                for i in range(steps):
+                    checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
+                    if faulty:
+                        reason = _faulty_step(
+                            rec, i * dt, dt, system, plant, controller, safety_filter,
+                            barriers, faults,
+                        )  # fmt: skip
+                    else:
+                        reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
+                    if reason is not None:
+                        done, stop_reason = i, reason
+                        break
+                    if progress is not None and i % every == 0:
+                        progress((i + 1) / steps)
     except KeyboardInterrupt:
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
         interrupt_handled()
-        if compiled is not None:
-            i = compiled.done
+        i = compiled.done if compiled is not None else i
         done, stop_reason, interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
     r = rec.rollout(plant, labels, dt, done)
     r.complete, r.stop_reason, r.interrupted = done == steps, stop_reason, interrupted
@@ -123,7 +124,7 @@ class _Record:
     """A run's per-step values written into arrays allocated once for the whole run (nothing
     per step is kept alive but these rows), made a Rollout at the end. sigma_min is computed
     then, for all steps at once from the recorded phi (the same LAPACK call per matrix, so the
-    same values)."""
+    same values), except where a compiled loop recorded it."""
 
     def __init__(self, system: ControlAffineSystem, k: int, steps: int) -> None:
         """Rows for ``steps`` steps of ``system`` (the plant) with k barrier rows."""
