@@ -62,15 +62,22 @@ _ROW_MAJOR, _COL_MAJOR, _TRANS, _UPPER = 101, 102, 112, 121
 
 _jit = njit(cache=True, nogil=True)
 
+# SVD_INTS' positions (compile-time constants)
+(
+    _I_D, _I_M, _I_LDA, _I_LDU, _I_LDVT, _I_LWORK, _I_INFO, _I_JOBZ, _I_LWORK_REST, _I_ONE,
+    _I_INFO2, _I_STEPS, _I_U, _I_I, _I_N, _I_Q, _I_L, _I_P, _I_R, _I_T,
+) = range(len(SVD_INTS))  # fmt: skip
+_STEPS_LOW, _STEPS_HIGH = SVD_STEPS_RANGE
+
 
 @_jit
 def svd_into(a, scratch, iwork, ints, u, s, vt):  # pragma: no cover - compiled
     """dgesdd('S') of a (d, m) into u (d, k), s (k,), vt (k, m). scratch holds a, u and vt in
-    column-major order, then the workspace; ints: d, m, lda, ldu, ldvt, lwork, info, jobz.
+    column-major order, then the workspace; ints: exact_kernels.SVD_INTS.
     Returns LAPACK's info, or -1000 if a is not finite (then nothing is called)."""
     d, m = a.shape
     k = s.size
-    if d != ints[0] or m != ints[1]:
+    if d != ints[_I_D] or m != ints[_I_M]:
         return -1001  # not the shape the workspace was sized for: numpy's path
     total = 0.0
     for j in range(m):
@@ -85,11 +92,12 @@ def svd_into(a, scratch, iwork, ints, u, s, vt):  # pragma: no cover - compiled
     va = ua + 8 * d * k
     wa = va + 8 * k * m
     _dgesdd(
-        ip + 56, ip, ip + 8, at, ip + 16, s.ctypes.data, ua, ip + 24, va, ip + 32, wa,
-        ip + 40, iwork.ctypes.data, ip + 48, 1,
+        ip + 8 * _I_JOBZ, ip + 8 * _I_D, ip + 8 * _I_M, at, ip + 8 * _I_LDA, s.ctypes.data,
+        ua, ip + 8 * _I_LDU, va, ip + 8 * _I_LDVT, wa, ip + 8 * _I_LWORK, iwork.ctypes.data,
+        ip + 8 * _I_INFO, 1,
     )  # fmt: skip
-    if ints[6] != 0:
-        return ints[6]
+    if ints[_I_INFO] != 0:
+        return ints[_I_INFO]
     _factors_from_columns(scratch, d, m, k, u, vt)
     return 0
 
@@ -103,14 +111,6 @@ def _factors_from_columns(scratch, d, m, k, u, vt):  # pragma: no cover - compil
     for i in range(k):
         for j in range(m):
             vt[i, j] = scratch[d * m + d * k + i + k * j]
-
-
-# SVD_INTS' positions (compile-time constants)
-(
-    _I_D, _I_M, _I_LDA, _I_LDU, _I_LDVT, _I_LWORK, _I_INFO, _I_JOBZ, _I_LWORK_REST, _I_ONE,
-    _I_INFO2, _I_STEPS, _I_U, _I_I, _I_N, _I_Q, _I_L, _I_P, _I_R, _I_T,
-) = range(len(SVD_INTS))  # fmt: skip
-_STEPS_LOW, _STEPS_HIGH = SVD_STEPS_RANGE
 
 
 @_jit
@@ -143,21 +143,22 @@ def svd_steps_into(a, scratch, iwork, ints, u, s, vt, values):  # pragma: no cov
     va = ua + 8 * d * k
     wa = va + 8 * k * m  # dgesdd's WORK: e, tauq, taup, then the rest
     ea, tqa, tpa, rest = wa, wa + 8 * m, wa + 16 * m, wa + 24 * m
-    extra = (d * m + d * k + k * m + ints[_I_LWORK]) * 8 + at  # values' d, e, workspace
     sa = s.ctypes.data
     _dgebrd(ip + 8 * _I_D, ip + 8 * _I_M, at, ip + 8 * _I_LDA, sa, ea, tqa, tpa, rest,
             ip + 8 * _I_LWORK_REST, ip + 8 * _I_INFO2)  # fmt: skip
-    # the values-only SVD of a copy of the bidiagonal form
-    vd, ve, vw = extra, extra + 8 * k, extra + 16 * k
+    # the values-only SVD of a copy of the bidiagonal form (d, e), after dgesdd's workspace
+    e0 = d * m + d * k + k * m  # e's index in scratch
+    v0 = e0 + ints[_I_LWORK]  # the copy's d, then e, then dbdsdc's workspace
     for i in range(k):
-        scratch[(extra - at) // 8 + i] = s[i]
-        scratch[(extra - at) // 8 + k + i] = scratch[(ea - at) // 8 + i]
+        scratch[v0 + i] = s[i]
+        scratch[v0 + k + i] = scratch[e0 + i]
+    vd, ve, vw = at + 8 * v0, at + 8 * (v0 + k), at + 8 * (v0 + 2 * k)
     _dbdsdc(ip + 8 * _I_U, ip + 8 * _I_N, ip + 8 * _I_M, vd, ve, vw, ip + 8 * _I_ONE, vw,
             ip + 8 * _I_ONE, vw, iwork.ctypes.data, vw, iwork.ctypes.data,
             ip + 8 * _I_INFO2, 1, 1)  # fmt: skip
     if ints[_I_INFO2] == 0:
         for i in range(k):
-            values[i] = scratch[(extra - at) // 8 + i]
+            values[i] = scratch[v0 + i]
     # path 5s
     for i in range(d * k):
         scratch[d * m + i] = 0.0  # dlaset('F', m, n, 0, 0, u, ldu)

@@ -89,15 +89,16 @@ LOOP_INTS = (
     "site", "svd", "iwork", "iwork_len",
     "c_x", "c_qpos", "c_u", "c_u_ref", "c_z", "c_z_ref", "c_phi", "c_h", "c_time_us",
     "c_slack", "c_violation", "c_sigma",
-    "w_x", "w_u_ref", "w_j", "w_z", "w_u", "w_s", "w_vt", "w_values", "w_kp", "w_targets", "w_ends",
-    "w_zero", "w_scratch", "w_scratch_len", "w_work", "w_dt",
+    "w_x", "w_u_ref", "w_j", "w_z", "w_u", "w_s", "w_vt", "w_values", "w_kp", "w_targets",
+    "w_ends", "w_zero", "w_scratch", "w_scratch_len", "w_work", "w_dt",
 )  # fmt: skip
 #: random matrices per shape in the check before a shape is used
 CHECK_SAMPLES = 64
 
 #: A run of fewer control steps, in a process that has not loaded these calls yet, keeps
-#: numpy's wrappers (the same bits): loading numba costs ~0.8 s, the calls save ~10 us a step
-#: on the planar arm, so a short run would not win the load back. See :func:`run_of`.
+#: numpy's wrappers (the same bits): loading numba costs ~0.8 s, the calls and the compiled
+#: loop save ~15 us a step on the planar arm, so a short run would not win the load back.
+#: See :func:`run_of`.
 MIN_STEPS = 50_000
 
 _deferred = False  # inside run_of() for a short run

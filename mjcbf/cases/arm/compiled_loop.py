@@ -50,7 +50,7 @@ class CompiledArmLoop:
         dt: float,
     ) -> None:
         self.arm, self.safety_filter, self.barriers, self.dt = arm, safety_filter, barriers, dt
-        self.active = record.active
+        self.rows = record.active.shape[1]  # barrier rows
         n, m, d = arm.n_state, arm.n_input, arm.n_task
         k, svd = min(d, m), arm._svd_of
         reference = controller.reference
@@ -64,7 +64,7 @@ class CompiledArmLoop:
                  "w_vt": k * m, "w_values": k, "w_kp": d, "w_targets": targets.size,
                  "w_ends": ends.size, "w_zero": d, "w_scratch": svd._scratch.size,
                  "w_work": 2 * d + k * (d + m) + m * d, "w_dt": 1}  # fmt: skip
-        w = dict(zip(sizes, np.cumsum([0, *sizes.values()])[:-1].tolist(), strict=True))
+        w = _starts(sizes)
         self.ws = np.zeros(sum(sizes.values()))
 
         def buffer(name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -73,7 +73,6 @@ class CompiledArmLoop:
         buffer("w_kp", (d,))[:] = controller.kp
         buffer("w_targets", targets.shape)[:] = targets
         buffer("w_ends", ends.shape)[:] = ends
-        buffer("w_scratch", (sizes["w_scratch"],))[:] = svd._scratch
         self.ws[w["w_dt"]] = dt
         # x and u_ref for the filter (writable, as the Python loop's fresh arrays are, so the
         # filter's compiled code sees the types it was compiled for), and the arm's cache
@@ -87,14 +86,11 @@ class CompiledArmLoop:
         )
         # the ints: header, then the arm's state block, the SVD's ints and its int workspace
         header = len(exact_kernels.LOOP_INTS)
-        site, svd_ints, iwork = arm._site_state_ints, svd._ints, svd._iwork
-        blocks = {"site": site.size, "svd": svd_ints.size, "iwork": iwork.size}
-        at = dict(zip(blocks, (header + np.cumsum([0, *blocks.values()])[:-1]).tolist(),
-                      strict=True))  # fmt: skip
-        self.ints = np.zeros(header + sum(blocks.values()), dtype=np.int64)
-        self.ints[at["site"] : at["site"] + site.size] = site
-        self.ints[at["svd"] : at["svd"] + svd_ints.size] = svd_ints
-        self.ints[at["iwork"] : at["iwork"] + iwork.size] = iwork
+        blocks = {"site": arm._site_state_ints, "svd": svd._ints, "iwork": svd._iwork}
+        at = _starts({name: b.size for name, b in blocks.items()}, first=header)
+        self.ints = np.zeros(header + sum(b.size for b in blocks.values()), dtype=np.int64)
+        for name, b in blocks.items():
+            self.ints[at[name] : at[name] + b.size] = b
         columns = {f"c_{name}": c for name, c in record.columns.items()}
         # the arrays the call reaches by address: kept alive by this object and the record
         scratch_qpos, jac, site_xpos = arm._site_state_args
@@ -107,10 +103,10 @@ class CompiledArmLoop:
         p = {f"p_{name}": a.ctypes.data for name, a in arrays.items()}
         entries = {
             "model": arm.model._address, "n": n, "m": m, "d": d,
-            "k": record.active.shape[1], "waypoints": ends.size, "done": 0, **p,
+            "k": self.rows, "waypoints": ends.size, "done": 0, **p,
             "rows": record.values.shape[0], "width": record.values.shape[1],
             "ws_size": self.ws.size, "nq": arm.model.nq, "nv": arm.model.nv,
-            "nsite": arm.model.nsite, **at, "iwork_len": iwork.size, **columns, **w,
+            "nsite": arm.model.nsite, **at, "iwork_len": svd._iwork.size, **columns, **w,
             "w_scratch_len": sizes["w_scratch"],
         }  # fmt: skip
         for i, name in enumerate(exact_kernels.LOOP_INTS):
@@ -177,7 +173,7 @@ class CompiledArmLoop:
         x, u_ref, svd = self.x, self.u_ref, self.svd
         filter_call = self.safety_filter.filter if self.safety_filter is not None else None
         barriers, codes = self.barriers, STATUS_CODES
-        begun, no_rows = exact_kernels.BEGUN, np.zeros(self.active.shape[1], dtype=bool)
+        begun, no_rows = exact_kernels.BEGUN, np.zeros(self.rows, dtype=bool)
         # the report of the step the next call finishes (the values without a filter)
         u, h, active = u_ref, np.zeros(0), no_rows
         status, time_us, slack, violation = 0, np.nan, 0.0, 0.0
@@ -257,6 +253,12 @@ def _as_defined(obj: object, names: Sequence[str]) -> bool:
         if getattr(f, "__qualname__", None) != f"{cls.__name__}.{name}":
             return False
     return True
+
+
+def _starts(sizes: dict[str, int], first: int = 0) -> dict[str, int]:
+    """Where each of blocks of these sizes starts when they lie one after another."""
+    ends = np.cumsum([first, *sizes.values()])
+    return dict(zip(sizes, ends[:-1].tolist(), strict=True))
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
