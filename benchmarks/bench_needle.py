@@ -11,11 +11,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjcbf.app.build import build
 from mjcbf.app.runner import simulate_scenario
 from mjcbf.cases.needle.singular_map import MapGrid, build_singular_map
 from mjcbf.cases.needle.singular_set import SingularObstacles
 from mjcbf.scenario import load_scenario
+from mjcbf.scenario.build import build
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "needle_suture.yaml"
 

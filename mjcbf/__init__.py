@@ -1,53 +1,59 @@
 """mjcbf: task-space singularity avoidance with control barrier functions on MuJoCo models.
 
-What a user's own script needs is exported here; ``import mjcbf`` is light (names load on first
-use) and changes no environment variable and no matplotlib backend.
+The library's concepts are exported here; scenario files live under :mod:`mjcbf.scenario`
+and the application (command line, runner, plots, video) under :mod:`mjcbf.app`.
+``import mjcbf`` is light (names load on first use) and changes no environment variable, no
+import machinery and no matplotlib backend.
 
     import mjcbf
-    arm = mjcbf.MujocoArm(model, site="end_effector", data=data)
-    barrier = mjcbf.EigenvalueBarrier(arm, eps=0.05)
-    flt = mjcbf.SafetyFilter(arm, [barrier])
+    arm = mjcbf.MujocoArm(model, site="attachment_site", data=data)
+    barrier = mjcbf.EigenvalueBarrier(arm, eps=0.01)
+    flt = mjcbf.SafetyFilter(arm, [barrier], velocity_limit=3.14)
     u = flt.filter(arm.state(), u_nominal).u
 """
 
 from __future__ import annotations
 
 import importlib
+import warnings
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: public name -> module that defines it
 _EXPORTS = {
     # the filter, its result and the errors a caller catches
     "SafetyFilter": "mjcbf.filter.safety_filter",
     "FilterResult": "mjcbf.filter.safety_filter",
+    "FilterStatus": "mjcbf.filter.safety_filter",
     "CbfProblem": "mjcbf.filter.safety_filter",
     "MjcbfError": "mjcbf.exceptions",
-    "ScenarioError": "mjcbf.exceptions",
     "ModelError": "mjcbf.exceptions",
     "NoSolutionFound": "mjcbf.exceptions",
     "QpError": "mjcbf.exceptions",
-    "RegistryError": "mjcbf.exceptions",
-    "VideoUnavailable": "mjcbf.exceptions",
+    "ScenarioError": "mjcbf.exceptions",
     # systems
     "ControlAffineSystem": "mjcbf.systems.base",
-    "MujocoArm": "mjcbf.cases.arm.system",
+    "MujocoArm": "mjcbf.systems.mujoco_arm",
     "MagneticNeedle": "mjcbf.cases.needle.system",
     "CoilArray": "mjcbf.cases.needle.magnetics",
+    "menagerie_path": "mjcbf.systems.menagerie",
+    "analyze": "mjcbf.systems.singularity",
     # barriers and class-K functions
     "Barrier": "mjcbf.barriers.base",
     "BarrierValues": "mjcbf.barriers.base",
     "EigenvalueBarrier": "mjcbf.barriers.eigenvalue",
+    "StateLimitBarrier": "mjcbf.barriers.state_limits",
     "TwoLinkAnalyticBarrier": "mjcbf.cases.arm.two_link",
+    "ClassK": "mjcbf.barriers.class_k",
     "LinearClassK": "mjcbf.barriers.class_k",
     "OddQuadraticClassK": "mjcbf.barriers.class_k",
     "make_class_k": "mjcbf.barriers.class_k",
     # QP backends
-    "make_solver": "mjcbf.qp",
-    "solver_names": "mjcbf.qp",
     "QpSolver": "mjcbf.qp.base",
     "QpSolution": "mjcbf.qp.base",
+    "make_solver": "mjcbf.qp",
+    "solver_names": "mjcbf.qp",
     # controllers, references, the loop and its record
     "TaskSpaceController": "mjcbf.control.controllers",
     "WaypointReference": "mjcbf.control.references",
@@ -56,38 +62,42 @@ _EXPORTS = {
     "simulate": "mjcbf.sim.loop",
     "Rollout": "mjcbf.sim.rollout",
     "compute_metrics": "mjcbf.sim.metrics",
-    "analyze": "mjcbf.singularity",
-    "StateLimitBarrier": "mjcbf.barriers.state_limits",
-    "menagerie_path": "mjcbf.menagerie",
-    # scenarios: loading, building, running
-    "Scenario": "mjcbf.scenario.model",
-    "load_scenario": "mjcbf.scenario.loader",
-    "build": "mjcbf.app.build",
-    "Setup": "mjcbf.app.build",
-    "simulate_scenario": "mjcbf.app.runner",
-    "run_scenario": "mjcbf.app.runner",
-    "RunOutput": "mjcbf.app.runner",
-    # the registry of cases and barrier types
-    "Case": "mjcbf.case",
-    "BenchSettings": "mjcbf.case",
-    "BarrierType": "mjcbf.barriers.types",
-    "register_case": "mjcbf.registry",
-    "register_barrier_type": "mjcbf.registry",
-    "get_case": "mjcbf.registry",
-    "case_names": "mjcbf.registry",
+    # the compute backend
+    "set_backend": "mjcbf.accel",
+    "get_backend": "mjcbf.accel",
+}
+
+#: names exported here before 0.2 that now live under mjcbf.scenario or mjcbf.app: still
+#: found (with a DeprecationWarning naming the new place), not listed in __all__
+_MOVED = {
+    "Scenario": "mjcbf.scenario",
+    "load_scenario": "mjcbf.scenario",
+    "build": "mjcbf.scenario",
+    "Setup": "mjcbf.scenario",
+    "Case": "mjcbf.scenario",
+    "BarrierType": "mjcbf.scenario",
+    "register_case": "mjcbf.scenario",
+    "register_barrier_type": "mjcbf.scenario",
+    "get_case": "mjcbf.scenario",
+    "case_names": "mjcbf.scenario",
+    "RegistryError": "mjcbf.exceptions",
+    "VideoUnavailable": "mjcbf.exceptions",
+    "simulate_scenario": "mjcbf.app",
+    "run_scenario": "mjcbf.app",
+    "RunOutput": "mjcbf.app",
+    "BenchSettings": "mjcbf.app",
 }
 
 __all__ = [
     "Barrier",
-    "BarrierType",
     "BarrierValues",
-    "BenchSettings",
-    "Case",
     "CbfProblem",
+    "ClassK",
     "CoilArray",
     "ControlAffineSystem",
     "EigenvalueBarrier",
     "FilterResult",
+    "FilterStatus",
     "LinearClassK",
     "MagneticNeedle",
     "MjcbfError",
@@ -99,33 +109,22 @@ __all__ = [
     "QpError",
     "QpSolution",
     "QpSolver",
-    "RegistryError",
     "Rollout",
-    "RunOutput",
     "SafetyFilter",
-    "Scenario",
     "ScenarioError",
-    "Setup",
     "StateLimitBarrier",
     "TaskSpaceController",
     "TwoLinkAnalyticBarrier",
-    "VideoUnavailable",
     "Waypoint",
     "WaypointReference",
     "analyze",
-    "build",
-    "case_names",
     "compute_metrics",
-    "get_case",
-    "load_scenario",
+    "get_backend",
     "make_class_k",
     "make_solver",
     "menagerie_path",
-    "register_barrier_type",
-    "register_case",
-    "run_scenario",
+    "set_backend",
     "simulate",
-    "simulate_scenario",
     "solver_names",
     "__version__",
 ]
@@ -133,60 +132,39 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
-    if module is None:
-        if name.startswith("__"):
-            raise AttributeError(f"module 'mjcbf' has no attribute {name!r}")
-        _legacy = importlib.import_module("mjcbf._legacy")
-        if name in _legacy.MODULES:  # an old module path, e.g. mjcbf.safety_filter
-            return importlib.import_module(f"mjcbf.{name}")
-        return _legacy.legacy_attribute("", name)
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later lookups skip __getattr__
-    return value
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value  # later lookups skip __getattr__
+        return value
+    moved = _MOVED.get(name)
+    if moved is not None:
+        warnings.warn(f"mjcbf.{name} moved to {moved}.{name}", DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(moved), name)
+    raise AttributeError(f"module 'mjcbf' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
-def _install_legacy_paths() -> None:
-    importlib.import_module("mjcbf._legacy").install()
-
-
-_install_legacy_paths()
-
 if TYPE_CHECKING:
-    from mjcbf.app.build import Setup, build
-    from mjcbf.app.runner import RunOutput, run_scenario, simulate_scenario
+    from mjcbf.accel import get_backend, set_backend
     from mjcbf.barriers.base import Barrier, BarrierValues
-    from mjcbf.barriers.class_k import LinearClassK, OddQuadraticClassK, make_class_k
+    from mjcbf.barriers.class_k import ClassK, LinearClassK, OddQuadraticClassK, make_class_k
     from mjcbf.barriers.eigenvalue import EigenvalueBarrier
     from mjcbf.barriers.state_limits import StateLimitBarrier
-    from mjcbf.barriers.types import BarrierType
-    from mjcbf.case import BenchSettings, Case
-    from mjcbf.cases.arm.system import MujocoArm
     from mjcbf.cases.arm.two_link import TwoLinkAnalyticBarrier
     from mjcbf.cases.needle.magnetics import CoilArray
     from mjcbf.cases.needle.system import MagneticNeedle
     from mjcbf.control.controllers import TaskSpaceController
     from mjcbf.control.references import PathReference, Waypoint, WaypointReference
-    from mjcbf.exceptions import (
-        MjcbfError,
-        ModelError,
-        NoSolutionFound,
-        QpError,
-        RegistryError,
-        ScenarioError,
-        VideoUnavailable,
-    )
-    from mjcbf.filter.safety_filter import CbfProblem, FilterResult, SafetyFilter
-    from mjcbf.menagerie import menagerie_path
+    from mjcbf.exceptions import MjcbfError, ModelError, NoSolutionFound, QpError, ScenarioError
+    from mjcbf.filter.safety_filter import CbfProblem, FilterResult, FilterStatus, SafetyFilter
     from mjcbf.qp import make_solver, solver_names
     from mjcbf.qp.base import QpSolution, QpSolver
-    from mjcbf.registry import case_names, get_case, register_barrier_type, register_case
-    from mjcbf.scenario.loader import load_scenario
-    from mjcbf.scenario.model import Scenario
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
     from mjcbf.sim.rollout import Rollout
-    from mjcbf.singularity import analyze
+    from mjcbf.systems.menagerie import menagerie_path
+    from mjcbf.systems.mujoco_arm import MujocoArm
+    from mjcbf.systems.singularity import analyze

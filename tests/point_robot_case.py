@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import mjcbf
+import mjcbf.scenario
 from mjcbf.scenario import Section, parse_waypoints
 
 XML = """
@@ -94,7 +95,7 @@ class PointRobotConfig:
         return ["x", "y"]
 
 
-class PointRobotCase(mjcbf.Case):
+class PointRobotCase(mjcbf.scenario.Case):
     name = "point_robot"
     description = "a point robot whose second actuator loses authority on the line x = 0"
     barrier_types = ("eigenvalue",)

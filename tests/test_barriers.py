@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from mjcbf.barriers import EigenvalueBarrier
-from mjcbf.cases.arm.system import MujocoArm
 from mjcbf.cases.arm.two_link import (
     TwoLinkAnalyticBarrier,
     two_link_eigenvalues,
     two_link_lambda1_derivative,
 )
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.mujoco_arm import MujocoArm
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "assets" / "two_link.xml"

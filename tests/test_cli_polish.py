@@ -22,8 +22,8 @@ from scenario_files import edited_arm_scenario
 
 import mjcbf
 from mjcbf.app.cli import EXIT_OK, EXIT_USAGE, main, make_parser, version_text
-from mjcbf.io import atomic_path, output_mode, write_json
-from mjcbf.models import mujoco_error_text
+from mjcbf.scenario.models import mujoco_error_text
+from mjcbf.storage.io import atomic_path, output_mode, write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"

@@ -152,8 +152,8 @@ def test_compare_holds_every_method_to_the_same_faults() -> None:
 
 def test_live_viewer_session_applies_the_faults() -> None:
     """mjcbf view's live loop (no display needed for the session itself) delays the command."""
-    from mjcbf.app.build import build
     from mjcbf.app.view import LiveSession
+    from mjcbf.scenario.build import build
 
     scn = load_scenario(TWO_LINK, ["faults.control_delay=5"])
     session = LiveSession(build(scn), duration=1.0)

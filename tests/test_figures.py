@@ -16,15 +16,15 @@ import yaml
 
 from mjcbf.app import plots
 from mjcbf.app.compare import compare_scenario, comparison_figure
-from mjcbf.app.runner import simulate_scenario
-from mjcbf.app.sweep import execute_run, load_sweep
-from mjcbf.app.sweep.plots import scenario_units, sweep_figures
-from mjcbf.app.sweep.results import build_table
-from mjcbf.cases.needle.figures import (
+from mjcbf.app.presenters.needle.figures import (
     needle_signals_figure,
     singular_map_figure,
     snapshots_figure,
 )
+from mjcbf.app.runner import simulate_scenario
+from mjcbf.app.sweep import execute_run, load_sweep
+from mjcbf.app.sweep.plots import scenario_units, sweep_figures
+from mjcbf.app.sweep.results import build_table
 from mjcbf.cases.needle.maps import map_threshold, scenario_singular_map
 from mjcbf.scenario import load_scenario
 

@@ -17,14 +17,6 @@ from mjcbf.app.cli import main
 from mjcbf.app.compare import TASK_ERROR_BOUND, compare_scenario
 from mjcbf.app.runner import simulate_scenario
 from mjcbf.barriers import EigenvalueBarrier
-from mjcbf.cases.arm.orientation import (
-    mat_to_quat,
-    orientation_error,
-    quat_to_rotvec,
-    rotvec_to_quat,
-    rpy_to_quat,
-)
-from mjcbf.cases.arm.system import MujocoArm
 from mjcbf.control.baselines import (
     METHODS,
     AdaptiveDampedLeastSquaresController,
@@ -39,6 +31,14 @@ from mjcbf.control.baselines import (
 from mjcbf.exceptions import ModelError
 from mjcbf.scenario import load_scenario
 from mjcbf.scenario.schema import ScenarioError
+from mjcbf.systems.mujoco_arm import MujocoArm
+from mjcbf.systems.orientation import (
+    mat_to_quat,
+    orientation_error,
+    quat_to_rotvec,
+    rotvec_to_quat,
+    rpy_to_quat,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSETS = ROOT / "assets"
@@ -111,7 +111,7 @@ def test_orientation_error_is_the_geodesic() -> None:
         e = orientation_error(r_ref, r)
         # exp(e) R = R_ref
         q = rotvec_to_quat(e)
-        from mjcbf.cases.arm.orientation import quat_multiply
+        from mjcbf.systems.orientation import quat_multiply
 
         back = quat_multiply(q, rotvec_to_quat(r))
         np.testing.assert_allclose(np.abs(back @ rotvec_to_quat(r_ref)), 1.0, atol=1e-12)

@@ -40,8 +40,8 @@ from mjcbf.app.sweep.expressions import MAX_INT_BITS, MAX_ITEMS, evaluate_templa
 from mjcbf.cases.needle.magnetics import CoilArray
 from mjcbf.cases.needle.singular_map import MapGrid, SingularMap, build_singular_map
 from mjcbf.exceptions import ScenarioError
-from mjcbf.models import unreadable_model_file
 from mjcbf.scenario import load_scenario
+from mjcbf.scenario.models import unreadable_model_file
 from mjcbf.scenario.schema import QUOTE_CHARS, short_repr
 from mjcbf.scenario.yaml_reader import (
     MAX_YAML_BYTES,

@@ -19,8 +19,11 @@ import pytest
 from point_robot_case import SCENARIO, PointRobotCase
 
 import mjcbf
-from mjcbf import registry
+import mjcbf.app
+import mjcbf.exceptions
+import mjcbf.scenario
 from mjcbf.app.cli import EXIT_OK, main
+from mjcbf.scenario import registry
 from mjcbf.sim.rollout import Rollout
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,7 +33,7 @@ TESTS = Path(__file__).resolve().parent
 
 @pytest.fixture
 def point_robot():
-    case = mjcbf.register_case(PointRobotCase())
+    case = mjcbf.scenario.register_case(PointRobotCase())
     yield case
     registry.unregister_case(case.name)
 
@@ -112,10 +115,11 @@ def test_a_new_case_in_a_sweep(point_robot, tmp_path) -> None:
 
 
 def test_registering_a_name_twice_is_refused(point_robot) -> None:
-    with pytest.raises(mjcbf.RegistryError, match="already registered"):
-        mjcbf.register_case(PointRobotCase())
-    with pytest.raises(mjcbf.RegistryError, match="unknown system type 'nope'; registered: "):
-        mjcbf.get_case("nope")
+    with pytest.raises(mjcbf.exceptions.RegistryError, match="already registered"):
+        mjcbf.scenario.register_case(PointRobotCase())
+    unknown = "unknown system type 'nope'; registered: "
+    with pytest.raises(mjcbf.exceptions.RegistryError, match=unknown):
+        mjcbf.scenario.get_case("nope")
 
 
 def test_a_case_from_an_installed_entry_point(tmp_path) -> None:
@@ -128,8 +132,8 @@ def test_a_case_from_an_installed_entry_point(tmp_path) -> None:
         "[mjcbf.cases]\npoint_robot = point_robot_case:PointRobotCase\n"
     )
     code = (
-        "import mjcbf; print(mjcbf.case_names()); "
-        "print(type(mjcbf.get_case('point_robot')).__name__)"
+        "import mjcbf; print(mjcbf.scenario.case_names()); "
+        "print(type(mjcbf.scenario.get_case('point_robot')).__name__)"
     )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(TESTS)]))
     p = subprocess.run(
@@ -172,11 +176,13 @@ def _is_case_module(name: str) -> bool:
 
 def test_general_modules_never_import_a_case_module() -> None:
     """Exempt: the package root, which re-exports the case studies' systems for users'
-    scripts (by name, on first use), the old paths' compatibility layer, and the bridges to
-    other tools (mjcbf.integrations: each one is built on one case's system, e.g. mink's
-    limit on the MuJoCo arm)."""
+    scripts (by name, on first use), the cases' presenters (the app side of each case) and the
+    bridges to other tools (mjcbf.integrations). The layers themselves are import-linter's
+    contracts (pyproject.toml, run by .ci/run)."""
     modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
-    exempt = {"mjcbf", "mjcbf._legacy"} | {m for m in modules if m.startswith("mjcbf.integrations")}
+    exempt = {"mjcbf"} | {
+        m for m in modules if m.startswith(("mjcbf.integrations", "mjcbf.app.presenters"))
+    }
     general = [m for m in modules if not _is_case_module(m) and m not in exempt]
     assert len(general) > 40 and "mjcbf.app.runner" in general
     offenders = {m: sorted(i for i in _imports(modules[m]) if _is_case_module(i)) for m in general}
@@ -226,7 +232,10 @@ def test_import_mjcbf_is_light() -> None:
     """The package, its registry and both built-in cases load without mujoco, matplotlib,
     scipy or ProxSuite (the command line's startup, and its GL error handling, rely on it)."""
     heavy = "{'mujoco', 'matplotlib', 'scipy', 'proxsuite'}"
-    code = f"import sys, mjcbf.registry as r; r.cases(); print(sorted({heavy} & set(sys.modules)))"
+    code = (
+        "import sys, mjcbf.scenario.registry as r; r.cases(); "
+        f"print(sorted({heavy} & set(sys.modules)))"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and p.stdout == "[]\n", p.stderr
 
@@ -242,24 +251,29 @@ def test_every_exported_name_imports() -> None:
         mjcbf.nope  # noqa: B018
 
 
-def test_old_module_paths_still_import() -> None:
-    import importlib
+def test_names_moved_to_scenario_and_app_warn_and_resolve() -> None:
+    import mjcbf.app
+    import mjcbf.scenario
 
-    from mjcbf import _legacy
+    with pytest.warns(DeprecationWarning, match="mjcbf.load_scenario moved to mjcbf.scenario"):
+        assert mjcbf.load_scenario is mjcbf.scenario.load_scenario  # type: ignore[attr-defined]
+    with pytest.warns(DeprecationWarning, match="mjcbf.run_scenario moved to mjcbf.app"):
+        assert mjcbf.run_scenario is mjcbf.app.run_scenario  # type: ignore[attr-defined]
+    assert "load_scenario" not in mjcbf.__all__ and "Case" not in mjcbf.__all__
 
-    for old, new in _legacy.MODULES.items():
-        with pytest.warns(DeprecationWarning, match=f"mjcbf.{old} moved to {new}"):
-            sys.modules.pop(f"mjcbf.{old}", None)
-            module = importlib.import_module(f"mjcbf.{old}")
-        target = importlib.import_module(new)
-        public = [n for n in dir(target) if not n.startswith("_")]
-        assert public and all(getattr(module, n) is getattr(target, n) for n in public[:20])
-    from mjcbf.build import build_system  # folded into the case registry
 
-    from mjcbf.barriers import two_link_eigenvalues  # moved into the arm case
-
-    assert callable(two_link_eigenvalues) and callable(build_system)
+def test_the_console_script_and_simulate_after_importing_the_runner() -> None:
+    """The console script's module runs with every warning an error; importing the app never
+    shadows the exported function ``mjcbf.simulate``."""
+    env = {**os.environ, "PYTHONWARNINGS": "error"}
     p = subprocess.run(
-        [sys.executable, "-m", "mjcbf.cli", "--help"], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "mjcbf", "--help"], capture_output=True, text=True, timeout=60,
+        env=env,
+    )  # fmt: skip
+    assert p.returncode == 0 and "inspect" in p.stdout, p.stderr
+    code = (
+        "import sys; before = list(sys.meta_path); import mjcbf, mjcbf.app.runner; "
+        "assert sys.meta_path == before; assert callable(mjcbf.simulate), mjcbf.simulate"
     )
-    assert p.returncode == 0 and "inspect" in p.stdout
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr

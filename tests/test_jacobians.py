@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjcbf.cases.arm.system import MujocoArm
 from mjcbf.exceptions import ModelError
+from mjcbf.systems.mujoco_arm import MujocoArm
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "assets" / "two_link.xml"

@@ -1,45 +1,50 @@
-"""The compiled kernels (mjcbf.kernels) against the numpy code they replace: the same answers
-to rounding, the same refusals, and the paper's planar case left on numpy's exact bits."""
+"""The numba backend's compiled functions (mjcbf.accel) against the numpy code they replace:
+the same answers to rounding, the same refusals; the planar 2x2 case stays on numpy."""
 
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("numba")
-if os.environ.get("MJCBF_KERNELS", "").strip().lower() == "numpy":
-    pytest.skip("MJCBF_KERNELS=numpy: the kernels are off", allow_module_level=True)
 
-from mjcbf import kernels  # noqa: E402
+from mjcbf import accel as kernels  # noqa: E402
 from mjcbf.barriers.eigenvalue import EigenvalueBarrier  # noqa: E402
-from mjcbf.cases.arm.system import MujocoArm  # noqa: E402
 from mjcbf.filter.safety_filter import SafetyFilter  # noqa: E402
-from mjcbf.linalg import pinv_from_svd  # noqa: E402
+from mjcbf.systems.linalg import pinv_from_svd  # noqa: E402
+from mjcbf.systems.mujoco_arm import MujocoArm  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RNG = np.random.default_rng(7)
 
 
+@pytest.fixture(autouse=True)
+def numba_backend():
+    """Objects built inside a test use the numba backend; the choice is restored afterwards."""
+    before = kernels.get_backend()
+    kernels.set_backend("numba")
+    yield
+    kernels.set_backend(before)
+
+
 @pytest.fixture
 def kernels_off():
-    """Objects built inside use numpy; the setting is restored afterwards."""
-    kernels.set_enabled(False)
+    """Objects built inside use numpy."""
+    kernels.set_backend("numpy")
     yield
-    kernels.set_enabled(None)
+    kernels.set_backend("numba")
 
 
 def _numpy_and_kernel(make):
-    """make() once with the kernels off, once on."""
-    kernels.set_enabled(False)
+    """make() once on the numpy backend, once on numba."""
+    kernels.set_backend("numpy")
     try:
         reference = make()
     finally:
-        kernels.set_enabled(None)
-    assert kernels.enabled()
+        kernels.set_backend("numba")
     return reference, make()
 
 
@@ -48,8 +53,8 @@ def _arm(path: str = "assets/three_link.xml", **kwargs) -> MujocoArm:
 
 
 def _six_joint_arm() -> MujocoArm:
-    from mjcbf.app.build import build
     from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.build import build
 
     return build(load_scenario(ROOT / "scenarios/ur_singularities.yaml"), cbf=True).system
 
@@ -211,13 +216,11 @@ def test_non_finite_rows_are_refused_alike():
 
 
 def test_the_planar_case_keeps_numpy():
-    """2 joints, 2 task rows: no object uses these kernels (its sweep is compared byte for
-    byte; numpy's own calls, compiled or not, keep its bits: tests/test_exact_kernels.py); the
-    kernels need 3 or more on each side."""
-    from mjcbf.app.build import build
+    """2 joints, 2 task rows: no object uses the compiled functions (they need 3 or more on each
+    side: on 2x2 numpy's calls cost about what their dispatch saves)."""
     from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.build import build
 
-    assert kernels.enabled()
     setup = build(load_scenario(ROOT / "scenarios/two_link_singularity.yaml"), cbf=True)
     assert not kernels.wanted(2, 2) and kernels.wanted(3, 4)
     assert setup.safety_filter._assemble is None
@@ -233,11 +236,11 @@ def test_whole_run_agrees_with_numpy():
     from mjcbf.scenario import load_scenario
 
     scn = load_scenario(ROOT / "scenarios/ur_singularities.yaml")
-    kernels.set_enabled(False)
+    kernels.set_backend("numpy")
     try:
         ref = simulate_scenario(scn, cbf=True)[0]
     finally:
-        kernels.set_enabled(None)
+        kernels.set_backend("numba")
     run = simulate_scenario(scn, cbf=True)[0]
     assert run.steps == ref.steps and run.complete
     np.testing.assert_allclose(run.x, ref.x, atol=1e-8)
@@ -246,36 +249,17 @@ def test_whole_run_agrees_with_numpy():
 
 
 def test_the_switch(monkeypatch):
-    monkeypatch.setenv("MJCBF_KERNELS", "numpy")
-    kernels.set_enabled(None)
-    try:
-        assert not kernels.enabled() and kernels.describe() == "numpy (MJCBF_KERNELS=numpy)"
-    finally:
-        monkeypatch.delenv("MJCBF_KERNELS")
-        kernels.set_enabled(None)
-    assert kernels.enabled() and kernels.describe().startswith("numba ")
-
-
-def test_a_numba_that_cannot_load_means_numpy(monkeypatch):
-    """An installed numba that fails to import (built for another numpy, say): one warning,
-    then numpy, and describe() says why."""
-
-    def broken():
-        raise ImportError("numba needs numpy < 2.5")
-
-    monkeypatch.setattr(kernels, "_K", None)
-    monkeypatch.setattr(kernels, "_compile", broken)
-    kernels.set_enabled(None)
-    try:
-        with pytest.warns(RuntimeWarning, match="could not be loaded .*numpy < 2.5"):
-            assert not kernels.enabled()
-        assert not kernels.wanted(6, 6)
-        assert (
-            kernels.describe()
-            == "numpy (numba failed to load: ImportError: numba needs numpy < 2.5)"
-        )
-    finally:
-        monkeypatch.undo()
-        kernels._LOAD_ERROR = None
-        kernels.set_enabled(None)
-    assert kernels.enabled()
+    """The backend is what set_backend or MJCBF_BACKEND says, never what is installed."""
+    kernels.set_backend("numpy")
+    assert kernels.get_backend() == "numpy" and kernels.describe().startswith("numpy ")
+    assert not kernels.wanted(6, 6)
+    kernels.set_backend("numba")
+    assert kernels.describe().startswith("numba ") and kernels.wanted(6, 6)
+    with pytest.raises(kernels.BackendError, match="unknown backend 'jax'"):
+        kernels.set_backend("jax")
+    monkeypatch.setattr(kernels, "_backend", None)
+    monkeypatch.setenv("MJCBF_BACKEND", "NumPy")
+    assert kernels.get_backend() == "numpy"
+    monkeypatch.setattr(kernels, "_backend", None)
+    monkeypatch.delenv("MJCBF_BACKEND")
+    assert kernels.get_backend() == "numpy"  # the default, numba installed or not

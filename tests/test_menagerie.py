@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 
 import mjcbf
+import mjcbf.app
+import mjcbf.scenario
 from mjcbf.app.compare import compare_scenario
 from mjcbf.app.runner import simulate_scenario
-from mjcbf.menagerie import MenagerieUnavailable, bundled_roots, menagerie_path
 from mjcbf.scenario import load_scenario
+from mjcbf.systems.menagerie import MenagerieUnavailable, bundled_roots, menagerie_path
 
 ROOT = Path(__file__).resolve().parents[1]
 UR5E = ROOT / "scenarios" / "ur5e_singularities.yaml"
@@ -125,7 +127,7 @@ def test_every_run_reports_joint_range_violations(tmp_path) -> None:
         m = json.loads((tmp_path / name / "metrics.json").read_text())
         assert m["joint_range_violation_steps"] == 0 and m["max_joint_range_violation"] == 0.0
     assert out.metrics["complete"]
-    assert mjcbf.get_case("mujoco_arm").sweep_metric_keys(scn) == (
+    assert mjcbf.scenario.get_case("mujoco_arm").sweep_metric_keys(scn) == (
         "joint_range_violation_steps",
         "max_joint_range_violation",
     )

@@ -7,7 +7,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjcbf.app.build import build
 from mjcbf.app.cli import main
 from mjcbf.app.runner import simulate_scenario
 from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix
@@ -15,6 +14,7 @@ from mjcbf.cases.needle.maps import scenario_obstacles as build_singular_obstacl
 from mjcbf.cases.needle.singular_set import THETA_PERIOD, SingularSetBarrier, tile_periods
 from mjcbf.cases.needle.system import MagneticNeedle, wrap_angle
 from mjcbf.scenario import load_scenario
+from mjcbf.scenario.build import build
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "needle_suture.yaml"

@@ -23,13 +23,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
-from mjcbf.app.build import build
 from mjcbf.barriers import Barrier, BarrierValues
 from mjcbf.barriers.class_k import LinearClassK, OddQuadraticClassK
 from mjcbf.exceptions import NoSolutionFound
 from mjcbf.filter.safety_filter import ACCURACY, SafetyFilter
 from mjcbf.qp import INF
 from mjcbf.scenario import load_scenario
+from mjcbf.scenario.build import build
 from mjcbf.scenario.schema import ScenarioError
 from mjcbf.sim.loop import simulate
 

@@ -15,7 +15,7 @@ import quadprog
 from stubs import StubSystem
 
 import mjcbf
-from mjcbf.cases.arm.system import MujocoArm
+from mjcbf.systems.mujoco_arm import MujocoArm
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO_LINK = ROOT / "assets" / "two_link.xml"

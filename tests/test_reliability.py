@@ -30,13 +30,13 @@ import pytest
 
 from mjcbf.app.cli import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, main
 from mjcbf.app.runner import simulate_scenario
-from mjcbf.cases.arm.system import MujocoArm
 from mjcbf.cases.needle.system import MagneticNeedle
 from mjcbf.control.controllers import TaskSpaceController
 from mjcbf.control.references import PathReference, WaypointReference
-from mjcbf.io import atomic_path, write_json
 from mjcbf.scenario import load_scenario
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
+from mjcbf.storage.io import atomic_path, write_json
+from mjcbf.systems.mujoco_arm import MujocoArm
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"

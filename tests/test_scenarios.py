@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import yaml
 
-from mjcbf.app.build import build
 from mjcbf.app.runner import simulate_scenario
 from mjcbf.barriers import EigenvalueBarrier
 from mjcbf.cases.arm.two_link import two_link_eigenvalues
 from mjcbf.scenario import load_scenario
+from mjcbf.scenario.build import build
 from mjcbf.sim.metrics import spike_ratio
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import mjcbf.cases.needle.singular_map as sm
+from mjcbf.app.presenters.needle.figures import plot_singular_map
 from mjcbf.cases.needle.magnetics import CoilArray, compute_actuation_matrix, compute_velocity_map
 from mjcbf.cases.needle.singular_map import (
     MapGrid,
@@ -16,7 +17,6 @@ from mjcbf.cases.needle.singular_map import (
     build_singular_map,
     compute_sigma_min,
     map_cache_key,
-    plot_singular_map,
 )
 
 NEEDLE_MOMENT = 0.0383  # [A m^2]

@@ -11,9 +11,9 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
+from mjcbf.app.presenters.arm.video import render_arm_video as render_rollout_video
 from mjcbf.app.render import frame_indices, render_video
 from mjcbf.app.runner import simulate_scenario
-from mjcbf.cases.arm.video import render_arm_video as render_rollout_video
 from mjcbf.scenario import load_scenario
 
 ARM = Path(__file__).resolve().parents[1] / "scenarios" / "two_link_singularity.yaml"

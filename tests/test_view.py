@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjcbf.app.build import build
 from mjcbf.app.cli import EXIT_INTERNAL, EXIT_OK, EXIT_USAGE, main
 from mjcbf.app.view import KEY_BARRIER, KEY_PAUSE, LiveSession, ReplaySession, Status
 from mjcbf.scenario import load_scenario
+from mjcbf.scenario.build import build
 from mjcbf.sim.loop import simulate
 from mjcbf.sim.rollout import Rollout
 

@@ -18,6 +18,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from mjcbf.app.arguments import add_set_argument
+from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import ScenarioError, VideoUnavailable
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -35,7 +36,6 @@ class _Parser(argparse.ArgumentParser):
 
 def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     """The parser, and the handler of each subcommand."""
-    from mjcbf import registry
     from mjcbf.app.bench.command import add_parser as add_bench_parser
     from mjcbf.app.bench.command import run_bench
     from mjcbf.app.compare import add_parser as add_compare_parser
@@ -45,6 +45,7 @@ def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     from mjcbf.app.sweep.command import run_sweep
     from mjcbf.app.view import add_parser as add_view_parser
     from mjcbf.app.view import run_view
+    from mjcbf.scenario import registry
 
     p = _Parser(prog="mjcbf", description="Singularity avoidance with control barrier functions")
     p.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
@@ -59,7 +60,7 @@ def make_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     _add_run_parser(sub)
     commands: dict[str, Command] = {"run": cmd_run}
     for case in registry.cases():
-        commands.update(case.add_commands(sub))
+        commands.update(presenter_for(case).add_commands(sub))
     _add_inspect_parser(sub)
     commands["inspect"] = cmd_inspect
     add_compare_parser(sub)
@@ -171,7 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"wrote {out.out_dir}/ (rollout.npz, metrics.json, plots)")
     if out.video:
         print(f"wrote {out.video}")
-    _print_summary(m, scn.case.summary_keys)
+    _print_summary(m, presenter_for(scn.case).summary_keys)
     if not m["complete"]:
         print(f"mjcbf: run stopped early: {m['stop_reason']}", file=sys.stderr)
         return EXIT_INTERNAL
@@ -219,12 +220,13 @@ def _rounded(values: list[float], decimals: int) -> list[float]:
 def main(argv: list[str] | None = None) -> int:
     parser, commands = make_parser()
     args = parser.parse_args(argv)
-    from mjcbf.io import interrupt, interrupt_handled, interrupts_held
+    from mjcbf.storage.io import interrupt, interrupt_handled, interrupts_held
 
     previous = {}
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C and a kill (SIGTERM) save what exists: both raise KeyboardInterrupt, and one
-        # lost in a finalizer is raised again at the next checkpoint (mjcbf.io), not printed.
+        # lost in a finalizer is raised again at the next checkpoint (mjcbf.storage.io), not
+        # printed.
         previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     previous_hook = sys.unraisablehook
 

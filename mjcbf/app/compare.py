@@ -141,7 +141,6 @@ def _run_method(
 ) -> tuple[dict, Any, np.ndarray]:
     """One method on freshly built objects: its table entry, rollout and task errors (N, d).
     The first method resolves the baselines' settings into ``out``."""
-    from mjcbf.app.build import build
     from mjcbf.control.baselines import (
         METHOD_LABELS,
         SaturatedController,
@@ -149,6 +148,7 @@ def _run_method(
         make_controller,
         resolve_settings,
     )
+    from mjcbf.scenario.build import build
     from mjcbf.sim.faults import FaultInjector
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
@@ -432,7 +432,7 @@ def plot_comparison(result: dict, path: Path) -> None:
 
 
 def write_comparison(result: dict, out_dir: Path) -> list[Path]:
-    from mjcbf.io import atomic_path, write_json
+    from mjcbf.storage.io import atomic_path, write_json
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from mjcbf.io import atomic_path
+from mjcbf.storage.io import atomic_path
 
 #: the largest file the gallery keeps [bytes]
 MAX_BYTES = 300_000

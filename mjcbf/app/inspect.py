@@ -8,16 +8,17 @@ import sys
 
 import numpy as np
 
+from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import ScenarioError
-from mjcbf.io import strict_json
 from mjcbf.scenario.model import Scenario
+from mjcbf.storage.io import strict_json
 
 EXIT_OK = 0
 
 
 def inspect_state(scn: Scenario, state: np.ndarray) -> dict:
     """What ``inspect --json`` prints (its keys are a public interface)."""
-    from mjcbf.singularity import analyze, gram_side
+    from mjcbf.systems.singularity import analyze, gram_side
 
     system = scn.case.build_system(scn)
     if len(state) != system.n_state:
@@ -49,7 +50,7 @@ def inspect_state(scn: Scenario, state: np.ndarray) -> dict:
         "barriers": values,
         "eps": scn.barrier.eps,
     }
-    info.update(scn.case.inspect_details(system, state))
+    info.update(presenter_for(scn.case).inspect_details(system, state))
     return info
 
 

@@ -17,15 +17,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mjcbf.barriers.base import Barrier, BarrierDisplay
-from mjcbf.io import atomic_path
 from mjcbf.sim.rollout import Rollout
+from mjcbf.storage.io import atomic_path
 from mjcbf.systems.units import SignalUnits, joined
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from mjcbf.app.build import Setup
+    from mjcbf.scenario.build import Setup
     from mjcbf.scenario.model import Scenario
 
 #: line style of each run, the same in every figure

@@ -18,9 +18,9 @@ import numpy as np
 
 from mjcbf.app.gl import OffscreenRenderer
 from mjcbf.app.overlay import Canvas
-from mjcbf.app.progress import text_progress
 from mjcbf.exceptions import VideoUnavailable
-from mjcbf.io import atomic_path, checkpoint
+from mjcbf.sim.progress import text_progress
+from mjcbf.storage.io import atomic_path, checkpoint
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario, VideoConfig

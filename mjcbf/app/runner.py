@@ -11,14 +11,15 @@ from typing import Any, TextIO
 import numpy as np
 
 from mjcbf import __version__
-from mjcbf.app.build import Setup, build
+from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import VideoUnavailable
-from mjcbf.io import checkpoint, interrupt_handled, interrupts_held, write_json
+from mjcbf.scenario.build import Setup, build
 from mjcbf.scenario.model import Scenario
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.loop import simulate
 from mjcbf.sim.metrics import compute_metrics, spike_ratio
 from mjcbf.sim.rollout import Rollout
+from mjcbf.storage.io import checkpoint, interrupt_handled, interrupts_held, write_json
 
 
 @dataclass
@@ -166,7 +167,7 @@ class _Run:
             # Data near the float limit (a run stopped at non-finite values, reported as such)
             # overflows matplotlib's tick arithmetic; its RuntimeWarnings would say nothing more.
             with np.errstate(over="ignore", invalid="ignore"):
-                out.files += self.scn.case.write_plots(
+                out.files += presenter_for(self.scn.case).write_plots(
                     self.scn, self.setup, base, filtered, out.out_dir
                 )
             checkpoint()  # an interrupt lost in matplotlib's finalizers is taken here
@@ -190,7 +191,7 @@ class _Run:
         t0 = time.perf_counter()
         try:
             beside = out.nominal if scn.video.layout == "side_by_side" else None
-            frames = scn.case.render_video(
+            frames = presenter_for(scn.case).render_video(
                 scn, self.setup, self.rollout, path, self.log, out.render_times_ns, nominal=beside
             )
         except KeyboardInterrupt:

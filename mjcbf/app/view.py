@@ -29,7 +29,7 @@ from mjcbf.app.arguments import add_set_argument
 from mjcbf.exceptions import NoSolutionFound, ScenarioError
 
 if TYPE_CHECKING:
-    from mjcbf.app.build import Setup
+    from mjcbf.scenario.build import Setup
     from mjcbf.scenario.model import Scenario
     from mjcbf.sim.rollout import Rollout
 
@@ -249,7 +249,7 @@ class LiveSession(Session):
         self.steps += 1
 
     def status(self) -> Status:
-        from mjcbf.linalg import singular_values
+        from mjcbf.systems.linalg import singular_values
 
         x = self.setup.system.state()
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -312,8 +312,8 @@ def run_view(args: argparse.Namespace) -> int:
         )
     if args.scenario is not None:
         raise ScenarioError(f"--scenario is for replaying a run directory; {target} is a file")
-    from mjcbf.app.build import build
     from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.build import build
 
     scn = load_scenario(target, args.overrides)
     probe = _probe_system(scn)
@@ -380,8 +380,8 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _load_rollout(run_dir: Path) -> Rollout:
-    from mjcbf.files import not_regular
     from mjcbf.sim.rollout import Rollout
+    from mjcbf.storage.files import not_regular
 
     path = run_dir / "rollout.npz"
     if not path.exists():
@@ -406,7 +406,7 @@ def _load_rollout(run_dir: Path) -> Rollout:
 
 def _scenario_of(run_dir: Path) -> Path:
     """The scenario file a run directory's metrics.json names."""
-    from mjcbf.files import FileRefused, read_capped
+    from mjcbf.storage.files import FileRefused, read_capped
 
     path = run_dir / "metrics.json"
     try:
@@ -576,7 +576,7 @@ def _show(model: Any, data: Any, session: Session, camera: int, screenshot: Path
 def save_screenshot(path: Path) -> bool:
     """The screen as a PNG at ``path`` (written atomically); False, with one line, if it could
     not be captured."""
-    from mjcbf.io import atomic_path
+    from mjcbf.storage.io import atomic_path
 
     try:
         from PIL import ImageGrab

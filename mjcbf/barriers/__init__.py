@@ -1,7 +1,4 @@
-"""Barriers h(x) >= 0 with their gradients, class-K functions, and the barrier types a scenario
-names."""
-
-from typing import Any
+"""Barriers h(x) >= 0 with their gradients, and class-K functions."""
 
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.barriers.class_k import (
@@ -24,9 +21,3 @@ __all__ = [
     "OddQuadraticClassK",
     "make_class_k",
 ]
-
-
-def __getattr__(name: str) -> Any:  # names of the old flat module (mjcbf._legacy)
-    from mjcbf._legacy import legacy_attribute
-
-    return legacy_attribute("barriers", name)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjcbf import kernels
+from mjcbf import accel
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
-from mjcbf.linalg import singular_values
-from mjcbf.singularity import gram_side
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.linalg import singular_values
+from mjcbf.systems.singularity import gram_side
 from mjcbf.systems.units import SignalUnits, squared
 
 
@@ -54,7 +54,7 @@ class EigenvalueBarrier(Barrier):
         self.side = gram_side(d, m)
         self.n_rows = min(d, m)
         self.labels = [f"lambda_{i + 1}" for i in range(self.n_rows)]
-        self._kernel = kernels.compiled().eigenvalue_rows if kernels.wanted(d, m) else None
+        self._kernel = accel.compiled().eigenvalue_rows if accel.wanted(d, m) else None
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         return eigenvalue_display(self.eps, units)
@@ -62,7 +62,7 @@ class EigenvalueBarrier(Barrier):
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
         u, s, vt = system.phi_svd(x)  # (d, k), (k,) descending, (k, m)
         dphi = system.compute_phi_derivatives(x)  # (n, d, m)
-        if self._kernel is not None:  # the same in one compiled call (mjcbf.kernels)
+        if self._kernel is not None:  # the same in one compiled call (mjcbf.accel)
             h, grad = self._kernel(u, s, vt, dphi, self.eps)
             return BarrierValues(h=h, grad=grad)
         # s_i u_i^T dphi_j v_i for every (i, j), then ascending order

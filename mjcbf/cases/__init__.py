@@ -1,8 +1,3 @@
-"""The built-in cases, one subpackage each. General modules never import them: the registry
-loads them by these entry points, exactly as it loads a third-party case."""
-
-#: entry points of the built-in cases (name = ``system.type``, value = module:object)
-BUILTIN = {
-    "mujoco_arm": "mjcbf.cases.arm:CASE",
-    "magnetic_needle": "mjcbf.cases.needle:CASE",
-}
+"""The built-in cases, one subpackage each: the arm (``system.type: mujoco_arm``) and the
+needle (``magnetic_needle``). The scenario layer loads them by name
+(``mjcbf.scenario.registry.BUILTIN``), exactly as it loads a third-party case."""

@@ -33,8 +33,8 @@ import numpy as np
 
 from mjcbf.control.controllers import TaskSpaceController
 from mjcbf.control.references import Reference
-from mjcbf.singularity import compute_gram
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.singularity import compute_gram
 
 METHODS = ("pinv", "dls", "dls_adaptive", "nullspace", "scaling", "cbf")
 METHOD_LABELS = {

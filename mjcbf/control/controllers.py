@@ -6,10 +6,10 @@ from typing import Any
 
 import numpy as np
 
-from mjcbf import exact_kernels, kernels
+from mjcbf import accel
 from mjcbf.control.references import Reference
-from mjcbf.linalg import PINV_RCOND, pinv_from_svd
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.linalg import PINV_RCOND, pinv_from_svd
 
 
 class TaskSpaceController:
@@ -23,18 +23,9 @@ class TaskSpaceController:
         self.system = system
         self.reference = reference
         self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (system.n_task,)).copy()
-        # phi^+ zdot in one compiled call: the kernel's where the SVD is the kernel's
-        # (mjcbf.kernels), numpy's own arithmetic where phi is 2 x m (mjcbf.exact_kernels)
+        # phi^+ zdot in one compiled call where the numba backend is selected (mjcbf.accel)
         d, m = system.n_task, system.n_input
-        exact = exact_kernels.usable(d, m)
-        self._pinv_times = None
-        if kernels.wanted(d, m):
-            self._pinv_times = kernels.compiled().pinv_times
-        elif exact:
-            self._pinv_times = exact_kernels.compiled().pinv_times
-        # the task velocity and phi^+ in one call where the task error is a plain difference
-        fused = exact and system.driftless and system.task_error_is_difference
-        self._tracking = exact_kernels.pinv_times_tracking if fused else None
+        self._pinv_times = accel.compiled().pinv_times if accel.wanted(d, m) else None
 
     def task_velocity(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(z_ref, desired task velocity) at time t [s] and state x."""
@@ -44,10 +35,6 @@ class TaskSpaceController:
 
     def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_ref (m,), z_ref (d,))."""
-        if self._tracking is not None:  # the same arithmetic, one compiled call
-            z_ref, zdot_ref = self.reference(t)
-            sys = self.system
-            return self._tracking(*sys.phi_svd(x), zdot_ref, self.kp, z_ref, sys.task(x)), z_ref
         z_ref, zdot_des = self.task_velocity(t, x)
         sys = self.system
         if not sys.driftless:
@@ -55,10 +42,9 @@ class TaskSpaceController:
         return self.pinv_times(x, zdot_des), z_ref
 
     def pinv_times(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """phi(x)^+ v (m,), from the SVD the system caches for this state: numpy.linalg.pinv's
-        arithmetic, or the compiled kernel's for 3x3 and larger phi where numba is installed.
-        The baselines' plain pseudo-inverse steps come here too, so methods that agree on
-        paper agree bit for bit."""
+        """phi(x)^+ v (m,), from the SVD the system caches for this state (singular values
+        below ``PINV_RCOND`` times the largest are dropped, as numpy.linalg.pinv does). The
+        baselines' plain pseudo-inverse steps come here too."""
         if self._pinv_times is not None:
             return self._pinv_times(*self.system.phi_svd(x), v, PINV_RCOND)
         return pinv_from_svd(*self.system.phi_svd(x)) @ v

@@ -34,18 +34,18 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from enum import StrEnum
 
 import numpy as np
 
-from mjcbf import exact_kernels, kernels
+from mjcbf import accel
 from mjcbf.barriers.base import Barrier, BarrierValues
 from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import ModelError, NoSolutionFound, QpError
 from mjcbf.filter.active_set import GuessThenSolve, project_2, project_onto_row
-from mjcbf.linalg import all_finite, entries_sum
 from mjcbf.qp import INF, QpSolution, QpSolver, make_solver
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.linalg import all_finite, entries_sum
 
 
 @dataclass
@@ -63,12 +63,23 @@ class CbfProblem:
     v: np.ndarray  # nominal input (m,)
 
 
+class FilterStatus(StrEnum):
+    """How a filter step found its input (the values are the strings rollouts record)."""
+
+    #: the nominal input already met every row and bound: u = v, no QP solved
+    INACTIVE = "inactive"
+    #: the QP's optimum (by the solver, the one-row projection or a certified active set)
+    SOLVED = "solved"
+    #: the slack relaxed at least one row (only with ``slack_penalty``): a real violation
+    RELAXED = "relaxed"
+
+
 @dataclass(slots=True)
 class FilterResult:
     u: np.ndarray  # filtered input (m,)
     h: np.ndarray  # barrier values (k,)
     active: np.ndarray  # rows tight at the solution (k,) bool
-    status: str  # "inactive" | "solved" | "relaxed"
+    status: FilterStatus
     solver_called: bool
     slack: float
     max_violation: float  # largest normalized row violation l - C u (>= 0)
@@ -84,7 +95,9 @@ SCALE_ABOVE = 1e2
 ACCURACY = 1e-6
 
 
-def _exact(u: np.ndarray, h: np.ndarray, active: np.ndarray, status: str, t0: float):
+def _exact(
+    u: np.ndarray, h: np.ndarray, active: np.ndarray, status: FilterStatus, t0: float
+) -> FilterResult:
     """A result found without the solver (u = v, or the one-row projection): rows met exactly."""
     # (positional: a dataclass built from nine keywords costs ~0.3 us more, every step)
     # u, h, active, status, solver_called, slack, max_violation, iterations, time_s
@@ -203,18 +216,12 @@ class SafetyFilter:
             self._C[:, m] = 1.0
             self._H[m, m] = 1.0
             self._g[m] = slack_penalty
-        # The QP's assembly as one compiled call where numba is installed (mjcbf.kernels)
+        # The QP's assembly as one compiled call with the numba backend (mjcbf.accel)
         self._assemble = self._margins = self._least_margin = None
-        if kernels.wanted(d, m):
-            self._assemble = kernels.compiled().assemble_qp
-            self._margins = kernels.compiled().clipped_margins
-            self._least_margin = kernels.compiled().least_margin
-        # One row, two inputs (the planar arm): the step's numpy arithmetic as one compiled
-        # call of numpy's own BLAS (mjcbf.exact_kernels), where available
-        simple = self._one_row and m == 2 and self._unit_weight and system.identity_input
-        self._exact_one_row: Any = None
-        if simple and exact_kernels.usable(d, m):
-            self._exact_one_row = exact_kernels.compiled().one_row_two_inputs
+        if accel.wanted(d, m):
+            self._assemble = accel.compiled().assemble_qp
+            self._margins = accel.compiled().clipped_margins
+            self._least_margin = accel.compiled().least_margin
         self._assembled_finite = False
         self._size = 0.0  # max(|v|, the rows' demands), from the compiled assembly
         self._weight_c = np.ascontiguousarray(self.weight)
@@ -297,8 +304,8 @@ class SafetyFilter:
                 self._g,
                 scale,
             )
-            self._assembled_finite = not flags & kernels.NOT_FINITE
-            self._any_unreachable = bool(flags & kernels.UNREACHABLE)
+            self._assembled_finite = not flags & accel.NOT_FINITE
+            self._any_unreachable = bool(flags & accel.UNREACHABLE)
             if self._any_unreachable:  # rare: the rows' own norms tell which
                 self._unreachable = np.sqrt(np.einsum("ij,ij->i", A, A)) < 1e-12
             else:
@@ -356,10 +363,7 @@ class SafetyFilter:
             raise ModelError("filter() needs the nominal input v or task_velocity")
         v = np.asarray(v, dtype=float)
         h, A, b = self._rows(x)
-        if self._exact_one_row is not None:
-            early = self._one_row_compiled(x, v, h, A, b, t0)
-        else:
-            early = self._inactive_or_projected(x, v, h, A, b, t0)
+        early = self._inactive_or_projected(x, v, h, A, b, t0)
         if isinstance(early, FilterResult):
             return early
         least = early
@@ -404,7 +408,7 @@ class SafetyFilter:
             u,
             h,
             margin <= self.active_tolerance,  # active
-            "relaxed" if relaxed else "solved",
+            FilterStatus.RELAXED if relaxed else FilterStatus.SOLVED,
             True,  # solver_called
             slack,
             -worst if worst < 0.0 else 0.0,  # max_violation
@@ -426,29 +430,11 @@ class SafetyFilter:
             margin -= b
             least = float(margin.min())
         if least >= 0.0 and (not self.has_bounds or self._within_bounds(v)):
-            return _exact(v.copy(), h, self._no_rows, "inactive", t0)
+            return _exact(v.copy(), h, self._no_rows, FilterStatus.INACTIVE, t0)
         if self._one_row:
             u = self._project_one_row(x, v, A[0], float(b[0]))
             if u is not None:
-                return _exact(u, h, self._active_row, "solved", t0)
-        return least
-
-    def _one_row_compiled(
-        self, x: np.ndarray, v: np.ndarray, h: np.ndarray, A: np.ndarray, b: np.ndarray, t0: float
-    ) -> FilterResult | float:
-        """``_inactive_or_projected`` for one row and two inputs in one compiled call, with the
-        same arithmetic (mjcbf.exact_kernels)."""
-        u = np.empty(2)
-        phi = self.system.compute_phi(x)
-        answer, least = self._exact_one_row(
-            A, b, v, phi, self._gamma_c, self.gamma_reg is not None, self.regularization, u
-        )
-        if answer == exact_kernels.INACTIVE:
-            return _exact(u, h, self._no_rows, "inactive", t0)
-        if answer == exact_kernels.PROJECTED:
-            return _exact(u, h, self._active_row, "solved", t0)
-        if answer == exact_kernels.NOT_HANDLED:
-            return self._inactive_or_projected(x, v, h, A, b, t0)
+                return _exact(u, h, self._active_row, FilterStatus.SOLVED, t0)
         return least
 
     def _within_bounds(self, v: np.ndarray) -> bool:

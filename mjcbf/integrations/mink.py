@@ -27,8 +27,8 @@ except ImportError as exc:  # pragma: no cover - depends on the installed extras
     raise ImportError("mjcbf.integrations.mink needs mink: pip install 'mjcbf[mink]'") from exc
 
 from mjcbf.barriers.eigenvalue import EigenvalueBarrier
-from mjcbf.cases.arm.system import MujocoArm
 from mjcbf.exceptions import ModelError
+from mjcbf.systems.mujoco_arm import MujocoArm
 
 FRAME_TYPES = ("site", "body", "geom")
 _SCALAR = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))

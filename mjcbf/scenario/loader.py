@@ -2,7 +2,7 @@
 
 The sections every scenario has are read here; the case named by ``system.type`` reads its own
 keys (``system``, the controller's reference, timing checks), and the barrier type named by
-``barrier.type`` its keys of ``barrier`` (``mjcbf.registry``).
+``barrier.type`` its keys of ``barrier`` (``mjcbf.scenario.registry``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
 from mjcbf.scenario.yaml_reader import parse_yaml_value, read_yaml, yaml_problem
 
 if TYPE_CHECKING:
-    from mjcbf.case import Case
+    from mjcbf.scenario.case import Case
 
 QUALITY_PRESETS = ("fast", "high")
 MAX_STEPS = 10_000_000  # control steps of one run (duration / control_dt)
@@ -136,7 +136,7 @@ def _faults(top: Section, case: Case, system: Any, m: int) -> FaultsConfig | Non
 
 
 def _system(top: Section, base: Path) -> tuple[Case, Section, Any]:
-    from mjcbf import registry
+    from mjcbf.scenario import registry
 
     sec = top.section("system")
     case = registry.get_case(sec.choice("type", registry.case_names()))
@@ -189,7 +189,7 @@ def parse_waypoints(ctl: Section, target: Callable[[Section], np.ndarray]) -> Wa
 
 
 def _barrier(top: Section, case: Case) -> BarrierConfig:
-    from mjcbf import registry
+    from mjcbf.scenario import registry
 
     bar = top.section("barrier")
     name = bar.choice("type", registry.barrier_type_names())

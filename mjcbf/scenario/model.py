@@ -1,7 +1,7 @@
 """A validated scenario as plain dataclasses (what ``load_scenario`` returns).
 
 The sections every scenario shares are typed here; ``Scenario.system`` and the reference of
-``Scenario.controller`` are the case's own config objects (see ``mjcbf.case.Case``).
+``Scenario.controller`` are the case's own config objects (see ``mjcbf.scenario.case.Case``).
 """
 
 from __future__ import annotations
@@ -14,10 +14,11 @@ import numpy as np
 
 from mjcbf.control.baselines import BaselineSettings
 from mjcbf.control.references import Reference, Waypoint, WaypointReference
+from mjcbf.sim.faults import FaultsConfig
 
 if TYPE_CHECKING:
-    from mjcbf.barriers.types import BarrierType
-    from mjcbf.case import Case
+    from mjcbf.scenario.barrier_types import BarrierType
+    from mjcbf.scenario.case import Case
 
 
 class ReferenceConfig(Protocol):
@@ -102,45 +103,6 @@ class FilterConfig:
     velocity_limit: np.ndarray | None = None  # |u_j| <= v_j: a box, with input_lower/upper
 
 
-@dataclass(frozen=True)
-class FaultsConfig:
-    """The ``faults`` section (every fault off by default; see mjcbf.sim.faults)."""
-
-    seed: int = 0
-    #: (n,) standard deviation of the state-measurement noise [state units]; None: none
-    measurement_noise: np.ndarray | None = None
-    #: [control steps] between the filter's command and the plant applying it
-    control_delay: int = 0
-    #: (m,) |u_j| <= limit_j at the plant [input units]; None: no saturation
-    actuator_limit: np.ndarray | None = None
-    #: the plant's parameters that differ from the filter's model (case-specific keys)
-    model_mismatch: dict[str, float | str] = field(default_factory=dict)
-
-    @property
-    def on_the_loop(self) -> bool:
-        """Whether the loop must measure, delay or clip (mismatch alone only changes the
-        plant)."""
-        return (
-            self.measurement_noise is not None
-            or self.control_delay > 0
-            or self.actuator_limit is not None
-        )
-
-    def describe(self) -> dict:
-        """For metrics.json: what was injected."""
-        return {
-            "seed": self.seed,
-            "measurement_noise": _listed(self.measurement_noise),
-            "control_delay": self.control_delay,
-            "actuator_limit": _listed(self.actuator_limit),
-            "model_mismatch": dict(self.model_mismatch),
-        }
-
-
-def _listed(a: np.ndarray | None) -> list[float] | None:
-    return None if a is None else [float(v) for v in a]
-
-
 @dataclass
 class VideoConfig:
     fps: float
@@ -169,21 +131,19 @@ class Scenario:
     raw: dict = field(repr=False, default_factory=dict)
     baselines: BaselineSettings = field(default_factory=BaselineSettings)  # mjcbf compare
     faults: FaultsConfig | None = None  # between the filter and the plant (None: no faults)
+    #: the registered case of ``system.type`` (resolved once, when the scenario is made)
+    case: Case = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+    #: the registered barrier type of ``barrier.type`` (resolved once, likewise)
+    barrier_type: BarrierType = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        from mjcbf.scenario.registry import get_barrier_type, get_case
+
+        if self.case is None:
+            self.case = get_case(self.system_type)
+        if self.barrier_type is None:
+            self.barrier_type = get_barrier_type(self.barrier.type)
 
     @property
     def steps(self) -> int:
         return int(round(self.duration / self.control_dt))
-
-    @property
-    def case(self) -> Case:
-        """The registered case of ``system.type``."""
-        from mjcbf.registry import get_case
-
-        return get_case(self.system_type)
-
-    @property
-    def barrier_type(self) -> BarrierType:
-        """The registered barrier type of ``barrier.type``."""
-        from mjcbf.registry import get_barrier_type
-
-        return get_barrier_type(self.barrier.type)

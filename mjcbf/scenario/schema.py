@@ -11,7 +11,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from mjcbf.exceptions import ScenarioError
-from mjcbf.files import not_regular
+from mjcbf.storage.files import not_regular
 
 _REQUIRED: Any = object()
 

@@ -25,7 +25,7 @@ from typing import Any
 import yaml
 
 from mjcbf.exceptions import ScenarioError
-from mjcbf.files import FileRefused, read_capped
+from mjcbf.storage.files import FileRefused, read_capped
 
 MAX_YAML_BYTES = 1 << 20
 """Largest YAML file (and ``--set`` value) mjcbf reads [bytes]."""

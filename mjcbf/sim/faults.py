@@ -15,10 +15,49 @@ The rollout records the true state and the barrier values on the plant, the appl
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from mjcbf.scenario.model import FaultsConfig
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """The ``faults`` section (every fault off by default; see mjcbf.sim.faults)."""
+
+    seed: int = 0
+    #: (n,) standard deviation of the state-measurement noise [state units]; None: none
+    measurement_noise: np.ndarray | None = None
+    #: [control steps] between the filter's command and the plant applying it
+    control_delay: int = 0
+    #: (m,) |u_j| <= limit_j at the plant [input units]; None: no saturation
+    actuator_limit: np.ndarray | None = None
+    #: the plant's parameters that differ from the filter's model (case-specific keys)
+    model_mismatch: dict[str, float | str] = field(default_factory=dict)
+
+    @property
+    def on_the_loop(self) -> bool:
+        """Whether the loop must measure, delay or clip (mismatch alone only changes the
+        plant)."""
+        return (
+            self.measurement_noise is not None
+            or self.control_delay > 0
+            or self.actuator_limit is not None
+        )
+
+    def describe(self) -> dict:
+        """For metrics.json: what was injected."""
+        return {
+            "seed": self.seed,
+            "measurement_noise": _listed(self.measurement_noise),
+            "control_delay": self.control_delay,
+            "actuator_limit": _listed(self.actuator_limit),
+            "model_mismatch": dict(self.model_mismatch),
+        }
+
+
+def _listed(a: np.ndarray | None) -> list[float] | None:
+    return None if a is None else [float(v) for v in a]
+
 
 __all__ = ["FaultInjector", "FaultsConfig"]
 

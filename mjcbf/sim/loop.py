@@ -11,11 +11,11 @@ import numpy as np
 from mjcbf.barriers.base import Barrier
 from mjcbf.exceptions import NoSolutionFound
 from mjcbf.filter.safety_filter import SafetyFilter
-from mjcbf.io import checkpoint, interrupt_handled
-from mjcbf.linalg import all_finite, entries_sum, singular_values
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
+from mjcbf.storage.io import checkpoint, interrupt_handled
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.linalg import all_finite, entries_sum, singular_values
 
 
 class NominalController(Protocol):
@@ -57,40 +57,27 @@ def simulate(
     every = max(1, steps // 50)
     done, i = steps, 0
     stop_reason, interrupted = "", False
-    compiled: CompiledLoop | None = None
-    if not faulty:  # (a system may run the loop compiled: the same records, faster)
-        compiled = system.compiled_loop(controller, safety_filter, barriers, rec, dt)
-
-    def python_step(i: int) -> str | None:  # (a step the compiled loop leaves to Python)
-        rec.i, rec.sigma[i] = i, np.nan  # (the rollout computes this row's sigma_min)
-        return _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
-
     try:
         # An overflow, 0/0 or x/0 gives inf or NaN, which _step stops at and reports (one
         # line); numpy's RuntimeWarning lines would only repeat it. One errstate for the whole
         # loop: entering one costs microseconds, per step that would show in the timings.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            if compiled is not None:
-                done, stop_reason = compiled.run(steps, python_step, progress, every)
-            else:
-                for i in range(steps):
-                    checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-                    if faulty:
-                        reason = _faulty_step(
-                            rec, i * dt, dt, system, plant, controller, safety_filter,
-                            barriers, faults,
-                        )  # fmt: skip
-                    else:
-                        reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
-                    if reason is not None:
-                        done, stop_reason = i, reason
-                        break
-                    if progress is not None and i % every == 0:
-                        progress((i + 1) / steps)
+            for i in range(steps):
+                checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
+                if faulty:
+                    reason = _faulty_step(
+                        rec, i * dt, dt, system, plant, controller, safety_filter, barriers, faults
+                    )
+                else:
+                    reason = _step(rec, i * dt, dt, system, controller, safety_filter, barriers)
+                if reason is not None:
+                    done, stop_reason = i, reason
+                    break
+                if progress is not None and i % every == 0:
+                    progress((i + 1) / steps)
     except KeyboardInterrupt:
         # Ctrl-C: keep the steps recorded so far; the caller saves them and exits 130.
         interrupt_handled()
-        i = compiled.done if compiled is not None else i
         done, stop_reason, interrupted = i, f"interrupted at t = {i * dt:.4f} s", True
     r = rec.rollout(plant, labels, dt, done)
     r.complete, r.stop_reason, r.interrupted = done == steps, stop_reason, interrupted
@@ -99,32 +86,10 @@ def simulate(
     return r
 
 
-class CompiledLoop(Protocol):
-    """A system's compiled replacement of the loop below for one run (see
-    ControlAffineSystem.compiled_loop): the same records, bit for bit."""
-
-    @property
-    def done(self) -> int:
-        """The steps finished so far (recorded, the plant moved)."""
-        ...
-
-    def run(
-        self,
-        steps: int,
-        python_step: Callable[[int], str | None],
-        progress: Callable[[float], None] | None,
-        every: int,
-    ) -> tuple[int, str]:
-        """(steps finished, stop reason or ""); python_step(i) is this loop's step i, for a
-        step the compiled code leaves to Python."""
-        ...
-
-
 class _Record:
     """A run's per-step values written into arrays allocated once for the whole run (nothing
     per step is kept alive but these rows), made a Rollout at the end. sigma_min is computed
-    then, for all steps at once from the recorded phi (the same LAPACK call per matrix, so the
-    same values), except where a compiled loop recorded it."""
+    then, for all steps at once from the recorded phi."""
 
     def __init__(self, system: ControlAffineSystem, k: int, steps: int) -> None:
         """Rows for ``steps`` steps of ``system`` (the plant) with k barrier rows."""
@@ -132,10 +97,9 @@ class _Record:
         self.mujoco = system.data is not None  # qpos recorded, for rendering
         self.i = 0  # the step being recorded
         nq = system.data.qpos.size if self.mujoco else 0
-        # the float signals side by side in one array (a compiled loop writes a row in one
-        # call, see ControlAffineSystem.compiled_loop), each signal a view of its columns
+        # the float signals side by side in one array, each signal a view of its columns
         widths = {"x": n, "qpos": nq, "u": m, "u_ref": m, "z": d, "z_ref": d, "phi": d * m,
-                  "h": k, "time_us": 1, "slack": 1, "violation": 1, "sigma": 1}  # fmt: skip
+                  "h": k, "time_us": 1, "slack": 1, "violation": 1}  # fmt: skip
         starts = np.cumsum([0, *widths.values()])
         #: each signal's first column in ``values``
         self.columns = dict(zip(widths, starts[:-1].tolist(), strict=True))
@@ -146,9 +110,7 @@ class _Record:
         self.phi = view["phi"].reshape(steps, d, m)
         self.time_us, self.slack = view["time_us"][:, 0], view["slack"][:, 0]
         self.violation = view["violation"][:, 0]
-        # sigma_min where a compiled loop computed it as below, NaN where the rollout does
-        self.sigma = view["sigma"][:, 0]
-        self.time_us[:] = self.sigma[:] = np.nan  # (no filter: no time)
+        self.time_us[:] = np.nan  # (no filter: no time)
         self.active = np.zeros((steps, k), dtype=bool)
         self.status = np.zeros(steps, dtype=np.int8)
         self.sub_h: list = []  # per step: each row's least value over its substeps
@@ -168,10 +130,7 @@ class _Record:
         def rows(a: np.ndarray) -> np.ndarray:  # the first rows of a signal, contiguous
             return np.ascontiguousarray(a[:steps])
 
-        sigma = rows(self.sigma)
-        missing = np.isnan(sigma)
-        if missing.any():
-            sigma[missing] = _smallest_singular_values(self.phi[:steps][missing])
+        sigma = _smallest_singular_values(self.phi[:steps])
         h = rows(self.h)
         sub_h, sub_sigma = h.copy(), sigma.copy()
         if self.sub_h:  # the plant has substeps: their least values, the samples included

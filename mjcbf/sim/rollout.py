@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjcbf.io import atomic_path
+from mjcbf.storage.io import atomic_path
 
 # Filter status codes stored per step in ``filter_status``.
 STATUS_CODES = {"nominal": 0, "inactive": 1, "solved": 2, "relaxed": 3, "failed": 4}

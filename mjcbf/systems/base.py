@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from mjcbf.linalg import svd_thin
+from mjcbf.systems.linalg import svd_thin
 from mjcbf.systems.units import SignalUnits
 
 
@@ -110,20 +109,6 @@ class ControlAffineSystem(ABC):
             f"{type(self).__name__} does not provide d phi/dx; "
             "the generic eigenvalue barrier cannot be used with it"
         )
-
-    def compiled_loop(
-        self,
-        controller: Any,
-        safety_filter: Any,
-        barriers: Sequence[Any],
-        record: Any,
-        dt: float,
-    ) -> Any:
-        """A compiled replacement of simulate()'s loop for this run, giving the same rollout
-        bit for bit (see mjcbf.sim.loop.CompiledLoop), or None: the Python loop. ``record``
-        holds the run's signals side by side (``values``, ``columns``, ``active``,
-        ``status``)."""
-        return None
 
     @abstractmethod
     def step(self, u: np.ndarray, dt: float) -> None:

@@ -21,7 +21,8 @@ from typing import Any, TextIO
 from mjcbf.app.bench.report import evaluate_targets, to_markdown, write_markdown
 from mjcbf.app.bench.runs import bench_render, bench_scenario
 from mjcbf.app.bench.timing import machine_info
-from mjcbf.io import write_json
+from mjcbf.app.presenters.base import presenter_for
+from mjcbf.storage.io import write_json
 
 REPO = Path(__file__).resolve().parents[3]
 SHIPPED = ("two_link_singularity.yaml", "needle_suture.yaml")
@@ -56,13 +57,9 @@ def default_scenarios(log: TextIO = sys.stderr) -> list[Path]:
 
 def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stderr) -> dict:
     """Run every measurement; returns the JSON-ready results."""
-    from mjcbf import exact_kernels
     from mjcbf.scenario import load_scenario
 
     t0 = time.perf_counter()
-    # many runs in one process: the compiled library calls are loaded once, as in a sweep's
-    # workers (a single short `mjcbf run` goes without them: its new-process row)
-    exact_kernels.preload()
     sections: list[dict] = []
     results: dict[str, Any] = {
         "meta": machine_info(),
@@ -75,7 +72,11 @@ def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stde
         for path in scenarios:
             results["scenarios"].append(bench_scenario(Path(path), quick, tmp, log, sections))
         shown = next(
-            (Path(p) for p in scenarios if load_scenario(p).case.bench.render_benchmark),
+            (
+                Path(p)
+                for p in scenarios
+                if presenter_for(load_scenario(p).case).bench.render_benchmark
+            ),
             REPO / "scenarios" / SHIPPED[0],
         )
         results["render"] = bench_render(shown, 2 if quick else 60, tmp / "render", log, sections)

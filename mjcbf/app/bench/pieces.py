@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mjcbf.app.bench.timing import ns, stats
+from mjcbf.app.presenters.base import presenter_for
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
@@ -29,11 +30,11 @@ GENERIC_PIECES = {
 
 def piece_labels() -> dict[str, str]:
     """Every piece's label: the generic ones, then each registered case's own."""
-    from mjcbf import registry
+    from mjcbf.scenario import registry
 
     labels = dict(list(GENERIC_PIECES.items())[:2])
     for case in registry.cases():
-        labels.update(dict(case.bench.piece_labels))
+        labels.update(dict(presenter_for(case).bench.piece_labels))
     labels.update(dict(list(GENERIC_PIECES.items())[2:]))
     labels.update(
         {
@@ -51,9 +52,9 @@ def time_pieces(scn: Scenario, rollout: Rollout, passes: int, max_states: int | 
     phi is timed at a state not yet cached (the system caches per state); the other pieces
     run with phi cached, as in the control loop where the nominal controller asks first.
     """
-    from mjcbf.app.build import build
     from mjcbf.barriers.eigenvalue import EigenvalueBarrier
     from mjcbf.exceptions import NoSolutionFound
+    from mjcbf.scenario.build import build
 
     n = rollout.steps
     stride = 1 if not max_states or n <= max_states else int(math.ceil(n / max_states))
@@ -77,7 +78,7 @@ def time_pieces(scn: Scenario, rollout: Rollout, passes: int, max_states: int | 
             t0 = ns()
             system.compute_phi(x)
             t["phi_jacobian"].append(ns() - t0)
-            for name, piece in scn.case.bench_pieces(setup, x).items():
+            for name, piece in presenter_for(scn.case).bench_pieces(setup, x).items():
                 t0 = ns()
                 piece()
                 t[name].append(ns() - t0)

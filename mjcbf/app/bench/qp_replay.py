@@ -64,7 +64,7 @@ def record_qps(scn: Scenario) -> tuple[list[tuple], list[int], Rollout]:
     """
     import dataclasses
 
-    from mjcbf.app.build import build
+    from mjcbf.scenario.build import build
     from mjcbf.sim.loop import simulate
 
     scn = dataclasses.replace(

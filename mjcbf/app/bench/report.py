@@ -9,7 +9,8 @@ from typing import Any
 
 from mjcbf.app.bench.pieces import piece_labels
 from mjcbf.app.bench.qp_replay import EXACT_TOL
-from mjcbf.registry import get_case
+from mjcbf.app.presenters.base import presenter_for
+from mjcbf.scenario.registry import get_case
 
 BEGIN, END = "<!-- BEGIN mjcbf bench -->", "<!-- END mjcbf bench -->"
 #: targets that are not a case's: the default solver path against the fastest exact solver,
@@ -26,7 +27,7 @@ def evaluate_targets(results: dict) -> list[dict]:
     """Each acceptance target of the benchmarks: measured, and met or not."""
     out = []
     for s in results["scenarios"]:
-        bench = get_case(s["system_type"]).bench
+        bench = presenter_for(get_case(s["system_type"])).bench
         target = lambda key, s=s, bench=bench: bench.target(s["name"], key)  # noqa: E731
         if target("filter_us") is not None:
             out.append(_filter_target(s, target("filter_us")))

@@ -19,6 +19,7 @@ from mjcbf.app.bench.pieces import time_pieces
 from mjcbf.app.bench.qp_replay import compare_solvers, record_qps
 from mjcbf.app.bench.step import time_control_step
 from mjcbf.app.bench.timing import Phases, ns, quiet, stats, stats_us
+from mjcbf.app.presenters.base import presenter_for
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
@@ -29,11 +30,11 @@ RESOLUTIONS = ((640, 480), (1280, 720))
 
 def bench_scenario(path: Path, quick: bool, tmp: Path, log: TextIO, sections: list) -> dict:
     """Every measurement of one scenario."""
-    from mjcbf.app.build import build
     from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.build import build
 
     case = load_scenario(path).case
-    overrides = list(case.bench.quick_overrides) if quick else []
+    overrides = list(presenter_for(case).bench.quick_overrides) if quick else []
     scn = load_scenario(path, overrides)
     phase = Phases(scn.name, sections, log)
     phase("setup")
@@ -43,12 +44,12 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log: TextIO, sections: li
     setup_s = time.perf_counter() - t0
 
     phase("rollouts")
-    repeats = 1 if quick else case.bench.rollout_repeats
+    repeats = 1 if quick else presenter_for(case).bench.rollout_repeats
     in_rollout, sim, rollout = time_rollouts(scn, repeats, warm_up=not quick)
 
     phase("control step, and peer tools in lockstep")
     with quiet():
-        found = case.bench_peers(scn)
+        found = presenter_for(case).bench_peers(scn)
         steppers = found if isinstance(found, list) else []
         timed = time_control_step(scn, repeats, steppers)
     step = timed.pop("mjcbf")
@@ -86,7 +87,7 @@ def bench_scenario(path: Path, quick: bool, tmp: Path, log: TextIO, sections: li
         "run_with_video": with_video,
         "solvers": solvers,
     }
-    if not quick and case.bench.target(scn.name, "run_with_video_s") is not None:
+    if not quick and presenter_for(case).bench.target(scn.name, "run_with_video_s") is not None:
         phase("mjcbf run in a new process")
         out["cli_run"] = time_cli_run(path, tmp / "cli")
     phase.close()
@@ -230,8 +231,8 @@ def _render_plain(
     """The model alone rendered at ``frames`` rollout samples: timings, images, GL renderer."""
     import mujoco
 
-    from mjcbf.app.build import build
     from mjcbf.app.gl import OffscreenRenderer
+    from mjcbf.scenario.build import build
 
     samples, shadows, reflections = flags
     model = build(scn, cbf=False).system.model
@@ -313,12 +314,12 @@ def _render_ms(times: list[int]) -> float | None:
 
 def time_render_video(scn: Scenario, rollout: Rollout, path: Path) -> dict[str, Any]:
     """The case's video as mjcbf makes it (decorations, encoder): render time and total wall."""
-    from mjcbf.app.build import build
+    from mjcbf.scenario.build import build
 
     times: list[int] = []
     setup = build(scn, cbf=False)
     t0 = time.perf_counter()
-    frames = scn.case.render_video(scn, setup, rollout, path, io.StringIO(), times)
+    frames = presenter_for(scn.case).render_video(scn, setup, rollout, path, io.StringIO(), times)
     wall = time.perf_counter() - t0
     r = _render_ms(times)
     return {

@@ -54,7 +54,7 @@ class MjcbfStepper:
         self.dt = scn.control_dt
 
     def reset(self) -> None:
-        from mjcbf.app.build import build
+        from mjcbf.scenario.build import build
 
         setup = build(self.scn, cbf=True)
         assert setup.safety_filter is not None

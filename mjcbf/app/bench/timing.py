@@ -90,13 +90,13 @@ def machine_info() -> dict:
         "imageio",
         "imageio-ffmpeg",
     ]
-    from mjcbf import kernels
+    from mjcbf import accel
 
     versions = {"mjcbf": mjcbf.__version__, "python": platform.python_version()}
     versions.update({d: _version(d) for d in dists})
     versions["mink"] = _version("mink")
     # the 3+ joint step's small arithmetic: compiled (mjcbf[fast]) or numpy
-    versions["kernels"] = kernels.describe()
+    versions["kernels"] = accel.describe()
     try:
         import imageio_ffmpeg
 

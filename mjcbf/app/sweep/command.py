@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 from typing import IO, Any, TextIO
 
+from mjcbf.app.presenters.base import presenter_for
 from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
 from mjcbf.app.sweep.execute import execute_run
 from mjcbf.app.sweep.plan import RunSpec, Sweep, load_sweep
@@ -25,8 +26,8 @@ from mjcbf.app.sweep.plots import scenario_units, write_plots
 from mjcbf.app.sweep.progress import Progress
 from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
 from mjcbf.exceptions import ScenarioError
-from mjcbf.io import write_json
 from mjcbf.scenario.model import Scenario
+from mjcbf.storage.io import write_json
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -195,7 +196,9 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
     print(
         f"wrote {out_dir}/results.csv ({count}), summary.json, " + ", ".join(p.name for p in plots)
     )
-    _print_summary(summary, [k for k, _ in scenarios[0].case.summary_keys] if scenarios else [])
+    _print_summary(
+        summary, [k for k, _ in presenter_for(scenarios[0].case).summary_keys] if scenarios else []
+    )
     return EXIT_INTERNAL if summary["runs"]["failed"] else EXIT_OK
 
 
@@ -254,7 +257,7 @@ def _run_missing(
     log: TextIO,
 ) -> str | None:
     """Run ``todo``, storing each record as it arrives; None, or why the sweep stopped."""
-    from mjcbf.registry import in_process_registrations
+    from mjcbf.scenario.registry import in_process_registrations
 
     runs_dir = out_dir / "runs"
     registrations = in_process_registrations()

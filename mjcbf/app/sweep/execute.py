@@ -49,9 +49,8 @@ def execute_run(task: dict) -> dict:
     a record with status 'failed'; a run interrupted mid-way is marked 'interrupted' (never
     stored).
     """
-    from mjcbf import exact_kernels, registry
     from mjcbf.app.runner import simulate_scenario
-    from mjcbf.scenario import load_scenario
+    from mjcbf.scenario import load_scenario, registry
     from mjcbf.sim.metrics import spike_ratio
 
     t0 = time.perf_counter()
@@ -68,9 +67,6 @@ def execute_run(task: dict) -> dict:
         "comparison": None,
     }
     try:
-        # a worker makes many runs: its first loads the compiled library calls for the rest
-        # (a short run alone would go without them, mjcbf.exact_kernels.run_of)
-        exact_kernels.preload()
         registry.register_all(task.get("registrations", []))
         scn = load_scenario(task["base"], list(task["overrides"]))
         case_keys = scn.case.sweep_metric_keys(scn)

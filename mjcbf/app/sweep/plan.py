@@ -18,10 +18,10 @@ import numpy as np
 
 from mjcbf.app.sweep.expressions import evaluate_template, names_in, plain
 from mjcbf.exceptions import ScenarioError
-from mjcbf.files import not_regular
 from mjcbf.scenario.loader import apply_overrides
 from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
 from mjcbf.scenario.yaml_reader import parse_yaml_file, read_yaml, read_yaml_bytes
+from mjcbf.storage.files import not_regular
 
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
 MAX_RUNS = 1_000_000  # runs of one sweep (grid points times random samples), as for samples

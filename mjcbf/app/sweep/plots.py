@@ -34,7 +34,7 @@ class SweepUnits:
 
 def scenario_units(scn: Scenario) -> SweepUnits:
     """The task's and the barriers' units, from a system and barriers built for ``scn``."""
-    from mjcbf.app.build import build
+    from mjcbf.scenario.build import build
 
     setup = build(scn, cbf=False, log=io.StringIO())  # the messages were printed by the runs
     units = setup.system.units()

@@ -13,7 +13,7 @@ import numpy as np
 
 from mjcbf.app.sweep.execute import case_keys
 from mjcbf.app.sweep.plan import RunSpec, Sweep
-from mjcbf.io import atomic_path
+from mjcbf.storage.io import atomic_path
 
 
 def sweep_dir(out: Path, sweep: Sweep) -> Path:

@@ -11,7 +11,7 @@ __all__ = ["CASE", "ArmCase", "MujocoArm", "TwoLinkAnalyticBarrier"]
 
 def __getattr__(name: str) -> Any:  # the system imports mujoco: only when asked for
     if name == "MujocoArm":
-        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         return MujocoArm
     if name == "TwoLinkAnalyticBarrier":

@@ -3,23 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mjcbf.barriers.types import BarrierType
-from mjcbf.case import BenchSettings, Case
 from mjcbf.cases.arm.two_link import TwoLinkAnalyticType
+from mjcbf.scenario.barrier_types import BarrierType
+from mjcbf.scenario.case import Case
 
 if TYPE_CHECKING:
-    from mjcbf.app.build import Setup
     from mjcbf.barriers.base import Barrier
     from mjcbf.cases.arm.config import ArmConfig
-    from mjcbf.cases.arm.system import MujocoArm
+    from mjcbf.scenario.build import Setup
     from mjcbf.scenario.model import Scenario, WaypointsConfig
     from mjcbf.scenario.schema import Section
     from mjcbf.sim.rollout import Rollout
     from mjcbf.systems.base import ControlAffineSystem
+    from mjcbf.systems.mujoco_arm import MujocoArm
 
 
 class ArmCase(Case):
@@ -28,30 +28,10 @@ class ArmCase(Case):
 
     name = "mujoco_arm"
     description = "a MuJoCo arm's joints as the inputs (qdot = u), a task point's pose the task"
+    presenter = "mjcbf.app.presenters.arm:PRESENTER"
     barrier_types = ("two_link_analytic", "eigenvalue")
     #: [steps], [rad or m]: every run, with or without the filter (0 where no joint is limited)
     metric_keys = ("joint_range_violation_steps", "max_joint_range_violation")
-    bench = BenchSettings(
-        quick_overrides=("simulation.duration=2.0", "video.duration=0.5"),
-        rollout_repeats=5,
-        render_benchmark=True,
-        scenario_targets=(
-            (
-                "two_link_singularity",
-                (
-                    ("filter_us", 30.0),
-                    ("run_with_video_s", 10.0),
-                    ("loop_over_filter", 2.0),
-                    ("real_time_factor", 300.0),
-                ),
-            ),
-        ),
-    )
-
-    def bench_peers(self, scn: Scenario) -> list | dict:
-        from mjcbf.cases.arm.peers import bench_peers
-
-        return bench_peers(scn)
 
     def own_barrier_types(self) -> list[BarrierType]:
         return [TwoLinkAnalyticType()]
@@ -79,7 +59,7 @@ class ArmCase(Case):
         return {"link_scale": value} if value is not None and value != 1.0 else {}
 
     def build_plant(self, scn: Scenario, system: ControlAffineSystem) -> ControlAffineSystem:
-        from mjcbf.cases.arm.system import MujocoArm, scaled_links
+        from mjcbf.systems.mujoco_arm import MujocoArm, scaled_links
 
         assert isinstance(system, MujocoArm) and scn.faults is not None
         scale = float(scn.faults.model_mismatch.get("link_scale", 1.0))
@@ -99,8 +79,8 @@ class ArmCase(Case):
 
     # --- building -------------------------------------------------------------------------
     def build_system(self, scn: Scenario) -> MujocoArm:
-        from mjcbf.cases.arm.system import MujocoArm
-        from mjcbf.models import load_model
+        from mjcbf.scenario.models import load_model
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         cfg = scn.system
         system = MujocoArm(  # the names were checked when the scenario was read
@@ -119,7 +99,7 @@ class ArmCase(Case):
         self, scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
     ) -> list[str]:
         """A waypoint beyond the arm's reach (the arm will stretch into the singularity)."""
-        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         assert isinstance(system, MujocoArm)
         warnings = []
@@ -136,7 +116,7 @@ class ArmCase(Case):
         return warnings
 
     def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
-        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         assert isinstance(system, MujocoArm)
         notes = []
@@ -166,7 +146,7 @@ class ArmCase(Case):
     # --- outputs --------------------------------------------------------------------------
     def extra_metrics(self, scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
         """How often and how far the joints left their ranges (the model's, without margin)."""
-        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         assert isinstance(setup.system, MujocoArm)
         lo, hi = setup.system.joint_limits()
@@ -185,29 +165,3 @@ class ArmCase(Case):
     def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:
         """The joint-range columns only where a chosen joint is limited (else they are 0)."""
         return self.metric_keys if scn.system.limited else ()
-
-    def render_video(
-        self,
-        scn: Scenario,
-        setup: Setup,
-        rollout: Rollout,
-        path: Path,
-        log: TextIO,
-        render_times_ns: list[int] | None = None,
-        nominal: Rollout | None = None,
-    ) -> int:
-        from mjcbf.cases.arm.system import MujocoArm
-        from mjcbf.cases.arm.video import render_arm_video
-
-        system = setup.system
-        assert isinstance(system, MujocoArm)
-        return render_arm_video(
-            scn,
-            system,
-            rollout,
-            path,
-            log=log,
-            render_times_ns=render_times_ns,
-            nominal=nominal,
-            filtered=setup.safety_filter is not None,
-        )

@@ -9,17 +9,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjcbf.cases.arm.orientation import (
+from mjcbf.exceptions import ModelError
+from mjcbf.scenario.schema import Section
+from mjcbf.systems.orientation import (
     ROTATION_COMPONENTS,
     quat_to_rotvec,
     rpy_to_quat,
     split_components,
 )
-from mjcbf.exceptions import ModelError
-from mjcbf.scenario.schema import Section
 
 if TYPE_CHECKING:
-    from mjcbf.cases.arm.system import MujocoArm
+    from mjcbf.systems.mujoco_arm import MujocoArm
 
 
 @dataclass
@@ -45,8 +45,8 @@ class ArmConfig:
     def arm(self, data: Any = None) -> MujocoArm:
         """A MujocoArm of the model as read (the shared probe model: for kinematics only;
         without ``data``, the probe arm shared by every scenario of this model and task)."""
-        from mjcbf.cases.arm.system import MujocoArm
-        from mjcbf.models import probe_model
+        from mjcbf.scenario.models import probe_model
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         model = probe_model(self.model, "", "system.model")
         if data is None:
@@ -67,8 +67,8 @@ class ArmConfig:
 def parse_arm(sec: Section, base: Path) -> ArmConfig:
     import mujoco
 
-    from mjcbf.cases.arm.plant import PLANTS, ServoPlant
-    from mjcbf.models import model_path, probe_model
+    from mjcbf.scenario.models import model_path, probe_model
+    from mjcbf.systems.servo_plant import PLANTS, ServoPlant
 
     cfg = ArmConfig(
         model=model_path(sec, "model", base),
@@ -128,7 +128,7 @@ _MAX_PROBE_ARMS = 16
 def _probe_arm(model: Any, site, joints, components, body, offset) -> MujocoArm:
     """The shared probe arm of ``model`` (for names, ranges and forward kinematics only: a
     caller sets the state it reads)."""
-    from mjcbf.cases.arm.system import MujocoArm
+    from mjcbf.systems.mujoco_arm import MujocoArm
 
     key = (
         id(model),

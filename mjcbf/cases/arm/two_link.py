@@ -10,8 +10,8 @@ import numpy as np
 
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.barriers.eigenvalue import eigenvalue_display
-from mjcbf.barriers.types import EigenvalueType, refuse_unsatisfiable_eps
 from mjcbf.exceptions import ScenarioError
+from mjcbf.scenario.barrier_types import EigenvalueType, refuse_unsatisfiable_eps
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.units import SignalUnits
 
@@ -90,7 +90,7 @@ class TwoLinkAnalyticType(EigenvalueType):
     name = "two_link_analytic"
 
     def _lengths(self, scn: Scenario, system: ControlAffineSystem) -> tuple[float, float]:
-        from mjcbf.cases.arm.system import MujocoArm
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         lengths = system.planar_link_lengths() if isinstance(system, MujocoArm) else ()
         if len(lengths) != 2 or system.n_task != 2:

@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING, TextIO
 
 from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import CLASS_K_TYPES
-from mjcbf.barriers.types import BarrierType
 from mjcbf.cases.needle.config import SingularSetConfig, parse_singular_set, singular_set_config
+from mjcbf.scenario.barrier_types import BarrierType
 from mjcbf.systems.base import ControlAffineSystem
 
 if TYPE_CHECKING:

@@ -128,7 +128,7 @@ def singular_set_config(scn: Scenario) -> SingularSetConfig:
 
 
 def parse_needle(sec: Section, base: Path) -> NeedleConfig:
-    from mjcbf.models import model_path
+    from mjcbf.scenario.models import model_path
 
     pos, mom = _coils(sec.section("coils", None))
     needle = sec.section("needle", None)

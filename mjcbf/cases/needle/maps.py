@@ -9,11 +9,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
-from mjcbf.cache import default_cache_dir
 from mjcbf.cases.needle.config import NeedleConfig, singular_set_config
 from mjcbf.cases.needle.magnetics import CoilField, DipoleField
 from mjcbf.cases.needle.singular_map import MapGrid, SingularMap, build_singular_map, map_cache_key
 from mjcbf.cases.needle.singular_set import SingularObstacles
+from mjcbf.storage.cache import default_cache_dir
 
 if TYPE_CHECKING:
     from mjcbf.cases.needle.field_map import FieldMap
@@ -35,8 +35,8 @@ def field_map_key_of(cfg: NeedleConfig) -> str:
 def solenoid_field_map(cfg: NeedleConfig, cache_dir: Path | None = None) -> FieldMap:
     """The rig's solenoid field map: from this process's memory, the disk cache, or built
     (magpylib, with a progress line on stderr)."""
-    from mjcbf.app.progress import text_progress
     from mjcbf.cases.needle.field_map import build_field_map
+    from mjcbf.sim.progress import text_progress
 
     key = field_map_key_of(cfg)
     if key not in _FIELD_MAPS:

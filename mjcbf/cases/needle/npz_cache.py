@@ -21,8 +21,8 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from mjcbf.files import describe_kind
-from mjcbf.io import publish
+from mjcbf.storage.files import describe_kind
+from mjcbf.storage.io import publish
 
 __all__ = [
     "BadMapFile",

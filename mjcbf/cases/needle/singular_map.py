@@ -44,8 +44,6 @@ __all__ = [
     "compute_sigma_min",
     "map_cache_key",
     "build_singular_map",
-    "plot_singular_map",
-    "plot_singular_maps",
 ]
 
 MAP_FORMAT_VERSION = 2
@@ -347,30 +345,3 @@ def build_singular_map(
     if from_cache and progress is not None:
         progress(1.0)
     return smap
-
-
-def plot_singular_map(
-    smap: SingularMap,
-    path: str | os.PathLike[str],
-    trajectory: ArrayLike | None = None,
-    times: ArrayLike | None = None,
-) -> Path:
-    """Write the 3-D scatter of the map as PNG (mjcbf.cases.needle.figures.singular_map_figure:
-    x, y [mm], theta [rad]; the map coloured by sigma_min, or ``trajectory`` (T, 3) coloured by
-    ``times`` [s] over it). More than 20k map points are subsampled (deterministically)."""
-    from mjcbf.app.plots import save_figure
-    from mjcbf.cases.needle.figures import singular_map_figure
-
-    target = Path(path)
-    save_figure(singular_map_figure(smap, trajectory, times), target)
-    return target
-
-
-def plot_singular_maps(maps: list[tuple[str, SingularMap]], path: str | os.PathLike[str]) -> Path:
-    """The maps side by side, each titled by its label (e.g. the coil models), as PNG."""
-    from mjcbf.app.plots import save_figure
-    from mjcbf.cases.needle.figures import singular_maps_figure
-
-    target = Path(path)
-    save_figure(singular_maps_figure(maps), target)
-    return target

@@ -1,16 +1,15 @@
-"""A case: everything specific to one kind of system, behind one object.
+"""How a case's runs are shown: the application's side of a case.
 
-The general modules (scenario loading, building, running, the command line, compare, sweep,
-bench) ask the scenario's case (``Scenario.case``, looked up by ``system.type`` in
-``mjcbf.registry``) and never name one. A case owns its ``system`` section and validation, its
-reference, the system it builds, setup warnings, extra metrics, plots, video decorations,
-``inspect`` details, cache prewarming, extra commands and bench settings. Register a new one
-with :func:`mjcbf.register_case` or the entry-point group ``mjcbf.cases``.
+A :class:`Presenter` draws a run's figures, renders its video, adds keys to ``mjcbf inspect``,
+adds subcommands and tells ``mjcbf bench`` how to measure the case. A case names its presenter
+by ``Case.presenter`` (``"module:object"``); :func:`presenter_for` loads it once. The defaults
+here suit any system: states and inputs, barriers and the task path, the model's video.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +17,12 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
+from mjcbf.exceptions import RegistryError
+
 if TYPE_CHECKING:
-    from mjcbf.app.build import Setup
-    from mjcbf.barriers.base import Barrier
+    from mjcbf.scenario.build import Setup
+    from mjcbf.scenario.case import Case
     from mjcbf.scenario.model import Scenario
-    from mjcbf.scenario.schema import Section
     from mjcbf.sim.rollout import Rollout
     from mjcbf.systems.base import ControlAffineSystem
 
@@ -62,76 +62,12 @@ class BenchSettings:
         }.get(key)
 
 
-class Case:
-    """Base class of cases. Subclasses set ``name`` and implement the four abstract hooks;
-    the others have defaults that suit any system."""
+class Presenter:
+    """Base class of presenters: every hook has a default that suits any system."""
 
-    #: the value of ``system.type``
-    name: str = ""
-    description: str = ""
-    #: ``barrier.type`` values the case accepts, in the order error messages list them
-    barrier_types: tuple[str, ...] = ()
-    #: scalar metrics that ``extra_metrics`` adds (one column each in sweep tables)
-    metric_keys: tuple[str, ...] = ()
     #: (metrics key, label) pairs that ``mjcbf run`` prints after a run
     summary_keys: tuple[tuple[str, str], ...] = ()
     bench: BenchSettings = BenchSettings()
-
-    # --- the scenario ---------------------------------------------------------------------
-    def parse_system(self, sec: Section, base: Path) -> Any:
-        """The ``system`` section (``type`` is read): a config with ``components`` (task
-        component names) and ``initial_state``; paths relative to ``base``."""
-        raise NotImplementedError
-
-    def input_count(self, cfg: Any) -> int:
-        """m, the number of inputs of a system built from ``cfg`` (for the filter's vectors)."""
-        raise NotImplementedError
-
-    def parse_reference(self, ctl: Section, cfg: Any) -> Any:
-        """The reference keys of ``controller`` (``kp`` is read): a ReferenceConfig."""
-        raise NotImplementedError
-
-    def state_count(self, cfg: Any) -> int:
-        """n, the length of a system's state built from ``cfg`` (default: m, as for qdot = u)."""
-        return self.input_count(cfg)
-
-    def parse_mismatch(self, sec: Section, cfg: Any) -> dict[str, float | str]:
-        """``faults.model_mismatch``: the plant's parameters that differ from the model's (every
-        key read here; ``sec.finish()`` refuses the others). A case without any refuses all."""
-        return {}
-
-    def build_plant(self, scn: Scenario, system: ControlAffineSystem) -> ControlAffineSystem:
-        """The system that moves under ``faults.model_mismatch``: a new one, or ``system`` with
-        its plant-side parameters changed (the filter's model must stay as it was built)."""
-        return system
-
-    def check_timing(self, sim: Section, sys_sec: Section, cfg: Any, control_dt: float) -> None:
-        """Refuse timing the system cannot run at (e.g. control_dt not a multiple of its
-        physics step)."""
-
-    # --- building -------------------------------------------------------------------------
-    def build_system(self, scn: Scenario) -> ControlAffineSystem:
-        """A fresh system at the scenario's initial state."""
-        raise NotImplementedError
-
-    def setup_warnings(
-        self, scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
-    ) -> list[str]:
-        """Warnings about a scenario that runs but may not do what the user expects."""
-        return []
-
-    def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
-        """What the scenario left to defaults and the case chose (printed by ``mjcbf run``)."""
-        return []
-
-    # --- outputs --------------------------------------------------------------------------
-    def extra_metrics(self, scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
-        """Metrics of the case's own, added to metrics.json (keys in ``metric_keys``)."""
-        return {}
-
-    def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:
-        """The case's metrics that a sweep of ``scn`` keeps (one column each)."""
-        return self.metric_keys
 
     def write_plots(
         self,
@@ -176,9 +112,6 @@ class Case:
         """Extra keys of ``mjcbf inspect --json`` at ``state``."""
         return {}
 
-    def prewarm(self, scenarios: list[Scenario], log: TextIO) -> None:
-        """Build what the runs of a sweep share (caches), once, before the workers start."""
-
     def bench_pieces(self, setup: Setup, x: np.ndarray) -> dict[str, Callable[[], object]]:
         """Parts of the filter step at state x that ``mjcbf bench`` times one by one, beyond
         the generic ones (names as in ``bench.piece_labels``)."""
@@ -194,5 +127,27 @@ class Case:
         """Subcommands of the case's own (e.g. ``map``): add parsers, return their handlers."""
         return {}
 
-    def __repr__(self) -> str:
-        return f"<mjcbf case {self.name!r}>"
+
+_PRESENTERS: dict[str, Presenter] = {}
+
+
+def presenter_for(case: Case) -> Presenter:
+    """The presenter ``case.presenter`` names (loaded once), or the default one."""
+    ref = getattr(case, "presenter", "")
+    if not ref:
+        return _PRESENTERS.setdefault("", Presenter())
+    found = _PRESENTERS.get(ref)
+    if found is None:
+        module, _, attr = ref.partition(":")
+        try:
+            found = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise RegistryError(
+                f"case {case.name!r}: presenter {ref!r} cannot be loaded ({exc})"
+            ) from None
+        if isinstance(found, type):
+            found = found()
+        if not isinstance(found, Presenter):
+            raise RegistryError(f"case {case.name!r}: {ref!r} is not a mjcbf.app.Presenter")
+        _PRESENTERS[ref] = found
+    return found

@@ -13,9 +13,9 @@ import warnings
 from importlib import metadata
 from typing import Any
 
-from mjcbf.barriers.types import BarrierType, EigenvalueType
-from mjcbf.case import Case
 from mjcbf.exceptions import RegistryError
+from mjcbf.scenario.barrier_types import BarrierType, EigenvalueType
+from mjcbf.scenario.case import Case
 
 CASE_GROUP = "mjcbf.cases"
 BARRIER_GROUP = "mjcbf.barriers"
@@ -150,6 +150,14 @@ def _resolve(entry: Any) -> Any:
     return obj() if callable(obj) else obj
 
 
+#: entry points of the built-in cases (name = ``system.type``, value = module:object), loaded
+#: by name exactly as a third-party case is (the scenario layer never imports a case)
+BUILTIN = {
+    "mujoco_arm": "mjcbf.cases.arm:CASE",
+    "magnetic_needle": "mjcbf.cases.needle:CASE",
+}
+
+
 def _load() -> None:
     """Register the built-ins and the installed entry points, once. A built-in that does not
     load is an error; a third-party entry point that does not load is skipped with a warning
@@ -158,8 +166,6 @@ def _load() -> None:
     if _loaded:
         return
     _loaded = True
-    from mjcbf.cases import BUILTIN
-
     _add_barrier(EigenvalueType(), False)
     for name, value in BUILTIN.items():
         _add_case(_resolve(metadata.EntryPoint(name, value, CASE_GROUP)), False)

@@ -37,11 +37,11 @@ def add_map_parser(subparsers: Any) -> None:
 
 
 def cmd_map(args: argparse.Namespace) -> int:
-    from mjcbf.app.progress import text_progress
+    from mjcbf.app.presenters.needle.figures import plot_singular_map, plot_singular_maps
     from mjcbf.cases.needle.maps import scenario_singular_map
-    from mjcbf.cases.needle.singular_map import plot_singular_map, plot_singular_maps
     from mjcbf.exceptions import ScenarioError
     from mjcbf.scenario import load_scenario
+    from mjcbf.sim.progress import text_progress
 
     scn = load_scenario(args.scenario, args.overrides)
     if scn.system_type != "magnetic_needle":

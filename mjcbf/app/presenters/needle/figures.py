@@ -6,6 +6,7 @@ barrier dashed red and the one with it solid blue, legends of drawn artists only
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -222,3 +223,28 @@ def draw_singular_map(
     ax.set_box_aspect(None, zoom=0.88)  # room for the z label inside the figure
     what = set_label if trajectory is None else "the path over the singular map"
     ax.set_title(f"{what} ({points.shape[0]} map points shown)", fontsize=10)
+
+
+def plot_singular_map(
+    smap: SingularMap,
+    path: str | os.PathLike[str],
+    trajectory: ArrayLike | None = None,
+    times: ArrayLike | None = None,
+) -> Path:
+    """Write the 3-D scatter of the map as PNG (singular_map_figure: x, y [mm], theta [rad];
+    the map coloured by sigma_min, or ``trajectory`` (T, 3) coloured by
+    ``times`` [s] over it). More than 20k map points are subsampled (deterministically)."""
+    from mjcbf.app.plots import save_figure
+
+    target = Path(path)
+    save_figure(singular_map_figure(smap, trajectory, times), target)
+    return target
+
+
+def plot_singular_maps(maps: list[tuple[str, SingularMap]], path: str | os.PathLike[str]) -> Path:
+    """The maps side by side, each titled by its label (e.g. the coil models), as PNG."""
+    from mjcbf.app.plots import save_figure
+
+    target = Path(path)
+    save_figure(singular_maps_figure(maps), target)
+    return target

@@ -12,7 +12,6 @@ from typing import TextIO
 
 import numpy as np
 
-from mjcbf import exact_kernels
 from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import make_class_k
 from mjcbf.control.controllers import TaskSpaceController
@@ -41,13 +40,7 @@ class Setup:
 
 def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None) -> Setup:
     """Fresh objects for one run of ``scn``; ``cbf=False`` builds no filter (the barriers are
-    still built, to be monitored). ``log`` receives progress (default stderr). A short run
-    keeps numpy's wrappers where numba is not loaded yet (``mjcbf.exact_kernels.run_of``)."""
-    with exact_kernels.run_of(int(round(scn.duration / scn.control_dt))):
-        return _build(scn, cbf, log)
-
-
-def _build(scn: Scenario, cbf: bool, log: TextIO | None) -> Setup:
+    still built, to be monitored). ``log`` receives progress (default stderr)."""
     system = scn.case.build_system(scn)
     x0 = system.state()
     scn.barrier_type.check(scn, system)

@@ -60,8 +60,8 @@ class MinkStepper:
     ) -> None:
         import mink
 
-        from mjcbf.cases.arm.system import MujocoArm
         from mjcbf.integrations.mink import SingularityLimit
+        from mjcbf.systems.mujoco_arm import MujocoArm
 
         self.key = "mink_singularity_limit" if with_barrier else "mink"
         self._mink, self.model, self.frame = mink, model, frame

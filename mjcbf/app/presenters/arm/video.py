@@ -22,9 +22,9 @@ from mjcbf.app.render import (
 )
 
 if TYPE_CHECKING:
-    from mjcbf.cases.arm.system import MujocoArm
     from mjcbf.scenario.model import Scenario
     from mjcbf.sim.rollout import Rollout
+    from mjcbf.systems.mujoco_arm import MujocoArm
 
 TRAIL_RGBA = (0.25, 0.8, 1.0, 1.0)  # cyan: against the orange arm and the dark floor
 TARGET_RGBA = (0.2, 0.85, 0.3)

@@ -20,18 +20,18 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjcbf import exact_kernels, kernels
-from mjcbf.cases.arm.orientation import (
+from mjcbf import accel
+from mjcbf.exceptions import ModelError
+from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.linalg import svd_thin
+from mjcbf.systems.orientation import (
     POSITION_COMPONENTS,
     TASK_COMPONENTS,
     _rotvec_of,
     orientation_error_of,
     split_components,
 )
-from mjcbf.cases.arm.plant import PLANTS, ServoPlant
-from mjcbf.exceptions import ModelError
-from mjcbf.linalg import svd_thin
-from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.servo_plant import PLANTS, ServoPlant
 from mjcbf.systems.units import SignalUnits, joined, ratio
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
@@ -130,18 +130,12 @@ class MujocoArm(ControlAffineSystem):
         # qvel = u in one assignment when the chosen joints are all the model's dofs, in order
         self._all_dofs = bool(np.array_equal(self.dof_adr, np.arange(model.nv)))
         self._derivatives = JacobianDerivatives(model, self.dof_adr, self._axes)
-        fast = kernels.wanted(self.n_task, self.n_input)  # the Jacobi kernels (3x3 and up)
+        fast = accel.wanted(self.n_task, self.n_input)  # the Jacobi kernels (3x3 and up)
         # the SVD's implementation, chosen on first use (an arm only probed for its sizes and
         # limits never loads the compiled code)
         self._svd_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None
         self._svd_of = None
-        # whether the first use may load the compiled library calls (not a short run's arm)
-        self._may_compile = not exact_kernels.deferred()
-        # _prepare as one compiled call, chosen on first use (None: not yet; False: numpy's)
-        self._site_state: Any = None
-        self._site_state_args: tuple = ()
-        self._site_state_ints = np.zeros(0, dtype=np.int64)
-        self._pose_error = kernels.compiled().pose_error if rot and fast else None
+        self._pose_error = accel.compiled().pose_error if rot and fast else None
         if plant not in PLANTS:
             raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
         self.plant = plant
@@ -272,35 +266,12 @@ class MujocoArm(ControlAffineSystem):
         plain = type(x) is np.ndarray and x.dtype is _FLOAT64
         key = x.tobytes() if plain else np.asarray(x, dtype=float).tobytes()
         if key != self._cached_key:
-            xf = x if plain else np.asarray(x, dtype=float)
-            if self._site_state is None:
-                self._site_state = self._compiled_site_state()
-            if self._site_state and xf.shape == self._zeros.shape:  # (else numpy's error)
-                # the same MuJoCo calls and copies, in one compiled call
-                self._J, self._z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
-                self._site_state(xf, *self._site_state_args, self._J, self._z,
-                                 self._site_state_ints)  # fmt: skip
-            else:
-                self._state_from_mujoco(x)
+            self._state_from_mujoco(x)
             # fresh arrays: earlier results stay valid
             self._J.flags.writeable = self._z.flags.writeable = False
             self._svd = self._dphi = None
             self._cached_key = key
         return self._scratch
-
-    def compiled_loop(
-        self,
-        controller: Any,
-        safety_filter: Any,
-        barriers: Sequence[Any],
-        record: Any,
-        dt: float,
-    ) -> Any:
-        """The run's loop in one compiled call per step around the filter, where it applies
-        (mjcbf.cases.arm.compiled_loop); None otherwise."""
-        from mjcbf.cases.arm.compiled_loop import CompiledArmLoop
-
-        return CompiledArmLoop.of(self, controller, safety_filter, barriers, record, dt)
 
     def _state_from_mujoco(self, x: np.ndarray) -> None:
         """J and z at state x through MuJoCo's Python functions, on the scratch data."""
@@ -327,43 +298,6 @@ class MujocoArm(ControlAffineSystem):
             self._z = self._pose[self._axes]
         else:
             self._z = point[self._rows]
-
-    def __getstate__(self) -> dict:
-        """Copies and pickles choose the compiled state again: it holds this object's
-        addresses."""
-        state = self.__dict__.copy()
-        state.update(_site_state=None, _site_state_args=(), _cached_key=b"")
-        return state
-
-    def _compiled_site_state(self) -> Any:
-        """``_prepare``'s work for a site's position rows as one compiled call of MuJoCo's own
-        functions (mjcbf.exact_kernels), where it applies and gives this path's results bit for
-        bit on a few random states of this arm; False otherwise."""
-        if self.site_id < 0 or self._has_rotation or not self._may_compile:
-            return False
-        if not exact_kernels.available():
-            return False
-        s = self._scratch
-        if not hasattr(self.model, "_address") or not hasattr(s, "_address"):
-            return False  # MuJoCo's bindings do not give the structs' addresses
-        self._site_state_args = (s.qpos, self._jac, s.site_xpos)
-        self._site_state_ints = np.array(
-            [self.model._address, s._address, self.site_id, self.n_input, self.n_task]
-            + self.qpos_adr.tolist() + self.dof_adr.tolist() + self._axes.tolist(),
-            dtype=np.int64,
-        )  # fmt: skip
-        f = exact_kernels.compiled().arm_site_state
-        rng = np.random.default_rng(0)
-        lo, hi = self.joint_limits()
-        self._cached_key = b""  # the checks leave J and z of other states behind
-        for _ in range(4):
-            q = rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi))
-            self._state_from_mujoco(q)  # the reference
-            J, z = np.empty((self.n_task, self.n_input)), np.empty(self.n_task)
-            f(q, *self._site_state_args, J, z, self._site_state_ints)
-            if not (np.array_equal(J, self._J) and np.array_equal(z, self._z)):
-                return False
-        return f
 
     def task(self, x: np.ndarray) -> np.ndarray:
         self._prepare(x)
@@ -414,7 +348,7 @@ class MujocoArm(ControlAffineSystem):
         self._prepare(x)
         if self._svd is None:
             if self._svd_of is None:
-                self._svd_of = _svd_function(self.n_task, self.n_input, self._may_compile)
+                self._svd_of = _svd_function(self.n_task, self.n_input)
             self._svd = self._svd_of(self._J)
             for a in self._svd:
                 a.flags.writeable = False
@@ -475,14 +409,11 @@ class MujocoArm(ControlAffineSystem):
 _FLOAT64 = np.dtype(np.float64)
 
 
-def _svd_function(d: int, m: int, may_compile: bool) -> Callable[[np.ndarray], tuple]:
-    """The thin SVD for (d, m) Jacobians: the compiled Jacobi kernel for 3x3 and up where numba
-    is installed (mjcbf.kernels), numpy's LAPACK call through compiled code for 2 x m
-    (mjcbf.exact_kernels: numpy's bits), else numpy's."""
-    if kernels.wanted(d, m):
-        return kernels.SmallSvd(d, m)
-    if may_compile and exact_kernels.usable(d, m):
-        return exact_kernels.ExactSvd(d, m)
+def _svd_function(d: int, m: int) -> Callable[[np.ndarray], tuple]:
+    """The thin SVD for (d, m) Jacobians: the numba backend's Jacobi kernel for 3x3 and up
+    where that backend is selected (mjcbf.accel), else numpy's."""
+    if accel.wanted(d, m):
+        return accel.SmallSvd(d, m)
     return svd_thin
 
 
@@ -622,8 +553,8 @@ class JacobianDerivatives:
         )  # the chosen dofs' Jacobian columns: a view when they are the first n
         self._blocks = _twist_blocks()
         self._all_rows = bool(np.array_equal(self.rows, np.arange(6)))
-        fast = kernels.wanted(len(self.rows), n)
-        self._kernel = kernels.compiled().jacobian_derivatives if fast else None
+        fast = accel.wanted(len(self.rows), n)
+        self._kernel = accel.compiled().jacobian_derivatives if fast else None
         self._turns_2d = np.ascontiguousarray(turns)
         self._dof_cols = np.ascontiguousarray(self.dofs, dtype=np.int64)
         self._rows_i64 = np.ascontiguousarray(self.rows, dtype=np.int64)

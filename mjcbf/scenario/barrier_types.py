@@ -18,8 +18,8 @@ from mjcbf.barriers.eigenvalue import EigenvalueBarrier
 from mjcbf.barriers.state_limits import StateLimitBarrier
 from mjcbf.exceptions import ScenarioError
 from mjcbf.scenario.model import BarrierConfig, EigenvalueBarrierConfig
-from mjcbf.singularity import compute_gram
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.singularity import compute_gram
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario

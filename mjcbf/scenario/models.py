@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 import mujoco
 
 from mjcbf.exceptions import ScenarioError
-from mjcbf.files import not_regular
-from mjcbf.menagerie import MenagerieUnavailable, is_menagerie, menagerie_path
+from mjcbf.storage.files import not_regular
+from mjcbf.systems.menagerie import MenagerieUnavailable, is_menagerie, menagerie_path
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario
@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
 def model_path(sec: Section, name: str, base: Path) -> Path:
     """The file of ``sec[name]``: a path relative to ``base`` (the scenario's folder), or a
-    MuJoCo Menagerie model ``menagerie:<robot>/<file>.xml`` (see mjcbf.menagerie)."""
+    MuJoCo Menagerie model ``menagerie:<robot>/<file>.xml`` (see mjcbf.systems.menagerie)."""
     value = sec.raw(name)
     if isinstance(value, str) and is_menagerie(value):
         try:
