@@ -24,9 +24,9 @@ __version__ = "0.2.0"
 _EXPORTS = {
     # the filter, its result and the errors a caller catches
     "SafetyFilter": "mjcbf.filter.safety_filter",
-    "FilterResult": "mjcbf.filter.safety_filter",
-    "FilterStatus": "mjcbf.filter.safety_filter",
-    "CbfProblem": "mjcbf.filter.safety_filter",
+    "FilterResult": "mjcbf.filter.result",
+    "FilterStatus": "mjcbf.filter.result",
+    "CbfProblem": "mjcbf.filter.result",
     "MjcbfError": "mjcbf.exceptions",
     "ModelError": "mjcbf.exceptions",
     "NoSolutionFound": "mjcbf.exceptions",
@@ -54,6 +54,7 @@ _EXPORTS = {
     "QpSolution": "mjcbf.qp.base",
     "make_solver": "mjcbf.qp",
     "solver_names": "mjcbf.qp",
+    "register_solver": "mjcbf.qp.registry",
     # controllers, references, the loop and its record
     "TaskSpaceController": "mjcbf.control.controllers",
     "WaypointReference": "mjcbf.control.references",
@@ -122,6 +123,7 @@ __all__ = [
     "get_backend",
     "make_class_k",
     "make_solver",
+    "register_solver",
     "menagerie_path",
     "set_backend",
     "simulate",
@@ -159,9 +161,11 @@ if TYPE_CHECKING:
     from mjcbf.control.controllers import TaskSpaceController
     from mjcbf.control.references import PathReference, Waypoint, WaypointReference
     from mjcbf.exceptions import MjcbfError, ModelError, NoSolutionFound, QpError, ScenarioError
-    from mjcbf.filter.safety_filter import CbfProblem, FilterResult, FilterStatus, SafetyFilter
+    from mjcbf.filter.result import CbfProblem, FilterResult, FilterStatus
+    from mjcbf.filter.safety_filter import SafetyFilter
     from mjcbf.qp import make_solver, solver_names
     from mjcbf.qp.base import QpSolution, QpSolver
+    from mjcbf.qp.registry import register_solver
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
     from mjcbf.sim.rollout import Rollout

@@ -30,11 +30,13 @@ class ModelError(MjcbfError, ValueError):
 
 
 class RegistryError(MjcbfError, ValueError):
-    """A case or barrier type is unknown, or registered twice under one name."""
+    """A case, barrier type or presenter is unknown, or a name (also a QP backend's, see
+    :func:`mjcbf.qp.register_solver`) is invalid or registered twice."""
 
 
 class QpError(MjcbfError, RuntimeError):
-    """A QP backend could not be created, or it failed while solving."""
+    """A QP backend is unknown, could not be created or is sized for another problem, or it
+    failed while solving."""
 
 
 class VideoUnavailable(MjcbfError, RuntimeError):
@@ -42,10 +44,17 @@ class VideoUnavailable(MjcbfError, RuntimeError):
 
 
 class NoSolutionFound(MjcbfError, RuntimeError):
-    """The CBF-QP had no solution (and no slack was allowed), or no solver found one.
+    """The CBF-QP had no solution (and no slack was allowed), or no solver found one; no input
+    was applied.
 
-    Carries ``problem`` (the step's :class:`~mjcbf.filter.CbfProblem`) and ``solution`` (the
-    solver's :class:`~mjcbf.qp.QpSolution`) for investigation; no input was applied.
+    Args:
+        problem: The step's QP, as the filter built it.
+        solution: The solver's failed answer (its ``status`` says why: the backend's verdict,
+            or the filter's refusal such as ``"row_without_input_gradient"``).
+
+    Attributes:
+        problem: The step's :class:`~mjcbf.filter.CbfProblem`, for investigation.
+        solution: The solver's :class:`~mjcbf.qp.QpSolution`.
     """
 
     def __init__(self, problem: CbfProblem, solution: QpSolution) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 
 import mjcbf
 import mjcbf.scenario
+from mjcbf.app.presenters.base import Presenter
 from mjcbf.scenario import Section, parse_waypoints
 
 XML = """
@@ -100,7 +101,7 @@ class PointRobotCase(mjcbf.scenario.Case):
     description = "a point robot whose second actuator loses authority on the line x = 0"
     barrier_types = ("eigenvalue",)
     metric_keys = ("time_near_singular_line_s",)
-    summary_keys = (("time_near_singular_line_s", "time near the singular line [s]"),)
+    presenter = "point_robot_case:PointRobotPresenter"
 
     def parse_system(self, sec: Section, base: Path) -> PointRobotConfig:
         return PointRobotConfig(
@@ -122,6 +123,12 @@ class PointRobotCase(mjcbf.scenario.Case):
     def extra_metrics(self, scn, setup, rollout) -> dict:
         near = np.abs(rollout.x[:, 0]) < 0.05 if rollout.steps else np.zeros(0, bool)
         return {"time_near_singular_line_s": float(near.sum() * rollout.dt)}
+
+
+class PointRobotPresenter(Presenter):
+    """The application's side of the case: the default figures and video, one summary line."""
+
+    summary_keys = (("time_near_singular_line_s", "time near the singular line [s]"),)
 
 
 SCENARIO = """

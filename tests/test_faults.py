@@ -28,9 +28,13 @@ def test_seeded_noise_is_deterministic_and_the_seed_matters() -> None:
     b, _, _ = _run(TWO_LINK, [*noisy, "faults.seed=4"])
     c, _, _ = _run(TWO_LINK, [*noisy, "faults.seed=5"])
     clean, _, _ = _run(TWO_LINK, SHORT)
-    assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u)
-    assert not np.array_equal(a.u, c.u)
-    assert not np.array_equal(a.u, clean.u)
+    # The same seed: the same run (to rounding: a stated tolerance, not bit equality).
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
+    # Another seed, or none: inputs apart by far more than rounding (noise 0.01 rad moves the
+    # filtered input by ~0.1 rad/s; each difference is ~0.07-0.09 here).
+    assert np.abs(a.u - c.u).max() > 1e-3
+    assert np.abs(a.u - clean.u).max() > 1e-3
     assert ma["faults"]["measurement_noise"] == [0.01, 0.01] and ma["faults"]["seed"] == 4
 
 
@@ -75,11 +79,12 @@ def test_needle_coil_moment_and_drag_mismatch_change_the_plant_only() -> None:
     r2, _, s2 = _run(NEEDLE, [*base, "faults.model_mismatch.coil_moment_scale=0.5"])
     r3, _, _ = _run(NEEDLE, [*base, "faults.model_mismatch.drag_scale=2.0"])
     # same first command (same state, same model), half the velocity on the plant
-    assert np.array_equal(r1.u[0], r2.u[0])
+    np.testing.assert_allclose(r2.u[0], r1.u[0], rtol=1e-12, atol=0)
     v1, v2, v3 = ((r.x[1] - r.x[0]) / r.dt for r in (r1, r2, r3))
     assert np.allclose(v2, 0.5 * v1, rtol=1e-3, atol=1e-12)
     assert np.allclose(v3, 0.5 * v1, rtol=1e-3, atol=1e-12)
-    assert np.array_equal(s1.system.compute_phi(r1.x[0]), s2.system.compute_phi(r1.x[0]))
+    phi1, phi2 = (s.system.compute_phi(r1.x[0]) for s in (s1, s2))
+    np.testing.assert_allclose(phi2, phi1, rtol=1e-12, atol=0)
 
 
 def test_no_faults_section_records_no_command() -> None:
@@ -160,6 +165,7 @@ def test_live_viewer_session_applies_the_faults() -> None:
     x0 = session.setup.system.state()
     for _ in range(5):
         session.step()
-    assert np.array_equal(session.setup.system.state(), x0)  # 5 steps of the zero command
+    # 5 steps of the zero command: x + 0 * dt is x
+    np.testing.assert_allclose(session.setup.system.state(), x0, rtol=0, atol=1e-15)
     session.step()
-    assert not np.array_equal(session.setup.system.state(), x0)
+    assert np.abs(session.setup.system.state() - x0).max() > 1e-9

@@ -329,7 +329,7 @@ def test_comparison_figure() -> None:
     # and pinv is drawn wide and pale beneath it
     assert "null-space manipulability gradient (= pinv)" in texts
     pinv, nullspace = sigma.lines[0], sigma.lines[3]
-    assert np.array_equal(pinv.get_ydata(), nullspace.get_ydata())
+    np.testing.assert_allclose(nullspace.get_ydata(), pinv.get_ydata(), rtol=1e-9, atol=1e-12)
     assert pinv.get_linewidth() > 2 * nullspace.get_linewidth() and pinv.get_alpha() < 0.5
     bar_colours = {tuple(p.get_facecolor()) for p in bars.patches}
     assert len(bar_colours) == len(result["methods"])  # each method its legend colour

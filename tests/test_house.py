@@ -132,7 +132,7 @@ def test_a_case_from_an_installed_entry_point(tmp_path) -> None:
         "[mjcbf.cases]\npoint_robot = point_robot_case:PointRobotCase\n"
     )
     code = (
-        "import mjcbf; print(mjcbf.scenario.case_names()); "
+        "import mjcbf.scenario; print(mjcbf.scenario.case_names()); "
         "print(type(mjcbf.scenario.get_case('point_robot')).__name__)"
     )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(TESTS)]))
@@ -187,13 +187,19 @@ def test_general_modules_never_import_a_case_module() -> None:
     assert len(general) > 40 and "mjcbf.app.runner" in general
     offenders = {m: sorted(i for i in _imports(modules[m]) if _is_case_module(i)) for m in general}
     assert {m: i for m, i in offenders.items() if i} == {}
-    # The general code names no case either: no branch on a system or barrier type name.
+    # The general code names no case either: no branch on a system or barrier type name. The
+    # built-in cases' entry points (mjcbf.scenario.registry.BUILTIN) name them by design, and
+    # the general module mjcbf.systems.mujoco_arm shares the arm's type name.
     for m in general:
-        if m == "mjcbf.cases":  # the built-in cases' entry points
+        if m in ("mjcbf.cases", "mjcbf.scenario.registry"):
             continue
-        text = modules[m].read_text()
+        text = modules[m].read_text().replace("systems.mujoco_arm", "systems.<module>")
         for name in ("mujoco_arm", "magnetic_needle", "two_link_analytic", "singular_set"):
             assert name not in text, f"{m} names '{name}'"
+    from mjcbf.scenario.registry import BUILTIN
+
+    assert set(BUILTIN) == {"mujoco_arm", "magnetic_needle"}
+    assert all(v.startswith("mjcbf.cases.") for v in BUILTIN.values())
 
 
 def test_no_module_is_longer_than_700_lines() -> None:
@@ -244,9 +250,10 @@ def test_every_exported_name_imports() -> None:
     assert len(mjcbf.__all__) == len(set(mjcbf.__all__))
     for name in mjcbf.__all__:
         assert getattr(mjcbf, name) is not None, name
-    assert {"SafetyFilter", "MujocoArm", "EigenvalueBarrier", "simulate", "load_scenario"} <= set(
+    assert {"SafetyFilter", "MujocoArm", "EigenvalueBarrier", "simulate", "Rollout"} <= set(
         mjcbf.__all__
     )
+    assert not set(mjcbf.__all__) & set(mjcbf._MOVED)  # moved names warn, never listed
     with pytest.raises(AttributeError, match="has no attribute 'nope'"):
         mjcbf.nope  # noqa: B018
 

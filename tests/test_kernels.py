@@ -1,5 +1,6 @@
 """The numba backend's compiled functions (mjcbf.accel) against the numpy code they replace:
-the same answers to rounding, the same refusals; the planar 2x2 case stays on numpy."""
+the same answers to rounding (stated tolerances: the backends are never compared bit for bit),
+the same refusals; the planar 2x2 case stays on numpy."""
 
 from __future__ import annotations
 
@@ -93,7 +94,8 @@ def test_svd_declines_to_lapack_where_it_cannot_answer():
     a[:, 2] = 0.0
     u, s, vt = kernels.SmallSvd(6, 6)(a)
     u_ref, s_ref, vt_ref = np.linalg.svd(a, full_matrices=False)
-    np.testing.assert_array_equal(s, s_ref)
+    np.testing.assert_allclose(s, s_ref, rtol=1e-13, atol=1e-14 * s_ref[0])
+    assert s[-1] <= 1e-14 * s_ref[0]  # the zero singular value, found
     np.testing.assert_allclose(u.T @ u, np.eye(6), atol=1e-13)
     a[0, 0] = np.nan
     with pytest.raises(np.linalg.LinAlgError):
@@ -125,7 +127,7 @@ def test_jacobian_derivatives_of_a_task_subset_and_later_dofs():
         arm_k.compute_phi_derivatives(q), arm_np.compute_phi_derivatives(q)
         # the sizes (3 rows, 2 joints) are below MIN_SIDE: the arm itself keeps numpy ...
         assert arm_k._derivatives._kernel is None
-        np.testing.assert_array_equal(a, b)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-15)
     # ... so the kernel is called directly on the same Jacobian here
     d = arm_np._derivatives
     out = np.empty((d.n, d.rows.size, d.n))
@@ -153,7 +155,10 @@ def test_pose_error_matches_orientation_error():
             axis /= np.linalg.norm(axis)
             z_ref = np.concatenate([RNG.normal(size=3), RNG.normal(size=3)])
             z = np.concatenate([RNG.normal(size=3), angle * axis])
-            np.testing.assert_array_equal(arm_k.task_error(z_ref, z), arm_np.task_error(z_ref, z))
+            # near angle pi the rotation log amplifies rounding by ~1 / (pi - angle)
+            np.testing.assert_allclose(
+                arm_k.task_error(z_ref, z), arm_np.task_error(z_ref, z), rtol=0, atol=1e-9
+            )
 
 
 def test_pinv_times_matches_numpy_pinv():

@@ -219,8 +219,9 @@ def test_short_run_is_deterministic(scenario):
     scn = load_scenario(SCENARIO, ["simulation.duration=3.0"])
     a, _, _ = simulate_scenario(scn, cbf=True)
     b, _, _ = simulate_scenario(scn, cbf=True)
-    np.testing.assert_array_equal(a.x, b.x)
-    np.testing.assert_array_equal(a.u, b.u)
+    # the same run to rounding (a stated tolerance, not bit equality)
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.u, a.u, rtol=1e-12, atol=1e-12)
 
 
 def test_build_gives_fresh_systems(scenario):

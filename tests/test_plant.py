@@ -88,7 +88,8 @@ def test_sample_margin_moves_the_constraint_and_zero_changes_nothing() -> None:
     base = ["system.plant=actuated", "simulation.duration=1.5"]
     r0, m0, _ = simulate_scenario(load_scenario(path, base), cbf=True)
     rz, _, _ = simulate_scenario(load_scenario(path, [*base, "barrier.sample_margin=0"]), cbf=True)
-    assert np.array_equal(r0.x, rz.x)  # a zero margin is the plain filter, bit for bit
+    # a zero margin is the plain filter (to rounding)
+    np.testing.assert_allclose(rz.x, r0.x, rtol=0, atol=1e-12)
     r1, m1, _ = simulate_scenario(
         load_scenario(path, [*base, "barrier.sample_margin=0.003"]), cbf=True
     )

@@ -2,7 +2,9 @@
 
 1. Scenario values: any ``--set`` overrides of the two case studies, valid or not, either load
    or raise ScenarioError with a one-line 'FILE: key: message'; a scenario that loads builds (or
-   raises ScenarioError) and simulates a few steps without raising.
+   raises ScenarioError) and simulates a few steps without raising: all of them, or up to a
+   one-line stop reason; every recorded state and input finite, on the control clock; every
+   filtered input within the filter's bounds, and the nominal one itself where no row binds.
 2. Filter inputs: random, near-singular, very large (1e6) and very small (1e-8) phi, barrier
    gradients and nominal inputs, with and without input bounds and slack. The filter returns
    or raises NoSolutionFound, nothing else. A returned input meets every bound, and every raw row
@@ -32,6 +34,7 @@ from mjcbf.scenario import load_scenario
 from mjcbf.scenario.build import build
 from mjcbf.scenario.schema import ScenarioError
 from mjcbf.sim.loop import simulate
+from mjcbf.sim.rollout import STATUS_CODES
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"
@@ -145,14 +148,26 @@ def _check_load(path: Path, overrides: list[str]) -> None:
         assert pattern.match(str(exc)), str(exc)
         return
     # A few steps: stops (non-finite values, QP failures) are reported, never raised.
-    r = simulate(
-        setup.system,
-        setup.controller,
-        3 * scn.control_dt,
-        scn.control_dt,
-        safety_filter=setup.safety_filter,
+    steps = 3
+    flt = setup.safety_filter
+    r = simulate(setup.system, setup.controller, steps * scn.control_dt, scn.control_dt, flt)
+    if r.complete:
+        assert r.steps == steps and r.stop_reason == ""
+    else:
+        assert r.steps < steps and r.stop_reason and "\n" not in r.stop_reason
+    # The recorded steps are the ones that ran: finite, at t = i * control_dt.
+    assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u)), r.stop_reason
+    np.testing.assert_allclose(r.t, np.arange(r.steps) * scn.control_dt, rtol=1e-12, atol=0)
+    if flt is None:
+        return
+    # The filter's answer meets its bounds exactly (it clips into them), and where no row
+    # needed it (status 'inactive') it is the nominal input itself.
+    filtered = np.isin(
+        r.filter_status, [STATUS_CODES[s] for s in ("inactive", "solved", "relaxed")]
     )
-    assert r.complete or r.stop_reason
+    assert np.all(r.u[filtered] >= flt.lower) and np.all(r.u[filtered] <= flt.upper)
+    inactive = r.filter_status == STATUS_CODES["inactive"]
+    np.testing.assert_array_equal(r.u[inactive], r.u_ref[inactive])
 
 
 @settings(SETTINGS, max_examples=150)

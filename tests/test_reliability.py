@@ -403,7 +403,7 @@ def test_arm_singular_start(tmp_path) -> None:
     flags = [a for s in sets for a in ("--set", s)]
     warning = (
         f"mjcbf: warning: {ARM}: system.initial_state: the initial state is singular (sigma_min "
-        "= 2.8e-17): no input can move the barrier there at first order; without "
+        "< 1e-12): no input can move the barrier there at first order; without "
         "filter.slack_penalty the filtered run stops at the first QP"
     )
     rc, _, err = _call(["run", ARM, "--no-video", "--out", tmp_path / "a", *flags])
@@ -471,7 +471,7 @@ def test_needle_start_in_the_singular_set_warns() -> None:
     _, m, setup = simulate_scenario(scn, cbf=True)
     assert setup.warnings == [
         f"{NEEDLE}: system.initial_state: the initial state lies in the singular set (sigma_min "
-        "= 9.7e-19 < barrier.map.threshold 0.001 m/s per A): the distance barrier keeps the "
+        "< 1e-12 < barrier.map.threshold 0.001 m/s per A): the distance barrier keeps the "
         "needle off the set's surface but cannot drive it out from inside; start outside the "
         "set (metrics: min_sigma)"
     ]

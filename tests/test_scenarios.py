@@ -22,6 +22,20 @@ SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 ARM = ROOT / "scenarios" / "two_link_singularity.yaml"
 ARRAYS = [f.name for f in fields(Rollout) if f.name not in ("dt", "barrier_labels", "complete")]
 ARRAYS.remove("stop_reason")
+#: two runs of one scenario agree to this (absolute, in each array's units): rounding, not bits
+RUN_TO_RUN_ATOL = 1e-12
+
+
+def _assert_same_run(a: Rollout, b: Rollout) -> None:
+    """Float arrays equal to RUN_TO_RUN_ATOL, integer ones (status codes, counts) exactly."""
+    for name in ARRAYS:
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        if name == "filter_time_us":  # wall-clock timings differ by nature
+            assert x.shape == y.shape
+        elif np.issubdtype(x.dtype, np.floating):
+            np.testing.assert_allclose(y, x, rtol=0, atol=RUN_TO_RUN_ATOL, err_msg=name)
+        else:
+            np.testing.assert_array_equal(y, x, err_msg=name)
 
 
 def _short(path: Path, steps: int, extra: list[str] | None = None):
@@ -78,14 +92,9 @@ def test_scenario_runs_with_filter_reproducibly(path: Path) -> None:
         STATUS_CODES[s] for s in ("inactive", "solved", "relaxed")
     }
     assert m1["steps"] == steps and m1["cbf"] is True and m1["qp"]["failed"] == 0
-    # A second run from freshly built objects gives the same rollout, bit for bit.
+    # A second run from freshly built objects gives the same rollout (to RUN_TO_RUN_ATOL).
     r2, _, _ = simulate_scenario(scn, cbf=True)
-    for name in ARRAYS:
-        a, b = getattr(r1, name), getattr(r2, name)
-        if name == "filter_time_us":  # wall-clock timings differ by nature
-            assert a.shape == b.shape
-            continue
-        assert np.array_equal(a, b), name
+    _assert_same_run(r1, r2)
     assert r1.barrier_labels == r2.barrier_labels
 
 
@@ -107,9 +116,7 @@ def test_arm_full_runs_are_identical() -> None:
     r2, _, _ = simulate_scenario(load_scenario(ARM), cbf=True)
     assert r1.steps == scn.steps == 1000
     assert np.sum(r1.filter_status == STATUS_CODES["solved"]) > 100
-    for name in ARRAYS:
-        if name != "filter_time_us":
-            assert np.array_equal(getattr(r1, name), getattr(r2, name)), name
+    _assert_same_run(r1, r2)
 
 
 def test_arm_builds_with_generic_eigenvalue_barrier() -> None:

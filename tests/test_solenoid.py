@@ -194,7 +194,9 @@ def test_field_map_cache_hits_and_heals(tmp_path: Path, monkeypatch) -> None:
     assert hit.key == first.key and warnings == []
     entry.write_bytes(entry.read_bytes()[:200])  # truncated
     healed = build_field_map(coils, w, grid, cache_dir=tmp_path, warn=warnings.append)
-    np.testing.assert_array_equal(healed.values, first.values)
+    # computed again: equal to rounding (a cache hit above is the stored bits themselves)
+    scale = np.abs(first.values).max()
+    np.testing.assert_allclose(healed.values, first.values, rtol=1e-12, atol=1e-12 * scale)
     assert len(warnings) == 1 and warnings[0].startswith(f"{entry}: ")
     assert "not a complete .npz file" in warnings[0] and warnings[0].endswith("; rebuilt")
     assert FieldMap.load(entry).key == first.key

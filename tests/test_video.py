@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mjcbf.app.presenters.arm.video import render_arm_video as render_rollout_video
+from mjcbf.app.presenters.base import presenter_for
 from mjcbf.app.render import frame_indices, render_video
 from mjcbf.app.runner import simulate_scenario
 from mjcbf.scenario import load_scenario
@@ -140,7 +141,9 @@ def test_arm_side_by_side(tmp_path: Path) -> None:
     small = ["simulation.duration=6.0", f"video.width={w}", f"video.height={h}", "video.fps=5"]
     scn, setup, filtered, nominal = _run_pair(ARM, small)
     path = tmp_path / "both.mp4"
-    n = scn.case.render_video(scn, setup, filtered, path, io.StringIO(), nominal=nominal)
+    n = presenter_for(scn.case).render_video(
+        scn, setup, filtered, path, io.StringIO(), nominal=nominal
+    )
     frames = _frames(path)
     assert n == len(frames) == 30 and all(f.shape == (h, 2 * w, 3) for f in frames)
     # t = 5 s: the nominal arm is stretched straight, the filtered one keeps its elbow bent
@@ -171,7 +174,7 @@ def test_needle_video_from_above(tmp_path: Path) -> None:
     ]
     scn, setup, filtered, _ = _run_pair(needle, small)
     path = tmp_path / "needle.mp4"
-    scn.case.render_video(scn, setup, filtered, path, io.StringIO())
+    presenter_for(scn.case).render_video(scn, setup, filtered, path, io.StringIO())
     frames = _frames(path)
     assert all(f.shape == (h, w, 3) for f in frames)
     f = frames[5]

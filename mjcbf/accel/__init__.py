@@ -40,21 +40,29 @@ class BackendError(MjcbfError, ValueError):
 
 
 def set_backend(name: str) -> None:
-    """Select the backend for objects built from now on.
+    """Select the backend for objects built from now on (it overrides ``MJCBF_BACKEND``).
 
     Args:
-        name: ``"numpy"`` or ``"numba"``.
+        name: ``"numpy"`` or ``"numba"`` (case and surrounding spaces ignored).
 
     Raises:
-        BackendError: an unknown name, or ``"numba"`` without numba installed.
+        BackendError: An unknown name, or ``"numba"`` without numba installed.
     """
     global _backend
     _backend = _checked(name, "set_backend")
 
 
 def get_backend() -> str:
-    """The selected backend: set by :func:`set_backend`, else ``MJCBF_BACKEND``, else
-    ``"numpy"``."""
+    """The selected backend.
+
+    Returns:
+        ``"numpy"`` or ``"numba"``: the one set by :func:`set_backend`, else the
+        ``MJCBF_BACKEND`` environment variable's (read once), else ``"numpy"``.
+
+    Raises:
+        BackendError: ``MJCBF_BACKEND`` names an unknown backend, or numba without numba
+            installed.
+    """
     global _backend
     if _backend is None:
         _backend = _checked(os.environ.get("MJCBF_BACKEND", "numpy"), "MJCBF_BACKEND")

@@ -93,8 +93,8 @@ def svd_into(a, u, s, vt, w, v):  # pragma: no cover - compiled
 @jit
 def jacobian_derivatives(jac, cols, turns, rows, out):  # pragma: no cover - compiled
     """out[k, r, i] = d J[rows[r], i] / d q_k from the point's Jacobian jac (6, nv) (see
-    mjcbf.systems.mujoco_arm.JacobianDerivatives): for k = i or an ancestor of i the twist of
-    i turned by w_k, (w_k x v_i, w_k x w_i); otherwise (w_i x v_k, 0)."""
+    mjcbf.systems.jacobian_derivatives.JacobianDerivatives): for k = i or an ancestor of i the
+    twist of i turned by w_k, (w_k x v_i, w_k x w_i); otherwise (w_i x v_k, 0)."""
     n = cols.shape[0]
     d = rows.shape[0]
     full = np.empty(6)

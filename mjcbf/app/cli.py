@@ -25,7 +25,7 @@ EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 ERROR_CHARS = 900  # of an error line: with 'mjcbf: error: ', within 1 kB whatever the input
 
 Command = Callable[[argparse.Namespace], int]
-SCENARIO_HELP = "scenario file (YAML; see scenarios/)"
+SCENARIO_HELP = "scenario file (YAML), or a shipped scenario by name (e.g. two_link_singularity)"
 
 
 class _Parser(argparse.ArgumentParser):

@@ -11,6 +11,7 @@ import numpy as np
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import ScenarioError
 from mjcbf.scenario.model import Scenario
+from mjcbf.scenario.roundoff import ROUNDOFF_FLOOR, stated
 from mjcbf.storage.io import strict_json
 
 EXIT_OK = 0
@@ -70,7 +71,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     print(f"eigenvalues of M = {info['M']}: {np.array(info['eigenvalues'])}")
     print(_rank_line(info))
     for label, h in info["barriers"].items():
-        print(f"barrier {label}: h = {h:.6g}{'  (outside the safe set)' if h < 0 else ''}")
+        outside = "  (outside the safe set)" if h <= -ROUNDOFF_FLOOR else ""
+        print(f"barrier {label}: {stated('h', h, '.6g')}{outside}")
     return EXIT_OK
 
 
@@ -83,5 +85,6 @@ def _rank_line(info: dict) -> str:
         why = f"numerical rank, tolerance {tol:.3g}"
     else:
         smallest = min(info["singular_values"], default=0.0)
-        why = f"sigma_min {smallest:.3g} {'>' if full else '<='} {tol:.3g} = {source}"
+        sigma = stated("sigma_min", smallest, ".3g", " ")
+        why = f"{sigma} {'>' if full else '<='} {tol:.3g} = {source}"
     return f"rank {info['rank']} of {min(phi.shape)} ({'full' if full else 'DEFICIENT'}: {why})"

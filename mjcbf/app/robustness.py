@@ -2,10 +2,12 @@
 
     python -m mjcbf.app.robustness [--out DIR] [--doc PATH] [--workers N]
 
-runs ``sweeps/robustness_two_link.yaml`` and ``sweeps/robustness_needle.yaml`` through
-``mjcbf sweep`` (runs already stored under ``--out`` are kept, so a rerun only fills gaps) and
-rewrites each table of the page in place, between its ``<!-- robustness:NAME -->`` and
-``<!-- /robustness:NAME -->`` markers; the prose around them is left as it is.
+runs the shipped sweeps ``robustness_two_link`` and ``robustness_needle`` (``sweeps/`` of the
+repository, ``mjcbf/data/sweeps/`` of the package) through ``mjcbf sweep`` (runs already stored
+under ``--out`` are kept, so a rerun only fills gaps) and rewrites each table of the page
+(default ``docs/robustness.md`` of the current folder) in place, between its
+``<!-- robustness:NAME -->`` and ``<!-- /robustness:NAME -->`` markers; the prose around them is
+left as it is.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
 #: [ms] control_dt of both swept scenarios (a delay of k steps is k times this)
 CONTROL_DT_MS = 10
 
@@ -29,6 +30,7 @@ class Table:
     """One sweep's table: its file, the eigenvalue threshold and how each fault's size reads."""
 
     name: str
+    #: the shipped sweep's name (mjcbf.scenario.shipped.shipped_sweeps)
     sweep: str
     sigma_threshold: float
     #: eps of an eigenvalue barrier (then sigma_min^2 - eps is the plant's true least h)
@@ -85,7 +87,7 @@ def _vector(row: dict[str, str], key: str) -> list[float]:
 TABLES = (
     Table(
         "two_link",
-        "sweeps/robustness_two_link.yaml",
+        "robustness_two_link",
         math.sqrt(0.05),
         0.05,
         _two_link_magnitude,
@@ -93,7 +95,7 @@ TABLES = (
     ),
     Table(
         "needle",
-        "sweeps/robustness_needle.yaml",
+        "robustness_needle",
         1e-3,
         None,
         _needle_magnitude,
@@ -170,10 +172,16 @@ def replace_between_markers(page: str, name: str, body: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     from mjcbf.app.cli import main as mjcbf_main
+    from mjcbf.scenario.shipped import shipped_sweeps
 
     ap = argparse.ArgumentParser(prog="python -m mjcbf.app.robustness", description=__doc__)
     ap.add_argument("--out", type=Path, default=Path("runs/sweeps"), help="sweep output root")
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "robustness.md", help="the page")
+    ap.add_argument(
+        "--doc",
+        type=Path,
+        default=Path("docs") / "robustness.md",
+        help="the page (default: docs/robustness.md, from the repository's folder)",
+    )
     ap.add_argument("--workers", type=int, default=None, help="parallel runs (default: cores)")
     ap.add_argument(
         "--only",
@@ -187,14 +195,14 @@ def main(argv: list[str] | None = None) -> int:
     for table in TABLES:
         if args.only and table.name not in args.only:
             continue
-        argv_sweep = ["sweep", str(ROOT / table.sweep), "--out", str(args.out)]
+        argv_sweep = ["sweep", str(shipped_sweeps()[table.sweep]), "--out", str(args.out)]
         if args.workers:
             argv_sweep += ["--workers", str(args.workers)]
         rc = mjcbf_main(argv_sweep)
         if rc != 0:
             print(f"robustness: {table.sweep} exited {rc}", file=sys.stderr)
             return rc
-        results = args.out / Path(table.sweep).stem / "results.csv"
+        results = args.out / table.sweep / "results.csv"
         with open(results, newline="") as fh:
             rows = list(csv.DictReader(fh))
         page = replace_between_markers(page, table.name, table_markdown(table, rows))

@@ -17,8 +17,15 @@ from mjcbf.systems.units import SignalUnits
 
 @dataclass(frozen=True)
 class BarrierValues:
-    h: np.ndarray  # (k,)
-    grad: np.ndarray  # (k, n) dh/dx
+    """A barrier's rows at one state.
+
+    Attributes:
+        h (numpy.ndarray): The values h, shape (k,) [the barrier's units].
+        grad (numpy.ndarray): Their gradients dh/dx, shape (k, n).
+    """
+
+    h: np.ndarray
+    grad: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -37,22 +44,53 @@ class BarrierDisplay:
 
 
 class Barrier(ABC):
-    """h(x) and dh/dx for a fixed number of rows ``n_rows`` (unused rows: h = +inf)."""
+    """h(x) and dh/dx for a fixed number of rows ``n_rows`` (unused rows: h = +inf).
+
+    A subclass sets ``n_rows`` and ``labels`` and implements ``evaluate``.
+
+    Attributes:
+        n_rows (int): The number of rows k.
+        labels (list[str]): A name per row, for figures and records.
+        sample_margin (float): The filter keeps h >= sample_margin at the control samples, a
+            margin for what happens between them [the barrier's units]; default 0.0 (h >= 0).
+    """
 
     n_rows: int
     labels: list[str]
-    #: the filter keeps h >= sample_margin at the control samples (0: h >= 0), a margin for
-    #: what happens between them; in the barrier's units
     sample_margin: float = 0.0
 
     @abstractmethod
-    def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues: ...
+    def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
+        """The rows' values and gradients at a state.
+
+        Args:
+            system: The system the barrier reads.
+            x: The state, shape (n,).
+
+        Returns:
+            h (k,) and dh/dx (k, n).
+        """
 
     def values(self, system: ControlAffineSystem, x: np.ndarray) -> np.ndarray:
-        """h (n_rows,) at x alone (the checks between control samples need no gradient);
-        barriers whose values come cheaper than their gradients override this."""
+        """The rows' values alone (the checks between control samples need no gradient);
+        barriers whose values come cheaper than their gradients override this.
+
+        Args:
+            system: The system the barrier reads.
+            x: The state, shape (n,).
+
+        Returns:
+            h, shape (n_rows,); by default ``evaluate(system, x).h``.
+        """
         return self.evaluate(system, x).h
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
-        """How figures show the rows, given the system's units (None: undeclared)."""
+        """How figures show the rows.
+
+        Args:
+            units: The system's units, or None when it declares none.
+
+        Returns:
+            The display; by default titled with the class name, no unit, linear.
+        """
         return BarrierDisplay(title=type(self).__name__)

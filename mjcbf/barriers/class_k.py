@@ -8,43 +8,91 @@ from typing import Any
 
 @dataclass(frozen=True)
 class LinearClassK:
-    """alpha(h) = gamma h [1/s]."""
+    """alpha(h) = gamma h.
 
-    gamma: float = 1.0
-
-    def __call__(self, h: Any) -> Any:
-        return self.gamma * h
-
-    def negated(self, h: Any) -> Any:
-        """-alpha(h) in one product ((-gamma) h is exactly -(gamma h))."""
-        return -self.gamma * h
-
-    def describe(self) -> str:
-        return f"linear(gamma={self.gamma:g})"
-
-
-@dataclass(frozen=True)
-class OddQuadraticClassK:
-    """alpha(h) = gamma h |h|: the paper's gamma h^2 for h >= 0, made odd.
-
-    The paper's gamma h^2 is positive for h < 0, so outside the safe set it would allow h to
-    keep decreasing. The odd extension agrees on the safe set and pushes back outside it.
+    Attributes:
+        gamma (float): The gain [1/s]; default 1.0.
     """
 
     gamma: float = 1.0
 
     def __call__(self, h: Any) -> Any:
+        """alpha(h).
+
+        Args:
+            h: The barrier values (a number or an array).
+
+        Returns:
+            gamma h, of the same shape.
+        """
+        return self.gamma * h
+
+    def negated(self, h: Any) -> Any:
+        """-alpha(h) in one product ((-gamma) h is exactly -(gamma h)).
+
+        Args:
+            h: The barrier values (a number or an array).
+
+        Returns:
+            -gamma h, of the same shape.
+        """
+        return -self.gamma * h
+
+    def describe(self) -> str:
+        """The function in words, for records and figures.
+
+        Returns:
+            ``"linear(gamma=...)"``.
+        """
+        return f"linear(gamma={self.gamma:g})"
+
+
+@dataclass(frozen=True)
+class OddQuadraticClassK:
+    """``alpha(h) = gamma h |h|``: the paper's gamma h^2 for h >= 0, made odd.
+
+    The paper's gamma h^2 is positive for h < 0, so outside the safe set it would allow h to
+    keep decreasing. The odd extension agrees on the safe set and pushes back outside it.
+
+    Attributes:
+        gamma (float): The gain [1/(s times h's unit)]; default 1.0.
+    """
+
+    gamma: float = 1.0
+
+    def __call__(self, h: Any) -> Any:
+        """alpha(h).
+
+        Args:
+            h: The barrier values (a number or an array).
+
+        Returns:
+            gamma h abs(h), of the same shape.
+        """
         return self.gamma * h * abs(h)
 
     def negated(self, h: Any) -> Any:
-        """-alpha(h)."""
+        """-alpha(h).
+
+        Args:
+            h: The barrier values (a number or an array).
+
+        Returns:
+            -gamma h abs(h), of the same shape.
+        """
         return -(self.gamma * h * abs(h))
 
     def describe(self) -> str:
+        """The function in words, for records and figures.
+
+        Returns:
+            ``"odd_quadratic(gamma=...)"``.
+        """
         return f"odd_quadratic(gamma={self.gamma:g})"
 
 
 ClassK = LinearClassK | OddQuadraticClassK
+"""An extended class-K function: :class:`LinearClassK` or :class:`OddQuadraticClassK`."""
 
 CLASS_K_TYPES: dict[str, type[LinearClassK] | type[OddQuadraticClassK]] = {
     "linear": LinearClassK,
@@ -53,7 +101,18 @@ CLASS_K_TYPES: dict[str, type[LinearClassK] | type[OddQuadraticClassK]] = {
 
 
 def make_class_k(name: str, gamma: float) -> ClassK:
-    """The class-K function a scenario's ``barrier.class_k`` names, with its gamma."""
+    """The class-K function a scenario's ``barrier.class_k`` names.
+
+    Args:
+        name: ``"linear"`` or ``"odd_quadratic"``.
+        gamma: Its gain (see the two classes for the unit).
+
+    Returns:
+        The class-K function.
+
+    Raises:
+        ValueError: ``name`` is not one of the two.
+    """
     try:
         return CLASS_K_TYPES[name](gamma)
     except KeyError:

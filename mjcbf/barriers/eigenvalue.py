@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 
 from mjcbf import accel
@@ -16,7 +18,7 @@ class EigenvalueBarrier(Barrier):
     """h_i = lambda_i(M(x)) - eps for every eigenvalue of M (paper eq. for C_i), any model.
 
     With phi = U S V^T (thin SVD, k = min(d, m) singular values) the eigenvalues of M, on
-    either side, are lambda_i = s_i^2, and their gradient is
+    either side, are lambda_i = s_i^2, and their gradient is::
 
         d lambda_i / dx_j = 2 s_i u_i^T (d phi / dx_j) v_i
 
@@ -28,8 +30,41 @@ class EigenvalueBarrier(Barrier):
     stays bounded by ||dphi/dx|| and the rows of all crossing eigenvalues are present together,
     which constrains every direction in which the smallest one could decrease.
 
-    ``n_task`` and ``n_input`` (d, m) may be given instead of ``system`` (the sizes of phi).
+    Three ways to call it, ``eps`` required in each::
+
+        EigenvalueBarrier(arm, eps=0.01)                     # sizes from the system
+        EigenvalueBarrier(2, 3, 0.01)                        # d, m, eps
+        EigenvalueBarrier(n_task=2, n_input=3, eps=0.01)
+
+    Args:
+        system: The system whose phi the barrier reads (its ``n_task`` and ``n_input`` give the
+            sizes), or the task dimension d as an int; default None: give ``n_task``.
+        n_input: The input dimension m (when ``system`` is not a system); default None.
+        eps: The smallest eigenvalue of M allowed, > 0 [the square of phi's unit, e.g.
+            m^2/rad^2 for an arm's position rows]: lambda_i >= eps, i.e. sigma_i >= sqrt(eps).
+            Required (no default).
+        n_task: The task dimension d (keyword only, when ``system`` is not given); default
+            None.
+
+    Raises:
+        TypeError: ``eps`` is missing, or neither a system nor both sizes are given.
+        ValueError: ``eps`` is not > 0.
+
+    Attributes:
+        eps (float): The threshold on the eigenvalues [the square of phi's unit].
+        side (str): ``"left"`` (M = phi phi^T, d < m) or ``"right"`` (M = phi^T phi).
+        n_rows (int): The number of rows, min(d, m).
+        labels (list[str]): ``lambda_1`` ... ``lambda_k``, ascending.
     """
+
+    @overload
+    def __init__(self, system: ControlAffineSystem, *, eps: float) -> None: ...
+
+    @overload
+    def __init__(self, system: int, n_input: int, eps: float) -> None: ...
+
+    @overload
+    def __init__(self, *, n_task: int, n_input: int, eps: float) -> None: ...
 
     def __init__(
         self,
@@ -48,7 +83,13 @@ class EigenvalueBarrier(Barrier):
             m = n_input
         if d is None or m is None:
             raise TypeError("EigenvalueBarrier needs a system, or n_task and n_input")
-        if eps is None or not eps > 0:
+        if eps is None:
+            raise TypeError(
+                "EigenvalueBarrier needs eps, the smallest eigenvalue of M allowed (> 0, in the "
+                "square of phi's unit), e.g. EigenvalueBarrier(arm, eps=0.01) for "
+                "sigma_min >= 0.1"
+            )
+        if not eps > 0:
             raise ValueError(f"eps must be > 0, got {eps}")
         self.eps = float(eps)
         self.side = gram_side(d, m)
@@ -57,9 +98,29 @@ class EigenvalueBarrier(Barrier):
         self._kernel = accel.compiled().eigenvalue_rows if accel.wanted(d, m) else None
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        """How figures show the rows: lambda_i = h_i + eps on a log axis.
+
+        Args:
+            units: The system's units, or None when it declares none.
+
+        Returns:
+            The display, in the square of phi's unit.
+        """
         return eigenvalue_display(self.eps, units)
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
+        """The rows and their exact gradients at a state.
+
+        Args:
+            system: The system (its ``phi_svd`` and ``compute_phi_derivatives``).
+            x: The state, shape (n,).
+
+        Returns:
+            h = lambda_i - eps, ascending, shape (k,) [phi's unit squared], and dh/dx (k, n).
+
+        Raises:
+            NotImplementedError: The system does not provide d phi/dx.
+        """
         u, s, vt = system.phi_svd(x)  # (d, k), (k,) descending, (k, m)
         dphi = system.compute_phi_derivatives(x)  # (n, d, m)
         if self._kernel is not None:  # the same in one compiled call (mjcbf.accel)
@@ -73,7 +134,15 @@ class EigenvalueBarrier(Barrier):
         return BarrierValues(h=h, grad=grad)
 
     def values(self, system: ControlAffineSystem, x: np.ndarray) -> np.ndarray:
-        """h = s_i^2 - eps from the singular values alone (ascending)."""
+        """The rows from the singular values alone.
+
+        Args:
+            system: The system (its ``compute_phi``).
+            x: The state, shape (n,).
+
+        Returns:
+            h = s_i^2 - eps, ascending, shape (k,).
+        """
         s = singular_values(system.compute_phi(x))[::-1]
         return s * s - self.eps
 

@@ -19,8 +19,25 @@ from mjcbf.systems.units import SignalUnits, joined
 
 class StateLimitBarrier(Barrier):
     """Rows ``x_i - (lo_i + margin) >= 0`` and ``(hi_i - margin) - x_i >= 0`` for the finite
-    ``lower`` / ``upper`` entries (n,) each; ``margin`` in the state's units (>= 0, less than
-    half of every finite range)."""
+    ``lower`` / ``upper`` entries, joint by joint, lower side first.
+
+    Args:
+        lower: The lower bounds, shape (n,) [the state's units]; -inf where unbounded.
+        upper: The upper bounds, shape (n,) [the state's units]; +inf where unbounded.
+        margin: How far inside each bound the rows keep the state [the state's units], >= 0
+            and less than half of every finite range; default 0.0.
+        names: A name per state entry, for the row labels (``<name>_lower``,
+            ``<name>_upper``); default None: ``x1``, ``x2``, ...
+
+    Raises:
+        ModelError: The bounds are not two vectors of one length, ``margin`` is negative, or
+            a range leaves no room inside the margin.
+
+    Attributes:
+        n_rows (int): The number of finite bounds.
+        labels (list[str]): A label per row.
+        margin (float): The margin [the state's units].
+    """
 
     def __init__(
         self,
@@ -65,17 +82,45 @@ class StateLimitBarrier(Barrier):
     def for_system(
         cls, system: ControlAffineSystem, margin: float = 0.0
     ) -> StateLimitBarrier | None:
-        """The rows of ``system.state_limits()`` (None when the system has no limits)."""
+        """The rows of a system's own state bounds (``system.state_limits()``).
+
+        Args:
+            system: The system; its ``state_names()`` label the rows.
+            margin: As for the constructor [the state's units]; default 0.0.
+
+        Returns:
+            The barrier, or None when the system has no bounds.
+
+        Raises:
+            ModelError: A range leaves no room inside the margin.
+        """
         limits = system.state_limits()
         if limits is None:
             return None
         return cls(limits[0], limits[1], margin, system.state_names())
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        """How figures show the rows: titled with the margin, in the state's units.
+
+        Args:
+            units: The system's units, or None when it declares none.
+
+        Returns:
+            The display.
+        """
         unit = None if units is None else joined(units.state[i] for i in self._index)
         margin = f"margin {self.margin:g}" + (f" {unit}" if unit else "")
         return BarrierDisplay(title=f"state ranges ({margin})", unit=unit or None)
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
+        """The rows at a state (constant gradients +-e_i).
+
+        Args:
+            system: The system (unused: the rows read x alone).
+            x: The state, shape (n,).
+
+        Returns:
+            h (n_rows,) [the state's units] and dh/dx (n_rows, n) (read-only).
+        """
         h = self._sign * np.asarray(x, dtype=float)[self._index] + self._offset
         return BarrierValues(h=h, grad=self._grad)

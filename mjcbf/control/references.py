@@ -14,12 +14,29 @@ Reference = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
 @dataclass(frozen=True)
 class Waypoint:
-    target: np.ndarray  # task-space target (d,)
-    until: float  # end time of this task [s]
+    """One target of a :class:`WaypointReference`.
+
+    Attributes:
+        target (numpy.ndarray): The task-space target, shape (d,) [task units].
+        until (float): When this target ends [s] (the next one starts).
+    """
+
+    target: np.ndarray
+    until: float
 
 
 class WaypointReference:
-    """Piecewise-constant targets: target k holds until its ``until`` time (the last one after)."""
+    """Piecewise-constant targets: target k holds until its ``until`` time (the last one after).
+
+    Args:
+        waypoints: The waypoints, their ``until`` times increasing.
+
+    Raises:
+        ValueError: ``waypoints`` is empty.
+
+    Attributes:
+        waypoints (list[Waypoint]): The waypoints.
+    """
 
     def __init__(self, waypoints: Sequence[Waypoint]) -> None:
         if not waypoints:
@@ -33,14 +50,30 @@ class WaypointReference:
         self._zero.flags.writeable = False
 
     def segment(self, t: float) -> int:
-        """Index of the active waypoint at time t [s]."""
+        """The active waypoint.
+
+        Args:
+            t: The time [s].
+
+        Returns:
+            Its index (the last one after the last ``until``).
+        """
         return min(bisect.bisect_right(self._ends, t), len(self.waypoints) - 1)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reference at a time.
+
+        Args:
+            t: The time [s].
+
+        Returns:
+            (z_ref (d,), zdot_ref = 0 (d,)), both read-only.
+        """
         return self._targets[self.segment(t)], self._zero
 
     @property
     def targets(self) -> np.ndarray:
+        """All targets, shape (number of waypoints, d), read-only."""
         return self._targets
 
 
@@ -48,7 +81,24 @@ class PathReference:
     """A polyline in the plane followed at constant speed, with a fixed reference orientation.
 
     z_ref(t) = (x(t), y(t), theta_ref) and zdot_ref = (vx, vy, 0): the needle's suturing path.
-    Before ``start_time`` [s] it holds the first point; after the end it holds the last.
+    Before ``start_time`` it holds the first point; after the end it holds the last.
+
+    Args:
+        points: The polyline's (x, y) points [m], shape (p, 2), p >= 2.
+        speed: The speed along it [m/s], > 0.
+        orientation: The fixed reference orientation theta_ref [rad].
+        start_time: When the motion starts [s]; default 0.0.
+
+    Raises:
+        ValueError: Fewer than two (x, y) points, or ``speed`` not > 0.
+
+    Attributes:
+        points (numpy.ndarray): The points [m], shape (p, 2).
+        speed (float): The speed [m/s].
+        orientation (float): theta_ref [rad].
+        start_time (float): The start [s].
+        length (float): The polyline's length [m].
+        end_time (float): When the last point is reached [s].
     """
 
     def __init__(self, points, speed: float, orientation: float, start_time: float = 0.0):
@@ -67,6 +117,14 @@ class PathReference:
         self.end_time = self.start_time + self.length / self.speed
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reference at a time.
+
+        Args:
+            t: The time [s].
+
+        Returns:
+            (z_ref = (x, y, theta_ref) [m, m, rad], zdot_ref = (vx, vy, 0) [m/s, m/s, rad/s]).
+        """
         s = (t - self.start_time) * self.speed
         if s <= 0.0:
             p, v = self.points[0], np.zeros(2)
@@ -79,6 +137,13 @@ class PathReference:
         return np.array([p[0], p[1], self.orientation]), np.array([v[0], v[1], 0.0])
 
     def sample(self, n: int = 400) -> np.ndarray:
-        """Points (n, 3) along the whole path, for plots and videos."""
+        """Points along the whole path, for plots and videos.
+
+        Args:
+            n: How many, evenly spaced in time; default 400.
+
+        Returns:
+            z_ref at each, shape (n, 3).
+        """
         ts = np.linspace(self.start_time, self.end_time, n)
         return np.array([self(t)[0] for t in ts])

@@ -1,14 +1,15 @@
 """Exact answers to the filter's small QPs from a certified guess of the active set.
 
-Problem form (as in ``mjcbf.qp``):  min 1/2 x^T H x + g^T x  s.t.  C x >= l,  lb <= x <= ub,
-with H positive definite. Bounds are rows too here: A = [C; I; -I], b = [l; lb; -ub] (finite
-bounds only). For a guess W of the rows that hold with equality at the optimum, the candidate is
-the solution of one linear KKT system,
+Problem form (as in ``mjcbf.qp``):
+``min 1/2 x^T H x + g^T x  s.t.  C x >= l,  lb <= x <= ub``, with H positive definite. Bounds
+are rows too here: ``A = [C; I; -I]``, ``b = [l; lb; -ub]`` (finite bounds only). For a guess
+W of the rows that hold with equality at the optimum, the candidate is
+the solution of one linear KKT system::
 
     [ H    -A_W^T ] [ x   ]   [ -g  ]
-    [ A_W   0     ] [ lam ] = [ b_W ],
+    [ A_W   0     ] [ lam ] = [ b_W ]
 
-and it *is* the optimum exactly when every row holds (A x >= b) and every multiplier is
+and it is the optimum exactly when every row holds (A x >= b) and every multiplier is
 non-negative (lam >= 0): the KKT conditions, necessary and sufficient for a strictly convex QP.
 Both are checked on every candidate, so an answer is never a guess, only the way to it is.
 
@@ -33,21 +34,34 @@ from scipy.linalg import lapack
 from mjcbf.qp import INF, QpSolution, QpSolver
 
 
-def _project_2(H: np.ndarray, v0: float, v1: float, a: np.ndarray, b: float):
-    """project_onto_row for two inputs, in plain floats; v = (v0, v1)."""
-    (h00, h01), (h10, h11) = H.tolist()
-    return project_2(h00, h01, h10, h11, v0, v1, a, b)
+def project_2_floats(
+    h00: float,
+    h01: float,
+    h10: float,
+    h11: float,
+    v0: float,
+    v1: float,
+    a0: float,
+    a1: float,
+    gap: float,
+) -> tuple[float, float] | None:
+    """:func:`project_onto_row` for two inputs, in plain floats, for a violated row.
 
+    Args:
+        h00: ``H[0, 0]``.
+        h01: ``H[0, 1]``.
+        h10: ``H[1, 0]``.
+        h11: ``H[1, 1]``.
+        v0: ``v[0]``.
+        v1: ``v[1]``.
+        a0: ``a[0]``.
+        a1: ``a[1]``.
+        gap: ``b - a.v``, > 0 (the row is violated at v).
 
-def project_2(
-    h00: float, h01: float, h10: float, h11: float, v0: float, v1: float, a: np.ndarray, b: float
-):
-    """project_onto_row for two inputs with H = [[h00, h01], [h10, h11]] and v = (v0, v1)
-    given as floats."""
-    a0, a1 = a.tolist()
-    gap = b - (a0 * v0 + a1 * v1)
-    if not gap > 0.0:
-        return np.array((v0, v1)) if gap <= 0.0 else None  # NaN gap: None
+    Returns:
+        ``(u0, u1)``, or None where H is not positive definite along a or the answer is not
+        finite.
+    """
     det = h00 * h11 - h01 * h10
     if not (det > 0.0 and h00 > 0.0):  # not positive definite (or NaN)
         return None
@@ -57,17 +71,61 @@ def project_2(
         return None
     k = gap / aw
     u0, u1 = v0 + k * w0, v1 + k * w1
-    return np.array((u0, u1)) if math.isfinite(u0 + u1) else None
+    return (u0, u1) if math.isfinite(u0 + u1) else None
 
 
-def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
-    """argmin_u (u - v)^T H (u - v)  s.t.  a.u >= b, for H positive definite:
+def project_2(
+    h00: float, h01: float, h10: float, h11: float, v0: float, v1: float, a: np.ndarray, b: float
+) -> np.ndarray | None:
+    """:func:`project_onto_row` for two inputs with ``H = [[h00, h01], [h10, h11]]`` and
+    ``v = (v0, v1)`` given as floats.
 
-        u = v + max(0, b - a.v) / (a.H^-1 a) H^-1 a.
+    Args:
+        h00: ``H[0, 0]``.
+        h01: ``H[0, 1]``.
+        h10: ``H[1, 0]``.
+        h11: ``H[1, 1]``.
+        v0: ``v[0]``.
+        v1: ``v[1]``.
+        a: The row (2,).
+        b: Its bound.
 
-    Plain float arithmetic for two inputs (the planar arm: ~2 us, against ~10 us through
-    numpy's small-array calls), LAPACK otherwise. None where H is not positive definite along a
-    or the answer is not finite.
+    Returns:
+        u (2,) (v itself where the row holds), or None where the row or the answer is not finite
+        or H is not positive definite along a.
+    """
+    a0, a1 = a.tolist()
+    gap = b - (a0 * v0 + a1 * v1)
+    if not gap > 0.0:
+        return np.array((v0, v1)) if gap <= 0.0 else None  # NaN gap: None
+    u = project_2_floats(h00, h01, h10, h11, v0, v1, a0, a1, gap)
+    return None if u is None else np.array(u)
+
+
+def _project_2(H: np.ndarray, v0: float, v1: float, a: np.ndarray, b: float):
+    """project_onto_row for two inputs, in plain floats; v = (v0, v1)."""
+    (h00, h01), (h10, h11) = H.tolist()
+    return project_2(h00, h01, h10, h11, v0, v1, a, b)
+
+
+def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float) -> np.ndarray | None:
+    """The closest input to v in the metric H that meets one row::
+
+        argmin_u (u - v)^T H (u - v)  s.t.  a.u >= b,  i.e.
+        u = v + max(0, b - a.v) / (a.H^-1 a) H^-1 a
+
+    Plain float arithmetic for two inputs (numpy's small-array calls cost about 1 us each),
+    LAPACK otherwise.
+
+    Args:
+        H: The metric (m, m), symmetric positive definite.
+        v: The point to project (m,).
+        a: The row (m,).
+        b: Its bound.
+
+    Returns:
+        u (m,) (a copy of v where the row holds), or None where H is not positive definite
+        along a, or the row or the answer is not finite.
     """
     if v.shape[0] == 2:
         v0, v1 = v.tolist()
@@ -83,8 +141,18 @@ def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float):
     return u if math.isfinite(float(u.sum())) else None
 
 
-def minimize_one_row(H: np.ndarray, g: np.ndarray, c: np.ndarray, l: float):
-    """argmin_x 1/2 x^T H x + g^T x  s.t.  c.x >= l (the QP form of ``project_onto_row``)."""
+def minimize_one_row(H: np.ndarray, g: np.ndarray, c: np.ndarray, l: float) -> np.ndarray | None:
+    """The QP form of :func:`project_onto_row`: ``argmin_x 1/2 x^T H x + g^T x  s.t.  c.x >= l``.
+
+    Args:
+        H: Cost matrix (n, n), symmetric positive definite.
+        g: Linear cost (n,).
+        c: The row (n,).
+        l: Its bound.
+
+    Returns:
+        x (n,), or None where H is not positive definite or the answer is not finite.
+    """
     if g.shape[0] == 2:
         (h00, h01), (h10, h11) = H.tolist()
         g0, g1 = g.tolist()
@@ -105,18 +173,29 @@ class ActiveSetGuess:
     H must be positive definite (the filter's QPs are, by their regularization): only then are
     the KKT conditions sufficient.
 
-    ``tolerance`` is relative to max(1, |g|, the largest row demand) (the normalized filter QPs
-    are O(1)): a row holds if A x >= b - tol, a multiplier counts as non-negative if
-    lam >= -tol.
-
     Layout, chosen so that a guess costs a handful of array operations (each ~1 us here):
-    the constraints are kept as A_aug = [A | -b], so the margins of all of them are one product
-    A_aug @ [x; 1]; the KKT system carries that 1 as an extra unknown t (equation t = 1), which
-    makes its right-hand side a constant:
+    the constraints are kept as ``A_aug = [A, -b]``, so the margins of all of them are one
+    product ``A_aug @ [x; 1]``; the KKT system carries that 1 as an extra unknown t (equation
+    t = 1), which makes its right-hand side a constant::
 
         [ H     g   -A_W^T ] [ x   ]   [ 0 ]
         [ 0     1    0     ] [ t   ] = [ 1 ]
         [ A_W  -b_W  0     ] [ lam ]   [ 0 ]
+
+    Args:
+        n: Number of variables.
+        n_rows: Number of inequality rows.
+        max_guesses: Guesses per QP: the remembered active set, then primal-dual updates.
+            Default 3.
+        tolerance: Relative to ``max(1, max|g|, the largest row demand)`` (the normalized
+            filter QPs are O(1)): a row holds if ``A x >= b - tol``, a multiplier counts as
+            non-negative if ``lam >= -tol``. Default 1e-11.
+
+    Attributes:
+        H: The cost matrix where this solver keeps it (n, n): a caller that builds its problem
+            in it (and passes it) saves a copy.
+        C: The rows' variable part where this solver keeps it (n_rows, n), likewise.
+        certified: QPs answered here.
     """
 
     def __init__(self, n: int, n_rows: int, max_guesses: int = 3, tolerance: float = 1e-11) -> None:
@@ -136,8 +215,8 @@ class ActiveSetGuess:
         self._K[n, n] = 1.0
         self._rhs = np.zeros(2 * n + 1)
         self._rhs[n] = 1.0
-        #: The cost matrix and the rows' variable part where this solver keeps them. A caller
-        #: that builds its problem in these arrays (and passes them) saves their copies.
+        # The cost matrix and the rows' variable part where this solver keeps them. A caller
+        # that builds its problem in these arrays (and passes them) saves their copies.
         self.H = self._K[:n, :n]
         self.C = self._store[:n_rows, :n]
         self.certified = 0  # QPs answered here
@@ -176,7 +255,15 @@ class ActiveSetGuess:
         self._rows = None
 
     def remember(self, x: np.ndarray, C, l, lb, ub) -> None:
-        """Seed the next guess with the constraints tight at x (another solver's answer)."""
+        """Seed the next guess with the constraints tight at x (another solver's answer).
+
+        Args:
+            x: The answer (n,).
+            C: Its QP's rows (n_rows, n).
+            l: Their bounds (n_rows,).
+            lb: Its lower bounds on x (n,), or None.
+            ub: Its upper bounds on x (n,), or None.
+        """
         self._load(C, l, lb, ub)
         margin = self._A @ np.append(x[: self.n], 1.0)
         rows = np.flatnonzero(margin <= 1e-7 * max(1.0, float(l.max(initial=0.0))))
@@ -192,8 +279,20 @@ class ActiveSetGuess:
         ub: np.ndarray | None = None,
         count: bool = True,
     ) -> np.ndarray | None:
-        """The exact minimizer, or None where no guess was certified (``count``: add a
-        certification to ``certified``)."""
+        """The exact minimizer, where a guess is certified by the KKT conditions.
+
+        Args:
+            H: Cost matrix (n, n), positive definite.
+            g: Linear cost (n,).
+            C: Rows (n_rows, n).
+            l: Row bounds (n_rows,).
+            lb: Lower bounds on x (n,), or None. Default None.
+            ub: Upper bounds on x (n,), or None. Default None.
+            count: Whether a certified answer adds one to ``certified``. Default True.
+
+        Returns:
+            x (n,), or None where no guess was certified.
+        """
         self._load(C, l, lb, ub)
         A, n, K = self._A, self.n, self._K
         if H is not self.H:
@@ -244,13 +343,25 @@ class GuessThenSolve(QpSolver):
     is then polished: the KKT solution of its active set, certified, is the exact optimum (the
     solver's own last bits depend on its buffers' memory alignment, so this also makes a run
     reproducible bit for bit).
+
+    Args:
+        fallback: The solver for the QPs the first stage leaves; its size is this solver's.
+        max_guesses: Guesses of :class:`ActiveSetGuess` per QP. Default 3.
+        first: ``"daqp"`` (default: native DAQP where installed, else the certified guess), a
+            solver of the same size, or None (the certified guess).
+
+    Attributes:
+        fallback: The wrapped solver.
+        first: The first stage's solver, or None (the certified guess).
+        guess: The :class:`ActiveSetGuess` (first stage without DAQP; polishes the fallback's
+            answers).
+        first_solves: QPs the first stage answered.
+        fallback_solves: QPs that went to the fallback.
     """
 
     def __init__(
         self, fallback: QpSolver, max_guesses: int = 3, first: QpSolver | None | str = "daqp"
     ) -> None:
-        """``first``: "daqp" (native DAQP where installed), a solver of the same shape, or None
-        (the certified guess)."""
         super().__init__(fallback.n, fallback.n_rows, fallback.box)
         self.fallback = fallback
         self.name = fallback.name
@@ -260,6 +371,7 @@ class GuessThenSolve(QpSolver):
         self.fallback_solves = 0
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        """See :meth:`mjcbf.qp.QpSolver.solve`: the first stage, else the fallback, polished."""
         t0 = time.perf_counter()
         if self.first is not None:
             sol = self.first.solve(H, g, C, l, lb, ub)
@@ -283,7 +395,13 @@ class GuessThenSolve(QpSolver):
         sol.solve_time_s = time.perf_counter() - t0
         return sol
 
+    def like(self, n: int, n_rows: int, box: bool) -> GuessThenSolve:
+        """The same two stages for another size (the fallback's ``like``)."""
+        first = self.first if self.first is None else "daqp"
+        return GuessThenSolve(self.fallback.like(n, n_rows, box), self.guess.max_guesses, first)
+
     def settings_summary(self) -> dict:
+        """The fallback's settings, with the first stage's and its counts."""
         first = self.first.settings_summary() if self.first is not None else "certified guess"
         return {
             **self.fallback.settings_summary(),

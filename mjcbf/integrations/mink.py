@@ -37,15 +37,35 @@ _SCALAR = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 class SingularityLimit(mink.Limit):
     """Keeps every eigenvalue of J^T J of a frame above ``eps`` inside ``mink.solve_ik``.
 
-    ``frame_name``/``frame_type``: the frame, as mink's ``FrameTask`` names it (``"site"``,
-    ``"body"``: its origin, ``"geom"``: its centre). ``eps`` [task units^2 per rad^2, e.g.
-    m^2/rad^2]: the least eigenvalue kept, i.e. sigma_min >= sqrt(eps). ``gamma`` [1/s]: the
-    class-K gain, how fast the margin may shrink. ``components``: the Jacobian rows (world
-    frame; default all six, the rows a ``FrameTask`` uses).
-
     The joints are the hinge and slide joints on the chain from the world to the frame; a
-    ball or free joint on that chain is refused (ModelError). Joints off the chain get zero
-    columns in G.
+    ball or free joint on that chain is refused. Joints off the chain get zero columns in G.
+
+    Args:
+        model: The MuJoCo model mink's ``Configuration`` holds.
+        frame_name: The frame's name, as mink's ``FrameTask`` names it.
+        frame_type: ``"site"``, ``"body"`` (its origin) or ``"geom"`` (its centre); default
+            ``"site"``.
+        eps: The least eigenvalue kept, > 0 [task units^2 per rad^2, e.g. m^2/rad^2], i.e.
+            sigma_min >= sqrt(eps). Required: the default None is refused.
+        gamma: The class-K gain, how fast the margin may shrink [1/s], > 0; default 1.0.
+        components: The Jacobian rows (world frame), as for :class:`MujocoArm` (keyword
+            only); default all six, ``("x", "y", "z", "rx", "ry", "rz")``, the rows a
+            ``FrameTask`` uses.
+
+    Raises:
+        ModelError: ``eps`` or ``gamma`` not > 0 (or ``eps`` missing), an unknown frame or
+            frame type, or a ball or free joint on the chain to the frame.
+
+    Attributes:
+        model (mujoco.MjModel): The model.
+        arm (MujocoArm): The arm of the frame's chain and the chosen rows.
+        barrier (EigenvalueBarrier): The barrier on its Jacobian.
+        eps (float): The threshold [task units^2 per rad^2].
+        gamma (float): The class-K gain [1/s].
+        frame_name (str): The frame's name.
+        frame_type (str): Its type.
+        h (numpy.ndarray): The barrier values h_i = lambda_i - eps at the last configuration
+            asked for (NaN before the first).
     """
 
     def __init__(
@@ -74,11 +94,18 @@ class SingularityLimit(mink.Limit):
         self.frame_name, self.frame_type = frame_name, frame_type
         self._columns = self.arm.dof_adr
         self._G = np.zeros((self.barrier.n_rows, model.nv))
-        #: the barrier values h_i = lambda_i - eps at the last configuration asked for
         self.h = np.full(self.barrier.n_rows, np.nan)
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float):
-        """G dq <= h for mink's displacement dq (= velocity * dt)."""
+        """The rows G dq <= h for mink's displacement dq (= velocity times dt).
+
+        Args:
+            configuration: mink's configuration (its ``q`` is read).
+            dt: The integration step [s].
+
+        Returns:
+            ``mink.Constraint`` with G (k, nv) and h (k,).
+        """
         x = configuration.q[self.arm.qpos_adr]
         values = self.barrier.evaluate(self.arm, x)
         self.h = values.h
@@ -87,7 +114,14 @@ class SingularityLimit(mink.Limit):
         return mink.Constraint(G=G, h=(self.gamma * dt) * values.h)
 
     def sigma_min(self, configuration: mink.Configuration) -> float:
-        """The frame Jacobian's smallest singular value at ``configuration``."""
+        """The frame Jacobian's smallest singular value.
+
+        Args:
+            configuration: mink's configuration (its ``q`` is read).
+
+        Returns:
+            sigma_min [task units per rad].
+        """
         return float(self.arm.phi_svd(configuration.q[self.arm.qpos_adr])[1][-1])
 
 

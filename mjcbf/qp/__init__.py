@@ -1,40 +1,31 @@
-"""QP backends behind one interface, chosen by name (``filter.solver``).
+"""QP backends behind one interface and one registry, chosen by name (``filter.solver``).
 
 ``proxsuite`` (default): ProxSuite's dense QP, one object per filter, initialized once, then
 updated and warm-started each step. ``daqp``: DAQP called natively (a dual active-set method,
 exact on its final working set; the filter's first answer by default, see
 ``mjcbf.filter.active_set``). ``qpsolvers:<backend>``: any backend of the qpsolvers library,
-with the tight settings of ``BACKEND_SETTINGS``. One module per backend.
+with the tight settings of ``BACKEND_SETTINGS``. One module per backend; each registers its
+factory with :func:`register_solver`, as a new backend does::
+
+    class MySolver(mjcbf.QpSolver):
+        name = "mine"
+
+        def solve(self, H, g, C, l, lb=None, ub=None):
+            ...
+
+    mjcbf.qp.register_solver("mine", MySolver)  # then filter.solver: mine
+
+A backend object can also be given to :class:`~mjcbf.filter.SafetyFilter` directly.
 """
 
 from __future__ import annotations
 
 from mjcbf.exceptions import QpError
-from mjcbf.qp.base import INF, QpSolution, QpSolver
+from mjcbf.qp.base import INF, QpSolution, QpSolver, SolverFactory
 from mjcbf.qp.daqp_backend import DaqpSolver
 from mjcbf.qp.proxsuite_backend import ProxsuiteSolver
 from mjcbf.qp.qpsolvers_backend import BACKEND_SETTINGS, QpsolversSolver
-
-
-def solver_names() -> list[str]:
-    """Names accepted by make_solver."""
-    import qpsolvers
-
-    return ["proxsuite", "daqp"] + [f"qpsolvers:{s}" for s in sorted(qpsolvers.available_solvers)]
-
-
-def make_solver(name: str, n: int, n_rows: int, box: bool) -> QpSolver:
-    """'proxsuite' (default, reused dense QP), 'daqp' (native) or 'qpsolvers:<backend>', for
-    problems of ``n`` variables, ``n_rows`` inequality rows and (``box``) bounds on the
-    variables."""
-    if name == "proxsuite":
-        return ProxsuiteSolver(n, n_rows, box)
-    if name == "daqp":
-        return DaqpSolver(n, n_rows, box)
-    if name.startswith("qpsolvers:"):
-        return QpsolversSolver(n, n_rows, box, name.split(":", 1)[1])
-    raise QpError(f"unknown solver '{name}'; allowed: {solver_names()}")
-
+from mjcbf.qp.registry import make_solver, register_solver, solver_factory, solver_names
 
 __all__ = [
     "BACKEND_SETTINGS",
@@ -45,6 +36,9 @@ __all__ = [
     "QpSolution",
     "QpSolver",
     "QpsolversSolver",
+    "SolverFactory",
     "make_solver",
+    "register_solver",
+    "solver_factory",
     "solver_names",
 ]

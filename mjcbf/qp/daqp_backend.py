@@ -12,8 +12,9 @@ import time
 import numpy as np
 
 from mjcbf.qp.base import INF, QpSolution, QpSolver
+from mjcbf.qp.registry import register_solver
 
-#: DAQP's exit flags (daqp.h)
+#: DAQP's exit flags (``daqp.h``) and the status each is reported as
 EXIT_STATUS = {
     1: "solved",
     2: "solved_soft",
@@ -27,11 +28,19 @@ EXIT_STATUS = {
 
 
 class DaqpSolver(QpSolver):
-    """DAQP on min 1/2 x^T H x + g^T x s.t. C x >= l, lb <= x <= ub.
+    """DAQP on ``min 1/2 x^T H x + g^T x  s.t.  C x >= l,  lb <= x <= ub``.
 
-    ``primal_tol``: how far a constraint may be violated before DAQP adds it to the working set
-    (on the filter's normalized QPs, O(1) data). At 1e-11 its answers agree with the exact KKT
-    solutions of mjcbf's certified active-set guess to 1e-12 (UR5e, Panda) and 4e-11 (needle).
+    Args:
+        n: Number of variables.
+        n_rows: Number of inequality rows ``C x >= l``.
+        box: Whether the problems have bounds ``lb <= x <= ub``.
+        primal_tol: How far a constraint may be violated before DAQP adds it to the working set
+            [the problem's units; the filter's normalized QPs are O(1)]. Default 1e-11: there
+            its answers agree with the exact KKT solutions of mjcbf's certified active-set
+            guess to 1e-12 (UR5e, Panda) and 4e-11 (needle).
+
+    Raises:
+        ImportError: DAQP is not installed.
     """
 
     name = "daqp"
@@ -48,6 +57,7 @@ class DaqpSolver(QpSolver):
         self._sense = np.zeros(n + n_rows, dtype=np.int32)
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        """See :meth:`mjcbf.qp.QpSolver.solve`."""
         n = self.n
         lower, upper = self._lower, self._upper
         if lb is not None and ub is not None:
@@ -68,5 +78,13 @@ class DaqpSolver(QpSolver):
             x, int(exitflag) == 1, status, int(info["iterations"]), time.perf_counter() - t0
         )
 
+    def like(self, n: int, n_rows: int, box: bool) -> DaqpSolver:
+        """A fresh DAQP solver with this one's tolerance for another size."""
+        return DaqpSolver(n, n_rows, box, primal_tol=self.primal_tol)
+
     def settings_summary(self) -> dict:
+        """The name and the primal tolerance, for metrics."""
         return {"name": self.name, "primal_tol": self.primal_tol}
+
+
+register_solver("daqp", DaqpSolver, replace=True)

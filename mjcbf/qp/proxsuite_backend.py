@@ -7,10 +7,11 @@ import time
 import numpy as np
 
 from mjcbf.qp.base import INF, QpSolution, QpSolver
+from mjcbf.qp.registry import register_solver
 
 
 class ProxsuiteSolver(QpSolver):
-    """ProxSuite dense QP, reused across steps.
+    """ProxSuite's dense QP, one object initialized once, then updated and warm-started.
 
     Tolerances follow what agreed with an exact active-set solver to 1e-6 on these small
     problems: eps_abs 1e-9, eps_rel 0, duality-gap check at 1e-9. The first solve is cold (a
@@ -19,12 +20,26 @@ class ProxsuiteSolver(QpSolver):
     With box constraints, ProxSuite's default infeasibility tolerances (1e-4) declared about 3 %
     of feasible warm-started problems PRIMAL_INFEASIBLE; they are tightened to 1e-10, and a
     warm-started solve that still fails is retried once, cold, on a fresh QP object.
+
+    Args:
+        n: Number of variables.
+        n_rows: Number of inequality rows ``C x >= l``.
+        box: Whether the problems have bounds ``lb <= x <= ub``.
+        eps_abs: Absolute tolerance on the primal and dual residuals and the duality gap [the
+            problem's units]. Default 1e-9.
+
+    Attributes:
+        max_iter: Iteration limit of every solve: 1000 (ProxSuite's default of 10000 takes
+            about 10 s on these problems when a solve cannot converge; the shipped scenarios
+            need at most about 20).
+        eps_abs: The absolute tolerance.
+
+    Raises:
+        ImportError: ProxSuite is not installed.
     """
 
     name = "proxsuite"
 
-    #: Iteration limit (ProxSuite's default is 10000, about 10 s on these problems when a solve
-    #: cannot converge). The shipped scenarios need at most ~20; 1000 leaves a wide margin.
     max_iter = 1000
 
     def __init__(self, n: int, n_rows: int, box: bool, eps_abs: float = 1e-9) -> None:
@@ -52,6 +67,7 @@ class ProxsuiteSolver(QpSolver):
         return qp
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        """See :meth:`mjcbf.qp.QpSolver.solve`; the first call is cold, later ones warm."""
         qp = self._qp
         box = {}
         if self.box:
@@ -90,7 +106,12 @@ class ProxsuiteSolver(QpSolver):
             solve_time_s=elapsed,
         )
 
+    def like(self, n: int, n_rows: int, box: bool) -> ProxsuiteSolver:
+        """A fresh ProxSuite solver with this one's tolerance for another size."""
+        return ProxsuiteSolver(n, n_rows, box, eps_abs=self.eps_abs)
+
     def settings_summary(self) -> dict:
+        """The name, the tolerances and the warm start, for metrics."""
         return {
             "name": self.name,
             "eps_abs": self.eps_abs,
@@ -98,3 +119,6 @@ class ProxsuiteSolver(QpSolver):
             "check_duality_gap": True,
             "warm_start": True,
         }
+
+
+register_solver("proxsuite", ProxsuiteSolver, replace=True)  # (replace: safe to reload)

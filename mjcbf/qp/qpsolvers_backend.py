@@ -38,8 +38,23 @@ BACKEND_SETTINGS: dict[str, dict] = {
 
 
 class QpsolversSolver(QpSolver):
-    """Any backend of the qpsolvers library, by its name (daqp, quadprog, osqp, clarabel, ...),
-    with the tight settings of ``BACKEND_SETTINGS`` where the defaults are too loose."""
+    """Any backend of the qpsolvers library, by its name, with the tight settings of
+    ``BACKEND_SETTINGS`` where the defaults are too loose (selected as ``"qpsolvers:<backend>"``).
+
+    Args:
+        n: Number of variables.
+        n_rows: Number of inequality rows ``C x >= l``.
+        box: Whether the problems have bounds ``lb <= x <= ub``.
+        backend: The qpsolvers backend (``"daqp"``, ``"quadprog"``, ``"osqp"``, ``"clarabel"``,
+            ...).
+
+    Attributes:
+        backend: The qpsolvers backend's name.
+        settings: The keyword arguments passed to every solve.
+
+    Raises:
+        QpError: ``backend`` is not installed.
+    """
 
     def __init__(self, n: int, n_rows: int, box: bool, backend: str) -> None:
         super().__init__(n, n_rows, box)
@@ -64,6 +79,11 @@ class QpsolversSolver(QpSolver):
             self._csc = csc_matrix
 
     def solve(self, H, g, C, l, lb=None, ub=None) -> QpSolution:
+        """See :meth:`mjcbf.qp.QpSolver.solve`.
+
+        Raises:
+            QpError: The backend raised (its exception is chained).
+        """
         t0 = time.perf_counter()
         G = -C
         if self._csc is not None:
@@ -78,5 +98,10 @@ class QpsolversSolver(QpSolver):
         x = np.array(sol.x) if ok else np.full(self.n, np.nan)
         return QpSolution(x, ok, "solved" if ok else "not_found", -1, elapsed)
 
+    def like(self, n: int, n_rows: int, box: bool) -> QpsolversSolver:
+        """A fresh solver of the same qpsolvers backend for another size."""
+        return QpsolversSolver(n, n_rows, box, self.backend)
+
     def settings_summary(self) -> dict:
+        """The name and the settings passed to the backend, for metrics."""
         return {"name": self.name, **self.settings}

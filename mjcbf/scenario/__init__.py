@@ -1,8 +1,16 @@
 """Scenario files: the declared keys, reading and validating, the case registry, and building a
-validated scenario into the library's objects (:func:`build`)."""
+validated scenario into the library's objects (:func:`build`).
+
+:func:`build` and :class:`Setup` load on first use: reading scenario files and the case
+registry never imports the filter, the QP backends or SciPy (``mjcbf``'s startup relies on it).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 from mjcbf.scenario.barrier_types import BarrierType
-from mjcbf.scenario.build import Setup, build
 from mjcbf.scenario.case import Case
 from mjcbf.scenario.loader import (
     apply_overrides,
@@ -27,6 +35,12 @@ from mjcbf.scenario.registry import (
 )
 from mjcbf.scenario.schema import ScenarioError, Section
 from mjcbf.scenario.yaml_reader import parse_yaml_value, read_yaml
+
+if TYPE_CHECKING:
+    from mjcbf.scenario.build import Setup, build
+
+#: names that load their module on first use
+_LAZY = {"Setup": "mjcbf.scenario.build", "build": "mjcbf.scenario.build"}
 
 __all__ = [
     "BarrierConfig",
@@ -53,3 +67,16 @@ __all__ = [
     "parse_yaml_value",
     "read_yaml",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mjcbf.scenario' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -107,7 +107,9 @@ class EigenvalueType(BarrierType):
     def build(
         self, scn: Scenario, system: ControlAffineSystem, log: TextIO | None = None
     ) -> list[Barrier]:
-        barrier = EigenvalueBarrier(system, eps=scn.barrier.eps)
+        eps = scn.barrier.eps
+        assert eps is not None  # required by this type's parse
+        barrier = EigenvalueBarrier(system, eps=eps)
         barrier.sample_margin = scn.barrier.sample_margin
         return [barrier, *self.limit_barriers(scn, system)]
 

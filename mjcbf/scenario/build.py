@@ -18,6 +18,7 @@ from mjcbf.control.controllers import TaskSpaceController
 from mjcbf.exceptions import ModelError, QpError, ScenarioError
 from mjcbf.filter.safety_filter import SafetyFilter
 from mjcbf.scenario.model import Scenario
+from mjcbf.scenario.roundoff import stated
 from mjcbf.systems.base import ControlAffineSystem
 
 
@@ -116,11 +117,12 @@ def setup_warnings(
         )
         warnings.append(
             f"{scn.file}: system.initial_state: the initial state is singular "
-            f"(sigma_min = {sigma0:.2g}): {then}"
+            f"({stated('sigma_min', sigma0)}): {then}"
         )
     elif len(h0) and np.min(h0) < 0:
         warnings.append(
             f"{scn.file}: system.initial_state: the initial state is outside the safe set "
-            f"(min h = {np.min(h0):.3g}); the filter drives it back (metrics: recovered_at_s)"
+            f"({stated('min h', np.min(h0), '.3g')}); the filter drives it back "
+            "(metrics: recovered_at_s)"
         )
     return warnings + scn.case.setup_warnings(scn, system, barriers)

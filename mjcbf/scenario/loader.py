@@ -28,6 +28,7 @@ from mjcbf.scenario.model import (
     WaypointsConfig,
 )
 from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
+from mjcbf.scenario.shipped import resolve_scenario
 from mjcbf.scenario.yaml_reader import parse_yaml_value, read_yaml, yaml_problem
 
 if TYPE_CHECKING:
@@ -70,8 +71,9 @@ def apply_overrides(data: dict, overrides: list[str], file: Path) -> dict:
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read, override and validate a scenario file (raises ScenarioError on any mistake)."""
-    path = Path(path)
+    """Read, override and validate a scenario file (raises ScenarioError on any mistake).
+    ``path`` may be the bare name of a shipped scenario (``two_link_singularity``)."""
+    path = resolve_scenario(path)
     data = apply_overrides(read_yaml(path), overrides or [], path)
     return parse_scenario(data, path)
 
@@ -116,6 +118,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
 
 def _faults(top: Section, case: Case, system: Any, m: int) -> FaultsConfig | None:
     """The optional ``faults`` section (see mjcbf.sim.faults); None when absent."""
+    top.raw("faults", None)  # asked for in every scenario: listed among the allowed keys
     if not top.has("faults"):
         return None
     sec = top.section("faults")

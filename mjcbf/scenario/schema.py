@@ -67,9 +67,12 @@ class Section:
         return value
 
     def _missing(self, name: str) -> NoReturn:
-        """A required key is absent: name the unread key that looks like a typo of it."""
+        """A required key is absent: name the unread key that looks like a typo of it (alike
+        by ``REQUIRED_CUTOFF``, or one slip away: 'esp' for 'eps')."""
         unread = [k for k in self.data if isinstance(k, str) and k not in self._used]
-        close = _close(name, unread, REQUIRED_CUTOFF) if name not in self.data else None
+        close = None
+        if name not in self.data:
+            close = _close(name, unread, REQUIRED_CUTOFF) or _one_slip(name, unread)
         if close is not None:
             self.fail(close, f"unknown key (did you mean '{name}'?); {self.key(name)} is required")
         self.fail(name, "is required")
@@ -233,7 +236,8 @@ def _unit(unit: str) -> str:
 
 
 def _suggest(value: Any, allowed: Iterable[str]) -> str:
-    close = _close(value, allowed)
+    allowed = list(allowed)
+    close = _close(value, allowed) or _one_slip(value, allowed)
     return f" (did you mean '{close}'?)" if close is not None else ""
 
 
@@ -245,6 +249,36 @@ def _close(value: Any, candidates: Iterable[str], cutoff: float = 0.6) -> str | 
         value, [c for c in candidates if len(c) <= QUOTE_CHARS], 1, cutoff
     )
     return close[0] if close else None
+
+
+def _one_slip(value: Any, candidates: Iterable[str]) -> str | None:
+    """The first candidate one slip of the keyboard from ``value`` (two neighbouring letters
+    swapped, one letter changed, added or dropped), for names of three letters or more, whose
+    difflib ratio can stay under any useful cutoff ('esp' for 'eps': 0.67); or None."""
+    if not isinstance(value, str) or len(value) < 3 or len(value) > QUOTE_CHARS:
+        return None
+    for c in candidates:
+        if isinstance(c, str) and len(c) >= 3 and c != value and _slips(value, c) <= 1:
+            return c
+    return None
+
+
+def _slips(a: str, b: str) -> int:
+    """Edits from ``a`` to ``b``, a swap of neighbours counting as one (optimal string
+    alignment), capped: 2 means two or more."""
+    if abs(len(a) - len(b)) > 1:
+        return 2
+    prev2: list[int] = []
+    prev = list(range(len(b) + 1))
+    for i in range(1, len(a) + 1):
+        row = [i] + [0] * len(b)
+        for j in range(1, len(b) + 1):
+            cost = a[i - 1] != b[j - 1]
+            row[j] = min(prev[j] + 1, row[j - 1] + 1, prev[j - 1] + cost)
+            if i > 1 and j > 1 and a[i - 1] == b[j - 2] and a[i - 2] == b[j - 1]:
+                row[j] = min(row[j], prev2[j - 2] + 1)
+        prev2, prev = prev, row
+    return min(prev[-1], 2)
 
 
 def short_repr(value: Any, limit: int = QUOTE_CHARS) -> str:

@@ -35,7 +35,7 @@ def simulate(
     faults: FaultInjector | None = None,
     plant: ControlAffineSystem | None = None,
 ) -> Rollout:
-    """Run ``duration`` [s] in control steps of ``dt`` [s] from the system's current state.
+    """Run a closed loop from the system's current state and record every control step.
 
     With ``safety_filter`` the applied input is the filtered one; without it the nominal input is
     applied and ``monitor_barriers`` are only evaluated, for comparison. The run stops early
@@ -44,9 +44,28 @@ def simulate(
     (``interrupted=True``).
 
     ``faults`` come between the filter and the plant (noisy measurements, a delayed command,
-    saturated actuators; see mjcbf.sim.faults); ``plant`` is the system that moves when it is
-    not the filter's model ``system`` (a model mismatch). Either records the true state, the
-    barrier values and sigma_min on the plant, and the filter's command as ``u_command``.
+    saturated actuators; see :mod:`mjcbf.sim.faults`); ``plant`` is the system that moves when
+    it is not the filter's model ``system`` (a model mismatch). Either records the true state,
+    the barrier values and sigma_min on the plant, and the filter's command as ``u_command``.
+
+    Args:
+        system: The system the controller and the filter reason about (and that moves,
+            without ``plant``).
+        controller: Anything with ``compute(t, x) -> (u_ref (m,), z_ref (d,))``, e.g. a
+            :class:`TaskSpaceController`.
+        duration: The run's length [s], a multiple of ``dt``.
+        dt: The control step [s].
+        safety_filter: The filter applied to the nominal input; default None: the nominal
+            input is applied.
+        monitor_barriers: Barriers only evaluated and recorded (without a filter); default
+            ``()``.
+        progress: Called with the fraction done (0 to 1), about 50 times a run; default None.
+        faults: The fault injector between the filter and the plant; default None.
+        plant: The system that moves, when it is not ``system``; default None: ``system``.
+
+    Returns:
+        The record of the run (``complete``, ``stop_reason`` and ``interrupted`` say how it
+        ended).
     """
     steps = int(round(duration / dt))
     barriers = list(safety_filter.barriers) if safety_filter else list(monitor_barriers)

@@ -15,9 +15,20 @@ def _percentile(values: np.ndarray, q: float) -> float | None:
 def compute_metrics(
     r: Rollout, scenario_name: str, cbf: bool, segment_ends=(), task_error=None
 ) -> dict:
-    """The public metrics of one run (keys are a stable interface).
+    """The public metrics of one run (the keys are a stable interface; ``metrics.json``).
 
-    ``task_error`` (N, d) overrides z_ref - z (systems with angles wrap them).
+    Args:
+        r: The run's record.
+        scenario_name: The name stored under ``"scenario"``.
+        cbf: Whether the run was filtered (stored under ``"cbf"``).
+        segment_ends: The waypoints' end times [s]: the task error at each is reported;
+            default ``()``.
+        task_error: The task error per step, shape (N, d), for systems that wrap angles;
+            default None: z_ref - z.
+
+    Returns:
+        A mapping of metric names to numbers, strings or None (a metric without a value, e.g.
+        a percentile of no finite sample).
     """
     diff = r.z_ref - r.z if task_error is None else task_error
     err = np.linalg.norm(diff, axis=1) if r.steps else np.zeros(0)

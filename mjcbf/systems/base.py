@@ -12,80 +12,150 @@ from mjcbf.systems.units import SignalUnits
 
 
 class ControlAffineSystem(ABC):
-    """A system the safety filter can reason about.
+    """A system the safety filter can reason about: xdot = f(x) + g(x) u, z = gamma(x).
 
     It knows its dynamics, its task output and the input-output map phi(x) = J(x) g(x)
-    (paper eq. 3); it knows nothing of barriers or solvers.
+    (paper eq. 3); it knows nothing of barriers or solvers. A subclass sets the three sizes
+    and implements the abstract methods; the others have working defaults.
+
+    Attributes:
+        n_state (int): The state dimension n.
+        n_input (int): The input dimension m.
+        n_task (int): The task-output dimension d.
+        driftless (bool): f(x) = 0 everywhere (lets the filter skip L_f h); default False.
+        identity_input (bool): g(x) = I everywhere (lets the filter skip a product); default
+            False.
+        model (Any): The MuJoCo model a system simulates; default None (a system without
+            MuJoCo).
+        data (Any): Its MuJoCo data (a rollout records ``data.qpos`` for rendering); default
+            None.
+        substep_states (Any): States (n_sub, n) after each physics substep of the last
+            ``step``, at which the loop checks the barriers between control samples; default
+            None (the plant has no substeps, e.g. a kinematic arm's exact zero-order hold).
     """
 
-    #: state dimension n
     n_state: int
-    #: input dimension m
     n_input: int
-    #: task-output dimension d
     n_task: int
-    #: f(x) = 0 everywhere (lets the filter skip L_f h)
     driftless: bool = False
-    #: g(x) = I everywhere (lets the filter skip a product)
     identity_input: bool = False
-    #: the MuJoCo model and data a system simulates (None for a system without MuJoCo); a
-    #: rollout records ``data.qpos`` for rendering
     model: Any = None
     data: Any = None
-    #: states (n_sub, n) after each physics substep of the last ``step`` (None: the plant has
-    #: no substeps, e.g. a kinematic arm's exact zero-order hold); the loop checks the
-    #: barriers at them, between control samples
     substep_states: Any = None
 
     @abstractmethod
     def state(self) -> np.ndarray:
-        """Current state x (n,) (a copy)."""
+        """The current state.
+
+        Returns:
+            x, shape (n,) (a copy).
+        """
 
     @abstractmethod
     def set_state(self, x: np.ndarray) -> None:
-        """Overwrite the simulated state with x (n,)."""
+        """Overwrite the simulated state.
+
+        Args:
+            x: The new state, shape (n,).
+        """
 
     @abstractmethod
     def drift(self, x: np.ndarray) -> np.ndarray:
-        """f(x) (n,)."""
+        """The drift f(x).
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            f(x), shape (n,).
+        """
 
     @abstractmethod
     def input_matrix(self, x: np.ndarray) -> np.ndarray:
-        """g(x) (n, m)."""
+        """The input matrix g(x).
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            g(x), shape (n, m).
+        """
 
     @abstractmethod
     def task(self, x: np.ndarray) -> np.ndarray:
-        """Task output z = gamma(x) (d,)."""
+        """The task output z = gamma(x).
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            z, shape (d,).
+        """
 
     @abstractmethod
     def task_jacobian(self, x: np.ndarray) -> np.ndarray:
-        """J(x) = d gamma / dx (d, n)."""
+        """The task Jacobian J(x) = d gamma / dx.
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            J, shape (d, n).
+        """
 
     def state_limits(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(lower, upper) bounds of the state (n,) each, +-inf where unbounded; None: none at
-        all. Barriers may keep the state inside them (e.g. an arm's joint ranges)."""
+        """Bounds of the state that barriers may keep it inside (e.g. an arm's joint ranges).
+
+        Returns:
+            (lower, upper), shape (n,) each, -inf / +inf where unbounded; or None (the
+            default): no bounds at all.
+        """
         return None
 
     def state_names(self) -> list[str] | None:
-        """Names of the state's entries, for figures (None: numbered)."""
+        """Names of the state's entries, for figures.
+
+        Returns:
+            n names, or None (the default): numbered.
+        """
         return None
 
     def task_names(self) -> list[str] | None:
-        """Names of the task rows, for figures (None: numbered z1, z2, ...)."""
+        """Names of the task rows, for figures.
+
+        Returns:
+            d names, or None (the default): numbered z1, z2, ...
+        """
         return None
 
     def units(self) -> SignalUnits | None:
-        """Units of the state, input and task entries and of phi's singular values, for
-        figures (None: not declared; the figures then name none)."""
+        """Units of the state, input and task entries and of phi's singular values, for figures.
+
+        Returns:
+            The units, or None (the default): not declared (the figures then name none).
+        """
         return None
 
     def task_split(self) -> tuple[list[int], list[int]]:
         """Task rows that are positions and rows that are orientations, for systems whose
-        errors are reported separately ([], [] when the task has no such split)."""
+        errors are reported separately.
+
+        Returns:
+            (position rows, orientation rows), task indices each; ``([], [])`` (the default)
+            when the task has no such split.
+        """
         return [], []
 
     def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """z_ref - z (d,); systems with angular task components wrap them here."""
+        """The task error; systems with angular task components wrap them here.
+
+        Args:
+            z_ref: The reference, shape (d,).
+            z: The task output, shape (d,).
+
+        Returns:
+            z_ref - z (the default), shape (d,).
+        """
         return z_ref - z
 
     @property
@@ -94,17 +164,41 @@ class ControlAffineSystem(ABC):
         return type(self).task_error is ControlAffineSystem.task_error
 
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
-        """phi(x) = J(x) g(x) (d, m), the input-to-task-velocity map."""
+        """The input-to-task-velocity map phi(x) = J(x) g(x).
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            phi, shape (d, m).
+        """
         return self.task_jacobian(x) @ self.input_matrix(x)
 
     def phi_svd(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Thin SVD (U (d, k), s (k,) descending, Vt (k, m)) of phi(x), k = min(d, m); systems
-        that can cache it per state do (the barrier, the nominal controller and the recorder
-        all ask at the same x)."""
+        """The thin SVD of phi(x); systems that can cache it per state do (the barrier, the
+        nominal controller and the recorder all ask at the same x).
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            (U (d, k), s (k,) descending, Vt (k, m)), k = min(d, m).
+        """
         return svd_thin(self.compute_phi(x))
 
     def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
-        """d phi / d x_k stacked as (n, d, m). Needed by the generic eigenvalue barrier."""
+        """The derivatives of phi along each state entry (needed by the generic eigenvalue
+        barrier).
+
+        Args:
+            x: The state, shape (n,).
+
+        Returns:
+            d phi / d x_k stacked as (n, d, m).
+
+        Raises:
+            NotImplementedError: The system does not provide them (the default).
+        """
         raise NotImplementedError(
             f"{type(self).__name__} does not provide d phi/dx; "
             "the generic eigenvalue barrier cannot be used with it"
@@ -112,4 +206,9 @@ class ControlAffineSystem(ABC):
 
     @abstractmethod
     def step(self, u: np.ndarray, dt: float) -> None:
-        """Advance the simulation by dt [s] holding the input u (m,) constant."""
+        """Advance the simulation holding the input constant.
+
+        Args:
+            u: The input, shape (m,).
+            dt: The step [s].
+        """

@@ -47,10 +47,23 @@ def bundled_roots() -> list[Path]:
 
 
 def menagerie_path(spec: str) -> Path:
-    """The local MJCF file of ``[menagerie:]<robot>/<file>.xml`` (see the module docstring).
+    """The local MJCF file of a MuJoCo Menagerie model.
 
-    Raises MenagerieUnavailable with what to do (the robot's valid files, the package to
-    install, or MENAGERIE_ROOT) when it cannot be found.
+    Looked up in ``MENAGERIE_ROOT``, then in the installed registry packages that ship
+    Menagerie files, then through the ``mujoco-menagerie`` package (see
+    :mod:`mjcbf.systems.menagerie`).
+
+    Args:
+        spec: ``<robot>/<file>.xml``, optionally prefixed ``menagerie:``, e.g.
+            ``"universal_robots_ur5e/ur5e.xml"``.
+
+    Returns:
+        The path of the MJCF file.
+
+    Raises:
+        MenagerieUnavailable: ``spec`` is malformed, or the model cannot be found or fetched;
+            the message says what to do (the robot's valid files, the package to install, or
+            ``MENAGERIE_ROOT``).
     """
     name = spec.removeprefix(PREFIX)
     robot, _, file = name.partition("/")

@@ -22,7 +22,9 @@ import numpy as np
 
 from mjcbf import accel
 from mjcbf.exceptions import ModelError
+from mjcbf.systems.arm_model import _checked_data, _joint_ids, _task_point, chain_joints
 from mjcbf.systems.base import ControlAffineSystem
+from mjcbf.systems.jacobian_derivatives import JacobianDerivatives
 from mjcbf.systems.linalg import svd_thin
 from mjcbf.systems.orientation import (
     POSITION_COMPONENTS,
@@ -31,10 +33,9 @@ from mjcbf.systems.orientation import (
     orientation_error_of,
     split_components,
 )
+from mjcbf.systems.planar import default_components
 from mjcbf.systems.servo_plant import PLANTS, ServoPlant
 from mjcbf.systems.units import SignalUnits, joined, ratio
-
-_SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
 class MujocoArm(ControlAffineSystem):
@@ -46,6 +47,56 @@ class MujocoArm(ControlAffineSystem):
     are not on it). With ``data``, the arm reads and writes that MjData (a user's own
     simulation); otherwise it makes its own. Jacobians are computed on a private scratch copy,
     so asking for them at any state never disturbs ``data``.
+
+    The task follows the model unless ``components`` names it: ``x, y, z`` for a spatial arm;
+    for a planar one (every hinge axis parallel, every slide perpendicular to them, read at
+    ``qpos0``) the two world components that span its plane, ``x, y`` for axes along z (the
+    rule in full: :mod:`mjcbf.systems.planar`). Orientation rows are chosen only by name.
+
+    Args:
+        model: The MuJoCo model.
+        site: The task point's site name; default None (then give ``body``).
+        joints: The controlled hinge and slide joints, by name, in state order; default None:
+            those on the chain from the world to the task point, root first.
+        components: The task rows, any of ``x, y, z`` (the point's world position [m]) and
+            ``rx, ry, rz`` (its orientation as a world-frame rotation vector [rad]), in any
+            order; default None: the position components the joints move the point in, from
+            the model (see above).
+        body: The body the task point is fixed in (keyword only); default None (then give
+            ``site``).
+        offset: The task point in ``body``'s frame [m], 3 numbers (keyword only, with ``body``
+            only); default None: the body's origin.
+        data: The ``MjData`` of ``model`` to read and write (keyword only); default None: the
+            arm makes its own and runs ``mj_forward`` on it.
+        plant: ``"kinematic"`` (qdot = u, exact zero-order hold) or ``"actuated"`` (the
+            model's position servos and dynamics; every chosen joint needs one) (keyword
+            only); default ``"kinematic"``.
+
+    Raises:
+        ModelError: ``model`` or ``data`` is not a MuJoCo model or data of it; not exactly one
+            of ``site`` and ``body``; a site, body, joint or component that does not exist,
+            repeats or is not a hinge or slide; a bad ``offset``; an unknown ``plant``, or an
+            actuated plant with a joint that has no servo.
+
+    Attributes:
+        model (mujoco.MjModel): The model.
+        data (mujoco.MjData): The data the arm reads and writes (``state``, ``step``).
+        components (list[str]): The task rows, in task order (given or the model's default).
+        components_given (bool): Whether ``components`` was given (False: the model's).
+        joint_ids (list[int]): The chosen joints' ids, in state order.
+        joint_names (list[str]): Their names.
+        qpos_adr (numpy.ndarray): Their addresses in ``qpos`` (n,).
+        dof_adr (numpy.ndarray): Their addresses in ``qvel`` (n,).
+        site_id (int): The task site's id, -1 for a body task point.
+        point_body (int): The id of the body the task point is fixed in.
+        site_body (int): The same as ``point_body`` (for a site, the site's body).
+        position_index (list[int]): Task rows that are positions [m].
+        rotation_index (list[int]): Task rows that are orientations [rad].
+        n_state (int): The number of chosen joints n (= ``n_input``).
+        n_input (int): The input dimension m = n.
+        n_task (int): The number of task rows d.
+        plant (str): ``"kinematic"`` or ``"actuated"``.
+        servos (ServoPlant | None): The actuated plant's servos (None for the kinematic plant).
     """
 
     driftless = True
@@ -56,7 +107,7 @@ class MujocoArm(ControlAffineSystem):
         model: mujoco.MjModel,
         site: str | None = None,
         joints: Sequence[str] | None = None,
-        components: Sequence[str] = ("x", "y"),
+        components: Sequence[str] | None = None,
         *,
         body: str | None = None,
         offset: Sequence[float] | np.ndarray | None = None,
@@ -69,13 +120,15 @@ class MujocoArm(ControlAffineSystem):
         self.data = _checked_data(model, data)
         self._scratch = mujoco.MjData(model)
         self.site_id, self.point_body, self._offset = _task_point(model, site, body, offset)
-        #: the task point's body (for a site, the site's body)
         self.site_body = self.point_body
         self.joint_ids = _joint_ids(model, joints, self.point_body)
         self.joint_names = [model.joint(j).name for j in self.joint_ids]
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in self.joint_ids], dtype=int)
         self.dof_adr = np.array([model.jnt_dofadr[j] for j in self.joint_ids], dtype=int)
 
+        self.components_given = components is not None
+        if components is None:
+            components = default_components(model, self.joint_ids, self.point_body, self._scratch)
         for c in components:
             if c not in TASK_COMPONENTS:
                 raise ModelError(
@@ -85,7 +138,6 @@ class MujocoArm(ControlAffineSystem):
             raise ModelError(f"task components repeat: {list(components)}")
         self.components = list(components)
         pos, rot, axes = split_components(self.components)
-        #: task indices of the position rows and of the rotation rows
         self.position_index, self.rotation_index = pos, rot
         self._has_rotation = bool(rot)
         # world axes (x, y, z) of the position rows, in task order
@@ -139,7 +191,6 @@ class MujocoArm(ControlAffineSystem):
         if plant not in PLANTS:
             raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
         self.plant = plant
-        #: the actuated plant's servos (None for the kinematic plant)
         self.servos: ServoPlant | None = None
         self._servos = (
             ServoPlant(model, self.data, self.joint_ids, self.qpos_adr)
@@ -152,6 +203,19 @@ class MujocoArm(ControlAffineSystem):
 
     @classmethod
     def from_xml(cls, path: str | Path, **kwargs: Any) -> MujocoArm:
+        """An arm of the MJCF file ``path``.
+
+        Args:
+            path: The MJCF (XML) file.
+            **kwargs: The other arguments of :class:`MujocoArm` (``site``, ``components``...).
+
+        Returns:
+            The arm, with its own model and data.
+
+        Raises:
+            ValueError: MuJoCo cannot load the file.
+            ModelError: As for :class:`MujocoArm`.
+        """
         return cls(mujoco.MjModel.from_xml_path(str(path)), **kwargs)
 
     @property
@@ -165,14 +229,25 @@ class MujocoArm(ControlAffineSystem):
         )
 
     def point_position(self, data: mujoco.MjData) -> np.ndarray:
-        """The task point [m] (3,) in world coordinates, from ``data``'s kinematics."""
+        """The task point in world coordinates, from ``data``'s kinematics.
+
+        Args:
+            data: An ``MjData`` of the arm's model, its kinematics computed.
+
+        Returns:
+            The point's position [m], shape (3,) (a new array).
+        """
         if self.site_id >= 0:
             return np.array(data.site_xpos[self.site_id])
         b = self.point_body
         return data.xpos[b] + data.xmat[b].reshape(3, 3) @ self._offset
 
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) [rad or m] of the chosen joints, -inf / +inf where unlimited."""
+        """The chosen joints' ranges from the model.
+
+        Returns:
+            (lower, upper) [rad or m], shape (n,) each; -inf / +inf where a joint is unlimited.
+        """
         m = self.model
         lo = np.full(self.n_state, -np.inf)
         hi = np.full(self.n_state, np.inf)
@@ -182,11 +257,27 @@ class MujocoArm(ControlAffineSystem):
         return lo, hi
 
     def state_limits(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The joint ranges as state bounds.
+
+        Returns:
+            (lower, upper) [rad or m] as ``joint_limits``, or None when no chosen joint is
+            limited.
+        """
         lo, hi = self.joint_limits()
         return (lo, hi) if np.isfinite(lo).any() or np.isfinite(hi).any() else None
 
     def keyframe_state(self, name: str) -> np.ndarray:
-        """The chosen joints' values in keyframe ``name`` of the model."""
+        """The chosen joints' values in a keyframe of the model.
+
+        Args:
+            name: The keyframe's name.
+
+        Returns:
+            The joints' ``qpos`` entries [rad or m], shape (n,).
+
+        Raises:
+            ModelError: The model has no keyframe of that name (the message lists them).
+        """
         m = self.model
         key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, name)
         if key < 0:
@@ -196,17 +287,36 @@ class MujocoArm(ControlAffineSystem):
 
     # --- state -----------------------------------------------------------------------------
     def state_names(self) -> list[str]:
+        """The chosen joints' names, in state order.
+
+        Returns:
+            A new list of n names.
+        """
         return list(self.joint_names)
 
     def task_split(self) -> tuple[list[int], list[int]]:
+        """The task rows that are positions and those that are orientations.
+
+        Returns:
+            (position rows, rotation rows), task indices each.
+        """
         return list(self.position_index), list(self.rotation_index)
 
     def task_names(self) -> list[str]:
+        """The task components, in task order.
+
+        Returns:
+            A new list of d names (``x`` ... ``rz``).
+        """
         return list(self.components)
 
     def units(self) -> SignalUnits:
-        """Hinges in rad, slides in m, qdot = u per second; position rows in m, rotation rows
-        in rad; phi = J in task units per joint unit."""
+        """The units of the signals, for figures.
+
+        Returns:
+            Hinges in rad, slides in m, qdot = u per second; position rows in m, rotation rows
+            in rad; phi = J in task units per joint unit.
+        """
         hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
         state = tuple(
             "rad" if int(self.model.jnt_type[j]) == hinge else "m" for j in self.joint_ids
@@ -220,11 +330,22 @@ class MujocoArm(ControlAffineSystem):
         )
 
     def state(self) -> np.ndarray:
+        """The chosen joints' positions in ``data``.
+
+        Returns:
+            q [rad or m], shape (n,) (a copy).
+        """
         return self.data.qpos[self._q_slice].copy()
 
     def set_state(self, x: np.ndarray) -> None:
-        """Write the chosen joints' positions (their velocities to zero) and recompute the
-        forward kinematics of ``data``."""
+        """Write the chosen joints' positions into ``data``.
+
+        Their velocities are set to zero and ``mj_forward`` recomputes ``data``; an actuated
+        plant's servos restart at ``x``.
+
+        Args:
+            x: q [rad or m], shape (n,).
+        """
         self.data.qpos[self.qpos_adr] = x
         self.data.qvel[self.dof_adr] = 0.0
         mujoco.mj_forward(self.model, self.data)
@@ -232,8 +353,16 @@ class MujocoArm(ControlAffineSystem):
             self._servos.reset(np.asarray(x, dtype=float))
 
     def step(self, u: np.ndarray, dt: float) -> None:
-        """The plant over dt [s] with the command u held: exact zero-order-hold integration of
-        qdot = u (kinematic), or the model's dynamics through its servos (actuated)."""
+        """Advance ``data`` by one control step with the command held.
+
+        Kinematic plant: exact zero-order-hold integration of qdot = u (``mj_integratePos``).
+        Actuated plant: the model's dynamics through its servos, whose substep states are
+        kept in ``substep_states``.
+
+        Args:
+            u: The joint velocities qdot [rad/s or m/s], shape (n,).
+            dt: The step [s].
+        """
         if self._servos is not None:
             self._servos.step(np.asarray(u, dtype=float), dt)
             self.substep_states = self._servos.substep_states
@@ -250,9 +379,25 @@ class MujocoArm(ControlAffineSystem):
 
     # --- dynamics and task -----------------------------------------------------------------
     def drift(self, x: np.ndarray) -> np.ndarray:
+        """f(x) = 0 (qdot = u).
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            Zeros, shape (n,) (shared: do not write to it).
+        """
         return self._zeros
 
     def input_matrix(self, x: np.ndarray) -> np.ndarray:
+        """g(x) = I.
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            The identity, shape (n, n) (shared: do not write to it).
+        """
         return self._eye
 
     def _prepare(self, x: np.ndarray) -> mujoco.MjData:
@@ -300,20 +445,43 @@ class MujocoArm(ControlAffineSystem):
             self._z = point[self._rows]
 
     def task(self, x: np.ndarray) -> np.ndarray:
+        """The task output z at a state (the scratch data's kinematics; ``data`` untouched).
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            z, shape (d,): position rows [m], rotation-vector rows [rad] (cached per state).
+        """
         self._prepare(x)
         return self._z
 
     def task_jacobian(self, x: np.ndarray) -> np.ndarray:
-        """J(x) (d, n), read-only (cached per state).
+        """The task Jacobian J(x).
 
         Rotational rows are the angular-velocity Jacobian (world frame): they map qdot to the
         site's angular velocity, not to the rate of the recorded rotation vector.
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            J, shape (d, n), read-only (cached per state).
         """
         self._prepare(x)
         return self._J
 
     def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """z_ref - z for position rows; the rotation vector of R_ref R^T for rotation rows."""
+        """The task error, on SO(3) for the orientation rows.
+
+        Args:
+            z_ref: The reference, shape (d,).
+            z: The task output, shape (d,).
+
+        Returns:
+            z_ref - z for position rows [m]; the rotation vector of R_ref R^T for rotation
+            rows [rad]; shape (d,).
+        """
         if not self._has_rotation:
             return z_ref - z
         if self._pose_error is not None:  # the same in one compiled call
@@ -338,13 +506,30 @@ class MujocoArm(ControlAffineSystem):
 
     @property
     def task_error_is_difference(self) -> bool:
+        """Whether ``task_error`` is exactly z_ref - z (True without rotation rows)."""
         return not self._has_rotation
 
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
+        """phi(x) = J(x) g(x) = J(x).
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            phi, shape (d, n), read-only (cached per state).
+        """
         return self.task_jacobian(x)  # g = I
 
     def phi_svd(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Thin SVD (U, s, Vt) of phi(x) = J(x), cached per state (read-only)."""
+        """The thin SVD of phi(x) = J(x).
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            (U (d, k), s (k,) descending, Vt (k, n)), k = min(d, n), read-only (cached per
+            state).
+        """
         self._prepare(x)
         if self._svd is None:
             if self._svd_of is None:
@@ -355,7 +540,14 @@ class MujocoArm(ControlAffineSystem):
         return self._svd
 
     def compute_phi_derivatives(self, x: np.ndarray) -> np.ndarray:
-        """dJ/dq_k (n, d, n), exact, cached per state (read-only); see JacobianDerivatives."""
+        """The exact derivatives of J along each joint (see ``JacobianDerivatives``).
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            dJ/dq_k stacked as (n, d, n), read-only (cached per state).
+        """
         self._prepare(x)
         if self._dphi is None:
             self._dphi = self._derivatives(self._jac)
@@ -363,8 +555,16 @@ class MujocoArm(ControlAffineSystem):
         return self._dphi
 
     def compute_phi_derivatives_jacdot(self, x: np.ndarray) -> np.ndarray:
-        """dJ/dq_k (n, d, n) from MuJoCo's ``mj_jacDot`` with a unit joint velocity along each
-        q_k: slower, the reference ``compute_phi_derivatives`` is tested against."""
+        """dJ/dq_k from MuJoCo's ``mj_jacDot`` with a unit joint velocity along each q_k.
+
+        Slower: the reference ``compute_phi_derivatives`` is tested against.
+
+        Args:
+            x: q [rad or m], shape (n,).
+
+        Returns:
+            dJ/dq_k stacked as (n, d, n) (a new array).
+        """
         s = self._prepare(x)
         out = np.empty((self.n_state, self.n_task, self.n_input))
         jac = np.zeros((6, self.model.nv))
@@ -389,12 +589,20 @@ class MujocoArm(ControlAffineSystem):
         return s
 
     def first_joint_anchor(self) -> np.ndarray:
-        """The first actuated joint's anchor [m] in the task's position components, in task order
-        (fixed for a base joint; empty for an orientation-only task)."""
+        """The first chosen joint's anchor at ``qpos0``, in the task's position components.
+
+        Returns:
+            The anchor [m] in task order, shape (number of position rows,) (fixed for a base
+            joint; empty for an orientation-only task).
+        """
         return self._at_qpos0().xanchor[self.joint_ids[0]][self._rows].copy()
 
     def planar_link_lengths(self) -> tuple[float, ...]:
-        """Distances between consecutive joint anchors and the task point [m] (at qpos0)."""
+        """Distances between consecutive joint anchors and the task point, at ``qpos0``.
+
+        Returns:
+            n distances [m], the last one from the last joint to the task point.
+        """
         s = self._at_qpos0()
         if self.site_id >= 0:
             tip = s.site_xpos[self.site_id]
@@ -437,166 +645,4 @@ def scaled_links(arm: MujocoArm, scale: float) -> mujoco.MjModel:
     return model
 
 
-def _checked_data(model: mujoco.MjModel, data: mujoco.MjData | None) -> mujoco.MjData:
-    if data is None:
-        return mujoco.MjData(model)
-    if not isinstance(data, mujoco.MjData):
-        raise ModelError(f"data must be a mujoco.MjData, got {type(data).__name__}")
-    if data.qpos.shape != (model.nq,) or data.qvel.shape != (model.nv,):
-        raise ModelError(
-            f"data must be an MjData of this model (nq {model.nq}, nv {model.nv}), got nq "
-            f"{data.qpos.shape[0]}, nv {data.qvel.shape[0]}"
-        )
-    return data
-
-
-def _task_point(
-    model: mujoco.MjModel,
-    site: str | None,
-    body: str | None,
-    offset: Sequence[float] | np.ndarray | None,
-) -> tuple[int, int, np.ndarray]:
-    """(site id or -1, the point's body id, the offset in the body frame [m])."""
-    if (site is None) == (body is None):
-        raise ModelError(
-            "give exactly one task point: site='<name>' or body='<name>' "
-            f"(got {'both' if site is not None else 'neither'})"
-        )
-    off = np.zeros(3) if offset is None else np.asarray(offset, dtype=float).reshape(-1)
-    if off.shape != (3,) or not np.isfinite(off).all():
-        raise ModelError(f"offset must be 3 finite numbers [m] in the body frame, got {offset!r}")
-    if site is not None:
-        if offset is not None:
-            raise ModelError("offset applies to a body task point; a site has its own position")
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-        if sid < 0:
-            names = [model.site(i).name for i in range(model.nsite)]
-            raise ModelError(f"site '{site}' does not exist. Available sites: {names}")
-        return sid, int(model.site_bodyid[sid]), off
-    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-    if bid < 1:  # 0 is the world: it does not move
-        names = [model.body(i).name for i in range(1, model.nbody)]
-        raise ModelError(f"body '{body}' does not exist. Available bodies: {names}")
-    return -1, bid, off
-
-
-def chain_joints(model: mujoco.MjModel, body: int) -> list[int]:
-    """Hinge and slide joints on the chain from the world to ``body``, root first."""
-    chain = []
-    b = body
-    while b > 0:
-        chain.append(b)
-        b = int(model.body_parentid[b])
-    return [
-        j
-        for b in reversed(chain)
-        for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b])
-        if int(model.jnt_type[j]) in _SCALAR_JOINTS
-    ]
-
-
-def _joint_ids(model: mujoco.MjModel, joints: Sequence[str] | None, body: int) -> list[int]:
-    if joints is None:
-        ids = chain_joints(model, body)
-        if not ids:
-            raise ModelError(
-                f"no hinge or slide joint moves body '{model.body(body).name}'; name the joints"
-            )
-        return ids
-    all_joints = [model.joint(i).name for i in range(model.njnt)]
-    ids = []
-    for name in joints:
-        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-        if jid < 0:
-            raise ModelError(f"joint '{name}' does not exist. Available joints: {all_joints}")
-        if int(model.jnt_type[jid]) not in _SCALAR_JOINTS:
-            raise ModelError(f"joint '{name}' is not a hinge or slide joint")
-        if jid in ids:
-            raise ModelError(f"joint '{name}' is given twice")
-        ids.append(jid)
-    if not ids:
-        raise ModelError("joints must name at least one joint")
-    return ids
-
-
-class JacobianDerivatives:
-    """dJ/dq_k of a point's Jacobian for hinge and slide joints, from the Jacobian itself.
-
-    With J_i = (v_i, w_i) the point's linear and angular velocity per unit qdot_i (world
-    frame), a joint k before joint i on the chain (or k = i) turns joint i's whole twist, and a
-    joint after it moves only the point:
-
-        dJ_i/dq_k = (w_k x v_i, w_k x w_i)   k ancestor of i, or k = i
-        dJ_i/dq_k = (w_i x v_k, 0)           k descendant of i
-        dJ_i/dq_k = 0                        otherwise (one of the two is off the chain: J = 0)
-
-    Exact (what ``mj_jacDot`` computes with qvel = e_k), and two array products instead of a
-    MuJoCo call per joint. Ancestry comes from the model's dof tree (``dof_parentid``).
-    """
-
-    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, rows: np.ndarray) -> None:
-        n = len(dofs)
-        self.dofs, self.rows, self.n = np.asarray(dofs, dtype=int), np.asarray(rows, dtype=int), n
-        ancestors = []
-        for dof in self.dofs:
-            chain, p = set(), int(dof)
-            while p >= 0:
-                chain.add(p)
-                p = int(model.dof_parentid[p])
-            ancestors.append(chain)
-        # turns[k, 0, i]: k is i or before it on the chain. For any other pair, k after i or one
-        # of the two off the chain (its Jacobian column, and so every cross product, is 0).
-        turns = np.array([[int(self.dofs[k]) in ancestors[i] for i in range(n)] for k in range(n)])
-        self._turns = turns[:, None, :]  # (n, 1, n) bool
-        self._cols = (
-            slice(0, n) if np.array_equal(self.dofs, np.arange(n)) else self.dofs
-        )  # the chosen dofs' Jacobian columns: a view when they are the first n
-        self._blocks = _twist_blocks()
-        self._all_rows = bool(np.array_equal(self.rows, np.arange(6)))
-        fast = accel.wanted(len(self.rows), n)
-        self._kernel = accel.compiled().jacobian_derivatives if fast else None
-        self._turns_2d = np.ascontiguousarray(turns)
-        self._dof_cols = np.ascontiguousarray(self.dofs, dtype=np.int64)
-        self._rows_i64 = np.ascontiguousarray(self.rows, dtype=np.int64)
-
-    def __call__(self, jac: np.ndarray) -> np.ndarray:
-        """dJ/dq_k (n, d, n) of the task rows (a new array), from the point's full Jacobian
-        ``jac`` (6, nv): linear rows first."""
-        n = self.n
-        if self._kernel is not None:
-            out = np.empty((n, self.rows.size, n))
-            self._kernel(jac, self._dof_cols, self._turns_2d, self._rows_i64, out)
-            return out
-        cols = jac[:, self._cols]  # (6, n): v_i over w_i
-        # per joint k: X_k = diag([w_k]x, [w_k]x) and Y_k = [[0, [-v_k]x], [0, 0]], so that
-        # X_k J_i = (w_k x v_i, w_k x w_i) and Y_k J_i = (w_i x v_k, 0)
-        blocks = (cols.T @ self._blocks).reshape(12 * n, 6)
-        products = (blocks @ cols).reshape(n, 2, 6, n)  # [k, 0] X_k J, [k, 1] Y_k J
-        out = np.where(self._turns, products[:, 0], products[:, 1])
-        return out if self._all_rows else out[:, self.rows, :]
-
-
-def _twist_blocks() -> np.ndarray:
-    """The linear map (6, 72) from a twist column (v, w) to its two (6, 6) blocks X, Y (see
-    JacobianDerivatives), flattened row-major."""
-    blocks = np.zeros((6, 2, 6, 6))
-    for r in range(3):
-        for c in range(3):
-            for axis in range(3):
-                k = _SKEW[3 * r + c, axis]
-                blocks[3 + axis, 0, r, c] = blocks[3 + axis, 0, 3 + r, 3 + c] = k  # [w]x twice
-                blocks[axis, 1, r, 3 + c] = -k  # [-v]x, top right
-    return blocks.reshape(6, 72)
-
-
-#: [a]x as a linear map of a: _SKEW (9, 3) @ a = the 9 entries of [a]x, row-major
-_SKEW = np.zeros((9, 3))
-for _row, _col, _axis, _sign in (
-    (0, 1, 2, -1),
-    (0, 2, 1, 1),
-    (1, 0, 2, 1),
-    (1, 2, 0, -1),
-    (2, 0, 1, -1),
-    (2, 1, 0, 1),
-):
-    _SKEW[3 * _row + _col, _axis] = _sign
+__all__ = ["JacobianDerivatives", "MujocoArm", "chain_joints", "scaled_links"]

@@ -24,11 +24,20 @@ def compute_gram(phi: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SingularityReport:
-    """What is known about phi at one state."""
+    """What is known about phi at one state (the result of :func:`analyze`).
 
-    phi: np.ndarray  # (d, m)
-    singular_values: np.ndarray  # descending
-    eigenvalues: np.ndarray  # of M, ascending
+    Attributes:
+        phi (numpy.ndarray): phi, shape (d, m).
+        singular_values (numpy.ndarray): Its singular values, descending, shape (min(d, m),).
+        eigenvalues (numpy.ndarray): The eigenvalues of M, ascending.
+        rank (int): The number of singular values above ``tolerance``.
+        full_rank (bool): Whether ``rank`` is min(d, m).
+        tolerance (float): The singular value under which a direction counts as lost.
+    """
+
+    phi: np.ndarray
+    singular_values: np.ndarray
+    eigenvalues: np.ndarray
     rank: int
     full_rank: bool
     tolerance: float
@@ -37,8 +46,13 @@ class SingularityReport:
 def analyze(phi: np.ndarray, tolerance: float | None = None) -> SingularityReport:
     """Singular values, eigenvalues of M and a rank test of phi.
 
-    ``tolerance`` is the singular value under which a direction counts as lost; by default
-    numpy's matrix_rank rule (sigma_max * max(d, m) * machine eps).
+    Args:
+        phi: The input-to-task-velocity map at one state, shape (d, m).
+        tolerance: The singular value under which a direction counts as lost [phi's unit];
+            default None: numpy's ``matrix_rank`` rule, sigma_max max(d, m) machine-eps.
+
+    Returns:
+        The report: singular values, eigenvalues of M, rank.
     """
     phi = np.asarray(phi, dtype=float)
     sv = np.linalg.svd(phi, compute_uv=False)

@@ -1,5 +1,5 @@
 # unknown top-level key, closest valid name suggested
-# expect: {file}: barriers: unknown key (did you mean 'barrier'?); allowed: ['barrier', 'baselines', 'controller', 'description', 'filter', 'name', 'simulation', 'system', 'video']
+# expect: {file}: barriers: unknown key (did you mean 'barrier'?); allowed: ['barrier', 'baselines', 'controller', 'description', 'faults', 'filter', 'name', 'simulation', 'system', 'video']
 name: bad
 system:
   type: mujoco_arm

@@ -24,40 +24,35 @@ from mjcbf.app.bench.timing import machine_info
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.storage.io import write_json
 
-REPO = Path(__file__).resolve().parents[3]
-SHIPPED = ("two_link_singularity.yaml", "needle_suture.yaml")
+#: shipped scenarios by name (mjcbf.scenario.shipped)
+SHIPPED = ("two_link_singularity", "needle_suture")
 #: Menagerie arms, benchmarked against mink where their model files are installed
-MENAGERIE = ("ur5e_singularities.yaml", "panda_singularities.yaml")
+MENAGERIE = ("ur5e_singularities", "panda_singularities")
 
 
 def default_scenarios(log: TextIO = sys.stderr) -> list[Path]:
-    """The shipped case studies and the Menagerie arms whose models are installed
-    (repository's scenarios/, else ./scenarios/)."""
+    """The shipped case studies and the Menagerie arms whose models are installed (the
+    package's shipped scenarios, mjcbf.scenario.shipped)."""
     from mjcbf.exceptions import ScenarioError
     from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.shipped import shipped_scenario
 
-    root = next(
-        (
-            r
-            for r in (REPO / "scenarios", Path("scenarios"))
-            if all((r / n).is_file() for n in SHIPPED)
-        ),
-        Path("scenarios"),
-    )
-    found = [root / n for n in SHIPPED]
+    found = [shipped_scenario(n) for n in SHIPPED]
     for name in MENAGERIE:
+        path = shipped_scenario(name)
         try:
-            load_scenario(root / name)
+            load_scenario(path)
         except ScenarioError as exc:
-            print(f"[bench] skipping {name}: {exc}", file=log)
+            print(f"[bench] skipping {path.name}: {exc}", file=log)
             continue
-        found.append(root / name)
+        found.append(path)
     return found
 
 
 def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stderr) -> dict:
     """Run every measurement; returns the JSON-ready results."""
     from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.shipped import shipped_scenario
 
     t0 = time.perf_counter()
     sections: list[dict] = []
@@ -77,7 +72,7 @@ def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stde
                 for p in scenarios
                 if presenter_for(load_scenario(p).case).bench.render_benchmark
             ),
-            REPO / "scenarios" / SHIPPED[0],
+            shipped_scenario(SHIPPED[0]),
         )
         results["render"] = bench_render(shown, 2 if quick else 60, tmp / "render", log, sections)
     results["meta"]["machine"]["load_average_end"] = list(os.getloadavg())

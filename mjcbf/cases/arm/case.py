@@ -125,6 +125,12 @@ class ArmCase(Case):
                 f"system.joints: {system.joint_names} (not given: the hinge and slide joints on "
                 f"the chain from the world to {system.task_point})"
             )
+        if not scn.system.components_given:
+            notes.append(
+                f"system.task_components: {system.components} (not given: the position "
+                "components the chosen joints move the task point in, from the model's joint "
+                "axes)"
+            )
         m = system.model
         ignored = [
             f"{n} {what}"

@@ -30,7 +30,7 @@ class ArmConfig:
     model: Path
     site: str | None
     joints: list[str] | None  # as given (None: the chain to the task point)
-    components: list[str]
+    components: list[str]  # as resolved (given, else the model's: see MujocoArm)
     initial_state: np.ndarray  # [rad or m], one entry per chosen joint
     body: str | None = None
     offset: np.ndarray | None = None  # [m] in the body frame
@@ -41,6 +41,8 @@ class ArmConfig:
     plant: str = "kinematic"
     #: whether the scenario names the plant (else the kinematic default is noted at run time)
     plant_given: bool = False
+    #: whether the scenario names task_components (else the arm's default, noted at run time)
+    components_given: bool = True
 
     def arm(self, data: Any = None) -> MujocoArm:
         """A MujocoArm of the model as read (the shared probe model: for kinematics only;
@@ -76,11 +78,12 @@ def parse_arm(sec: Section, base: Path) -> ArmConfig:
         body=sec.string("body", None),
         offset=sec.vector("offset", 3, None, unit="m"),
         joints=sec.strings("joints", None),
-        components=sec.strings("task_components", ["x", "y"]) or ["x", "y"],
+        components=sec.strings("task_components", None) or [],
         initial_state=np.zeros(0),
         plant=sec.choice("plant", PLANTS, "kinematic"),
         plant_given=sec.has("plant"),
     )
+    cfg.components_given = bool(cfg.components)
     if cfg.site is not None and cfg.body is not None:
         sec.fail("body", "give exactly one of site and body (the task point), not both")
     if cfg.site is None and cfg.body is None:
@@ -94,6 +97,7 @@ def parse_arm(sec: Section, base: Path) -> ArmConfig:
             sec.fail("initial_state", f"must have one entry per joint ({len(cfg.joints)})")
     sec.finish()  # unknown keys first, then what the model says
     arm = _arm_of(sec, cfg, probe_model(cfg.model, sec.file))
+    cfg.components = list(arm.components)  # the model's when not given
     if cfg.plant == "actuated":
         try:  # every chosen joint has a servo
             ServoPlant(arm.model, mujoco.MjData(arm.model), arm.joint_ids, arm.qpos_adr)
@@ -127,25 +131,30 @@ _MAX_PROBE_ARMS = 16
 
 def _probe_arm(model: Any, site, joints, components, body, offset) -> MujocoArm:
     """The shared probe arm of ``model`` (for names, ranges and forward kinematics only: a
-    caller sets the state it reads)."""
+    caller sets the state it reads); ``components`` None: the model's default."""
     from mjcbf.systems.mujoco_arm import MujocoArm
 
-    key = (
-        id(model),
-        site,
-        None if joints is None else tuple(joints),
-        tuple(components),
-        body,
-        None if offset is None else tuple(float(v) for v in offset),
-    )
+    def key_of(comps: Sequence[str] | None) -> tuple:
+        return (
+            id(model),
+            site,
+            None if joints is None else tuple(joints),
+            None if comps is None else tuple(comps),
+            body,
+            None if offset is None else tuple(float(v) for v in offset),
+        )
+
+    key = key_of(components)
     arm = _PROBE_ARMS.get(key)
     if arm is None or arm.model is not model:
         arm = MujocoArm(
             model, site=site, joints=joints, components=components, body=body, offset=offset
         )
-        if len(_PROBE_ARMS) >= _MAX_PROBE_ARMS:
-            _PROBE_ARMS.pop(next(iter(_PROBE_ARMS)))
-        _PROBE_ARMS[key] = arm
+        keys = [key] if components is not None else [key, key_of(arm.components)]
+        for k in keys:  # a default resolved once serves the resolved components too
+            if len(_PROBE_ARMS) >= _MAX_PROBE_ARMS:
+                _PROBE_ARMS.pop(next(iter(_PROBE_ARMS)))
+            _PROBE_ARMS[k] = arm
     return arm
 
 
@@ -153,7 +162,8 @@ def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
     """The probe arm; a ModelError becomes the error of the key it is about."""
 
     try:
-        return _probe_arm(model, cfg.site, cfg.joints, cfg.components, cfg.body, cfg.offset)
+        components = cfg.components if cfg.components_given else None
+        return _probe_arm(model, cfg.site, cfg.joints, components, cfg.body, cfg.offset)
     except ModelError as exc:
         text = str(exc)
         key = next(

@@ -46,7 +46,28 @@ def two_link_lambda1_derivative(q2: Any, l1: float = 1.0, l2: float = 1.0) -> An
 
 
 class TwoLinkAnalyticBarrier(Barrier):
-    """The paper's analytic barrier h = lambda_1(q2) - eps for a planar 2-link arm."""
+    """The paper's analytic barrier h = lambda_1(q2) - eps for a planar 2-link arm.
+
+    lambda_1 is the smaller eigenvalue of J J^T of the arm's 2-D position task, in closed form
+    in the elbow angle q2 alone.
+
+    Args:
+        eps: The smallest lambda_1 allowed, > 0 [m^2/rad^2].
+        l1: The first link's length [m]; default 1.0.
+        l2: The second link's length [m]; default 1.0.
+        elbow_index: The state entry of the elbow angle q2; default 1.
+
+    Raises:
+        ValueError: ``eps`` is not > 0.
+
+    Attributes:
+        eps (float): The threshold [m^2/rad^2].
+        l1 (float): The first link's length [m].
+        l2 (float): The second link's length [m].
+        elbow_index (int): The elbow's state entry.
+        n_rows (int): 1.
+        labels (list[str]): ``["lambda_1"]``.
+    """
 
     n_rows = 1
     labels = ["lambda_1"]
@@ -57,9 +78,26 @@ class TwoLinkAnalyticBarrier(Barrier):
         self.eps, self.l1, self.l2, self.elbow_index = float(eps), l1, l2, elbow_index
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
+        """How figures show the row: lambda_1 = h + eps on a log axis.
+
+        Args:
+            units: The system's units, or None when it declares none.
+
+        Returns:
+            The display.
+        """
         return eigenvalue_display(self.eps, units)
 
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:
+        """The row and its gradient at a state.
+
+        Args:
+            system: The arm (its ``n_state`` sizes the gradient).
+            x: The joint angles [rad], shape (n,).
+
+        Returns:
+            h = lambda_1 - eps (1,) [m^2/rad^2] and dh/dx (1, n), nonzero at the elbow only.
+        """
         # Scalar math on floats: numpy's per-call overhead would dominate this hot path.
         l1, l2 = self.l1, self.l2
         q2 = float(x[self.elbow_index])

@@ -8,6 +8,7 @@ from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import CLASS_K_TYPES
 from mjcbf.cases.needle.config import SingularSetConfig, parse_singular_set, singular_set_config
 from mjcbf.scenario.barrier_types import BarrierType
+from mjcbf.scenario.roundoff import stated
 from mjcbf.systems.base import ControlAffineSystem
 
 if TYPE_CHECKING:
@@ -51,7 +52,7 @@ class SingularSetType(BarrierType):
         # inside, its gradient points deeper in, so the filter cannot drive the needle out.
         return (
             f"{scn.file}: system.initial_state: the initial state lies in the singular set "
-            f"(sigma_min = {sigma0:.2g} < barrier.map.threshold {threshold:g} m/s per A): the "
+            f"({stated('sigma_min', sigma0)} < barrier.map.threshold {threshold:g} m/s per A): the "
             "distance barrier keeps the needle off the set's surface but cannot drive it out "
             "from inside; start outside the set (metrics: min_sigma)"
         )

@@ -60,9 +60,15 @@ def _readonly(array: ArrayLike, shape_tail: tuple[int, ...], name: str) -> NDArr
 class CoilArray:
     """Coils modelled as point dipoles.
 
-    ``positions`` (k, 3) [m] are the coil centres; ``moments_per_amp`` (k, 3) [A m^2 / A] is
-    each coil's dipole moment per ampere: a positive current gives a moment along that row.
-    Both are stored as read-only float64 copies.
+    Both arrays are stored as read-only float64 copies.
+
+    Attributes:
+        positions (numpy.ndarray): The coil centres [m], shape (k, 3).
+        moments_per_amp (numpy.ndarray): Each coil's dipole moment per ampere [A m^2 / A],
+            shape (k, 3): a positive current gives a moment along that row.
+
+    Raises:
+        ValueError: The arrays are not (k, 3) of one k >= 1.
     """
 
     positions: NDArray[np.float64]
@@ -93,13 +99,25 @@ class CoilArray:
         angles_deg: Sequence[float] | None = None,
         z: float = 0.0,
     ) -> CoilArray:
-        """Coils on a circle of ``radius`` [m] about the z axis, at height ``z`` [m].
+        """Coils on a circle about the z axis, each pointing at the workspace centre.
 
-        Coil ``c`` sits at angle ``angles_deg[c]`` [deg] (default: ``count`` evenly spaced from
-        0 deg, i.e. 0, 90, 180, 270 for four coils). Its axis is the unit vector from the coil
-        centre toward the workspace centre (the origin); a positive current gives a moment of
-        ``moment_per_amp`` [A m^2 / A] along that axis, so at the centre the field of a
-        positive current points away from the coil.
+        Coil ``c``'s axis is the unit vector from its centre toward the origin; a positive
+        current gives a moment of ``moment_per_amp`` along that axis, so at the centre the
+        field of a positive current points away from the coil.
+
+        Args:
+            count: The number of coils, evenly spaced from 0 deg when ``angles_deg`` is not
+                given; default 4 (0, 90, 180, 270 deg).
+            radius: The circle's radius [m]; default 0.08.
+            moment_per_amp: Each coil's moment per ampere [A m^2 / A]; default 4.26.
+            angles_deg: Each coil's angle about z [deg]; default None: evenly spaced.
+            z: The circle's height [m]; default 0.0.
+
+        Returns:
+            The coil array.
+
+        Raises:
+            ValueError: ``count`` < 1, or a coil at the workspace centre (no axis toward it).
         """
         if angles_deg is None:
             if count < 1:

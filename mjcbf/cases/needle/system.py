@@ -37,7 +37,42 @@ def wrap_angle(a):
 
 
 class MagneticNeedle(ControlAffineSystem):
-    """x = (x [m], y [m], theta [rad]); u = coil currents [A]; task z = x."""
+    """x = (x [m], y [m], theta [rad]); u = coil currents [A]; task z = x.
+
+    The model needs slide joints ``x``, ``y``, a hinge ``theta``, a body ``needle`` and bodies
+    ``coil0`` ... ``coil{k-1}``, which are moved to the coils' positions; the joints' damping
+    and the model's timestep are set from the arguments (the model is changed in place).
+
+    Args:
+        model: The MuJoCo model of the needle and its coils.
+        coils: The coil array (k coils: k inputs).
+        needle_moment: The needle's magnetic moment [A m^2].
+        c_t: The translational drag [N s/m].
+        c_r: The rotational drag [N m s].
+        physics_dt: The physics step [s]; default 1e-3.
+        dynamics: ``"mujoco"`` (second order, MuJoCo's) or ``"first_order"`` (the paper's
+            model, RK4 per physics step); default ``"mujoco"``.
+        plant_field: The coil model that moves the needle; default None: point dipoles.
+        filter_field: The coil model the filter and the controller assume; default None:
+            point dipoles.
+
+    Raises:
+        ValueError: An unknown ``dynamics``.
+        ModelError: The model lacks a joint or body named above.
+
+    Attributes:
+        model (mujoco.MjModel): The model.
+        data (mujoco.MjData): Its data.
+        coils (CoilArray): The coils.
+        plant_field (CoilField): The plant's coil model.
+        filter_field (CoilField): The filter's coil model.
+        needle_moment (float): [A m^2].
+        c_t (float): [N s/m].
+        c_r (float): [N m s].
+        physics_dt (float): [s].
+        dynamics (str): ``"mujoco"`` or ``"first_order"``.
+        n_input (int): The number of coils k.
+    """
 
     driftless = True
     n_state = 3
@@ -112,21 +147,40 @@ class MagneticNeedle(ControlAffineSystem):
 
     # --- state -----------------------------------------------------------------------------
     def state(self) -> np.ndarray:
+        """The needle's pose.
+
+        Returns:
+            (x [m], y [m], theta [rad]) (a copy).
+        """
         return self.data.qpos[self.qpos_adr].copy()
 
     def set_state(self, x: np.ndarray) -> None:
+        """Place the needle at rest.
+
+        Args:
+            x: (x [m], y [m], theta [rad]).
+        """
         self.data.qpos[self.qpos_adr] = x
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def velocity(self) -> np.ndarray:
-        """Xdot (3,) of the MuJoCo plant [m/s, m/s, rad/s]."""
+        """The MuJoCo plant's velocity.
+
+        Returns:
+            Xdot [m/s, m/s, rad/s], shape (3,) (a copy).
+        """
         return self.data.qvel[self.dof_adr].copy()
 
     def set_plant_mismatch(self, coil_moment_scale: float = 1.0, drag_scale: float = 1.0) -> None:
-        """Make the plant differ from the filter's model: every coil's moment per ampere times
-        ``coil_moment_scale`` (so its field, force and torque), the viscous drag c_t, c_r
-        times ``drag_scale``. The filter's model (phi, the singular map) stays as built."""
+        """Make the plant differ from the filter's model, which (phi, the singular map) stays
+        as built.
+
+        Args:
+            coil_moment_scale: Every coil's moment per ampere (so its field, force and torque)
+                times this [1]; default 1.0.
+            drag_scale: The viscous drag c_t, c_r times this [1]; default 1.0.
+        """
         self._plant_gain = float(coil_moment_scale)
         self._plant_inv_c = self._inv_c / float(drag_scale)
         self.model.dof_damping[self.dof_adr] = [
@@ -137,19 +191,48 @@ class MagneticNeedle(ControlAffineSystem):
 
     # --- model ------------------------------------------------------------------------------
     def actuation_matrix(self, x: np.ndarray) -> np.ndarray:
-        """G(X) (3, k) as the filter's coil model says: rows F_x [N/A], F_y [N/A],
-        tau_z [N m/A]."""
+        """G(X) as the filter's coil model says.
+
+        Args:
+            x: The pose (x [m], y [m], theta [rad]).
+
+        Returns:
+            G, shape (3, k): rows F_x [N/A], F_y [N/A], tau_z [N m/A].
+        """
         return self._filter_at(x, self.needle_moment)
 
     def plant_actuation_matrix(self, x: np.ndarray) -> np.ndarray:
-        """G(X) (3, k) as the plant's coil model says (what moves the needle)."""
+        """G(X) as the plant's coil model says (what moves the needle).
+
+        Args:
+            x: The pose (x [m], y [m], theta [rad]).
+
+        Returns:
+            G, shape (3, k), as ``actuation_matrix``.
+        """
         return self._plant_at(x, self.needle_moment)
 
     def drift(self, x: np.ndarray) -> np.ndarray:
+        """f(X) = 0.
+
+        Args:
+            x: The pose.
+
+        Returns:
+            Zeros, shape (3,) (shared: do not write to it).
+        """
         return self._zeros
 
     def input_matrix(self, x: np.ndarray) -> np.ndarray:
-        """Velocity map V(X) = diag(c)^-1 G(X) (3, k), cached per state (read-only)."""
+        """The velocity map V(X) = diag(c)^-1 G(X).
+
+        Args:
+            x: The pose (x [m], y [m], theta [rad]).
+
+        Returns:
+            V [m/s per A, m/s per A, rad/s per A], shape (3, k), read-only (cached per
+            state).
+        """
         key = np.asarray(x, dtype=float).tobytes()
         if key != self._cached_key:
             V = self.actuation_matrix(x) * self._inv_c[:, None]
@@ -158,23 +241,61 @@ class MagneticNeedle(ControlAffineSystem):
         return self._V
 
     def task(self, x: np.ndarray) -> np.ndarray:
+        """z = X.
+
+        Args:
+            x: The pose.
+
+        Returns:
+            The pose as floats, shape (3,).
+        """
         return np.asarray(x, dtype=float)
 
     def task_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """J = I.
+
+        Args:
+            x: The pose.
+
+        Returns:
+            The identity, shape (3, 3) (shared: do not write to it).
+        """
         return self._eye
 
     def compute_phi(self, x: np.ndarray) -> np.ndarray:
+        """phi = J V = V.
+
+        Args:
+            x: The pose.
+
+        Returns:
+            V, shape (3, k), as ``input_matrix``.
+        """
         return self.input_matrix(x)
 
     def task_names(self) -> list[str]:
+        """The task rows' names.
+
+        Returns:
+            ``["x", "y", "theta"]``.
+        """
         return ["x", "y", "theta"]
 
     def task_split(self) -> tuple[list[int], list[int]]:
+        """Position rows and orientation rows.
+
+        Returns:
+            ``([0, 1], [2])``.
+        """
         return [0, 1], [2]
 
     def units(self) -> SignalUnits:
-        """Poses in m, m, rad; currents in A; sigma_min of V in m/s per A, the unit of the
-        singular map's threshold (the README's numbers)."""
+        """The units of the signals, for figures.
+
+        Returns:
+            Poses in m, m, rad; currents in A; sigma_min of V in m/s per A, the unit of the
+            singular map's threshold (the README's numbers).
+        """
         return SignalUnits(
             state=("m", "m", "rad"),
             input=("A",) * self.n_input,
@@ -183,13 +304,28 @@ class MagneticNeedle(ControlAffineSystem):
         )
 
     def task_error(self, z_ref: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """z_ref - z with the angle wrapped to [-pi, pi).
+
+        Args:
+            z_ref: The reference pose.
+            z: The pose.
+
+        Returns:
+            The error [m, m, rad], shape (3,).
+        """
         e = z_ref - z
         e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
         return e
 
     # --- simulation -------------------------------------------------------------------------
     def step(self, u: np.ndarray, dt: float) -> None:
-        """Hold currents u [A] for dt [s]: forces recomputed at every physics step."""
+        """Hold the currents for one control step, the forces recomputed at every physics
+        step (substep states kept in ``substep_states``).
+
+        Args:
+            u: The coil currents [A], shape (k,).
+            dt: The control step [s].
+        """
         n_sub = max(1, int(round(dt / self.physics_dt)))
         if self.dynamics == "first_order":
             self._step_first_order(u, n_sub)
