@@ -40,6 +40,7 @@ def _metrics(path: Path) -> dict:
 
 
 # --- run -------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_run_writes_documented_files(base_run) -> None:
     rc, stdout, stderr, out = base_run
     assert rc == EXIT_OK, stderr
@@ -54,6 +55,7 @@ def test_run_writes_documented_files(base_run) -> None:
     assert "spike ratio" in stdout
 
 
+@pytest.mark.slow
 def test_run_rollout_npz_shapes(base_run) -> None:
     out = base_run[3]
     with np.load(out / NAME / "rollout.npz", allow_pickle=False) as data:
@@ -79,6 +81,7 @@ def test_run_rollout_npz_shapes(base_run) -> None:
         assert data["h"].min() >= -1e-6
 
 
+@pytest.mark.slow
 def test_run_metrics_json(base_run) -> None:
     out = base_run[3]
     m = _metrics(out / NAME / "metrics.json")
@@ -114,6 +117,7 @@ def test_run_metrics_json(base_run) -> None:
     assert m["comparison"]["nominal_max_abs_u"] == nominal["max_abs_u"]
 
 
+@pytest.mark.slow
 def test_run_no_cbf(tmp_path: Path) -> None:
     rc, _, stderr = _call(["run", ARM, "--out", tmp_path, "--no-video", "--no-cbf"])
     assert rc == EXIT_OK, stderr
@@ -126,6 +130,7 @@ def test_run_no_cbf(tmp_path: Path) -> None:
     assert m["min_barrier"] < 0 and m["qp"]["solved"] == 0
 
 
+@pytest.mark.slow
 def test_run_set_changes_metrics(base_run, tmp_path: Path) -> None:
     rc, _, stderr = _call(["run", ARM, "--out", tmp_path, "--no-video", "--set", "barrier.eps=0.1"])
     assert rc == EXIT_OK, stderr
@@ -138,6 +143,7 @@ def test_run_set_changes_metrics(base_run, tmp_path: Path) -> None:
     assert m["rms_task_error"] > base["rms_task_error"]  # a wider margin, a larger error
 
 
+@pytest.mark.slow
 def test_run_writes_video(tmp_path: Path) -> None:
     video = tmp_path / "x.mp4"
     rc, stdout, stderr = _call(

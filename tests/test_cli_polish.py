@@ -235,6 +235,7 @@ def test_scenario_file_given_to_sweep() -> None:
 
 
 # --- 6. --out holds the video ----------------------------------------------------------------
+@pytest.mark.slow
 def test_out_holds_the_video_unless_video_is_given(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     short = [ARM, "--set", "simulation.duration=0.5", *SMALL_VIDEO]
@@ -291,6 +292,7 @@ def outputs(tmp_path_factory) -> dict[str, Path]:
     }
 
 
+@pytest.mark.slow
 def test_limit_runs_the_first_n(outputs) -> None:
     rc, stdout, stderr, out = outputs["sweep"]
     assert rc == EXIT_OK, stderr
@@ -306,6 +308,7 @@ def test_limit_runs_the_first_n(outputs) -> None:
     assert plan["planned_runs"] == 6 and len(plan["runs"]) == 2  # type: ignore[index]
 
 
+@pytest.mark.slow
 def test_limit_resumes_and_a_full_sweep_keeps_the_first_runs(outputs, tmp_path: Path) -> None:
     rc, _, _, out = outputs["sweep"]
     assert rc == EXIT_OK
@@ -334,6 +337,7 @@ def test_limit_resumes_and_a_full_sweep_keeps_the_first_runs(outputs, tmp_path: 
     assert len(stdout.splitlines()) == 5
 
 
+@pytest.mark.slow
 def test_limit_must_be_positive(outputs) -> None:
     assert (
         _error(["sweep", outputs["sweep_file"], "--limit", "0"]) == "--limit: must be >= 1, got 0"
@@ -341,6 +345,7 @@ def test_limit_must_be_positive(outputs) -> None:
 
 
 # --- 9. strict JSON everywhere ---------------------------------------------------------------
+@pytest.mark.slow
 def test_every_json_output_is_strict(outputs) -> None:
     files = [p for key in ("run", "sweep") for p in outputs[key][3].rglob("*.json")]
     assert len(files) >= 2 + 2 + 2  # metrics.json x2, sweep.json, summary.json, 2 records
@@ -402,6 +407,7 @@ def _modes(root: Path) -> dict[str, int]:
     }
 
 
+@pytest.mark.slow
 def test_every_output_has_the_umask_mode(outputs) -> None:
     rc, stdout, stderr, run_dir = outputs["run"]
     assert rc == EXIT_OK, stderr

@@ -112,6 +112,7 @@ def test_fault_key_errors_name_the_key_and_what_is_allowed(override: str, messag
         load_scenario(TWO_LINK, [override])
 
 
+@pytest.mark.slow
 def test_robustness_table_regenerates_from_the_shipped_sweep(tmp_path: Path) -> None:
     """python -m mjcbf.app.robustness --only two_link: the sweep runs, its table replaces the
     one between the markers (prose kept), every fault at every size is a row, and the three

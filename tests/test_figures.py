@@ -216,6 +216,7 @@ def _default_figures(run: dict) -> dict[str, Any]:
 
 
 # --- mjcbf run: the arms ----------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["two_link", "three_link", "panda"])
 def test_arm_run_figures(which: str, request) -> None:
     run = request.getfixturevalue(which)
@@ -251,6 +252,7 @@ def test_arm_run_figures(which: str, request) -> None:
         assert len(groups) == 2 and groups[1].get_ylabel() == "min_k h_k [rad]"
 
 
+@pytest.mark.slow
 def test_three_link_eigenvalues_apart(three_link) -> None:
     """The issue's three-link barriers.png: lambda_1 (~1e-2) squashed under lambda_2 (~8)."""
     fig = _default_figures(three_link)["barriers"]
@@ -263,6 +265,7 @@ def test_three_link_eigenvalues_apart(three_link) -> None:
 
 
 # --- mjcbf run: the needle --------------------------------------------------------------------
+@pytest.mark.slow
 def test_needle_run_figures(needle) -> None:
     scn, setup = needle["scn"], needle["setup"]
     nominal, filtered = needle["nominal"], needle["filtered"]
@@ -312,6 +315,7 @@ def test_needle_run_figures(needle) -> None:
 
 
 # --- mjcbf compare ----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_comparison_figure() -> None:
     scn = load_scenario(SCENARIOS / "ur_singularities.yaml", ["simulation.duration=4.5"])
     result = compare_scenario(scn)
@@ -336,6 +340,7 @@ def test_comparison_figure() -> None:
 
 
 # --- mjcbf sweep ------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_sweep_figures(tmp_path) -> None:
     spec = yaml.safe_load((ROOT / "sweeps" / "two_link_random.yaml").read_text())
     spec["base"] = str(SCENARIOS / "two_link_singularity.yaml")

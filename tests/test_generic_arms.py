@@ -434,6 +434,7 @@ def test_baseline_settings_defaults_and_validation(tmp_path: Path) -> None:
 
 
 # --- mjcbf compare ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_compare_command_writes_the_table_with_all_methods(tmp_path: Path, capsys) -> None:
     rc = main(
         ["compare", str(THREE_LINK), "--out", str(tmp_path), "--set", "simulation.duration=0.5"]

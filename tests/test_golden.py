@@ -32,6 +32,11 @@ def _regen_module():
 
 
 REGEN = _regen_module()
+#: the needle's golden is a whole 2,000-step run with the distance barrier: in the slow set
+GOLDEN_NAMES = [
+    pytest.param(name, marks=pytest.mark.slow) if name == "needle_suture" else name
+    for name in sorted(REGEN.GOLDENS)
+]
 
 
 def _load_golden(name: str) -> dict[str, np.ndarray]:
@@ -60,13 +65,13 @@ def _compare(name: str, actual: dict, golden: dict) -> None:
         )
 
 
-@pytest.mark.parametrize("name", sorted(REGEN.GOLDENS))
+@pytest.mark.parametrize("name", GOLDEN_NAMES)
 def test_golden_trajectory(name: str) -> None:
     golden = _load_golden(name)
     _compare(name, REGEN.compute_golden(name), golden)
 
 
-@pytest.mark.parametrize("name", sorted(REGEN.GOLDENS))
+@pytest.mark.parametrize("name", GOLDEN_NAMES)
 def test_golden_is_solver_independent(name: str) -> None:
     """An exact active-set backend reproduces the golden within the same tolerances."""
     golden = _load_golden(name)

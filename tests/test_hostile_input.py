@@ -22,8 +22,10 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import multiprocessing
 import os
+import re
 import subprocess
 import sys
 import warnings
@@ -593,8 +595,15 @@ def test_overflowing_gain_stops_the_run_in_its_own_line_without_warnings(tmp_pat
             )  # fmt: skip
     assert [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)] == []
     assert rc == EXIT_INTERNAL
-    assert err.getvalue() == "mjcbf: run stopped early: non-finite nominal input at t = 0.0200 s\n"
-    assert "max |u| [2.92" in out.getvalue()  # not [inf, inf] from rounding 1e308
+    # The step it stops at depends on the first filtered inputs (~1e304, the QP's projection of
+    # a ~1e307 nominal input), i.e. on the solver's last digits at that scale: not asserted.
+    assert re.fullmatch(
+        r"mjcbf: run stopped early: non-finite nominal input at t = \d\.\d{4} s\n", err.getvalue()
+    ), err.getvalue()
+    [line] = [s for s in out.getvalue().splitlines() if "max |u| [" in s]
+    assert "inf" not in line and "nan" not in line, line  # not [inf, inf] from rounding 1e308
+    m = json.loads((tmp_path / "two_link_singularity" / "metrics.json").read_text())
+    assert all(math.isfinite(v) for v in m["max_abs_u"]), m["max_abs_u"]
     assert (tmp_path / "two_link_singularity" / "metrics.json").exists()
 
 

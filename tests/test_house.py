@@ -46,6 +46,7 @@ def _call(argv) -> tuple[int, str, str]:
 
 
 # --- a third case, registered in-process --------------------------------------------------------
+@pytest.mark.slow
 def test_a_new_case_runs_through_mjcbf_run(point_robot, tmp_path) -> None:
     scenario = tmp_path / "crossing.yaml"
     scenario.write_text(SCENARIO)
@@ -95,6 +96,7 @@ def test_a_new_case_in_inspect_and_errors(point_robot, tmp_path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_a_new_case_in_a_sweep(point_robot, tmp_path) -> None:
     (tmp_path / "crossing.yaml").write_text(SCENARIO)
     sweep = tmp_path / "sweep.yaml"
@@ -269,6 +271,7 @@ def test_names_moved_to_scenario_and_app_warn_and_resolve() -> None:
     assert "load_scenario" not in mjcbf.__all__ and "Case" not in mjcbf.__all__
 
 
+@pytest.mark.slow
 def test_the_console_script_and_simulate_after_importing_the_runner() -> None:
     """The console script's module runs with every warning an error; importing the app never
     shadows the exported function ``mjcbf.simulate``."""

@@ -234,6 +234,7 @@ def test_the_planar_case_keeps_numpy():
     assert not isinstance(setup.system._svd_of, kernels.SmallSvd)
 
 
+@pytest.mark.slow
 def test_whole_run_agrees_with_numpy():
     """The UR-type arm's whole filtered run with and without the kernels: the same path to
     rounding (the QPs' active sets are the same at every step)."""

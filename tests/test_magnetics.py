@@ -192,7 +192,8 @@ def test_actuation_shapes_and_chunking(ring: CoilArray) -> None:
     assert G.shape == (2, 6, 5, 3, 4)
     single = compute_actuation_matrix(ring, poses[1, 2, 3], NEEDLE_MOMENT)
     assert single.shape == (3, 4)
-    np.testing.assert_array_equal(single, G[1, 2, 3])
+    # one pose alone and in a chunked batch: the same to rounding (the batch may vectorize)
+    np.testing.assert_allclose(single, G[1, 2, 3], rtol=1e-12, atol=1e-12 * np.abs(G).max())
     assert compute_field(ring, poses).shape == (2, 6, 5, 4, 3)
     assert compute_field_gradient(ring, poses).shape == (2, 6, 5, 4, 3, 3)
 

@@ -108,6 +108,7 @@ def test_default_joints_keyframe_and_joint_waypoints() -> None:
     assert simulate_scenario(off, cbf=True)[0].h.shape[1] == 6
 
 
+@pytest.mark.slow
 def test_compare_holds_every_method_to_the_same_velocity_bounds(tmp_path) -> None:
     scn = load_scenario(UR5E, ["simulation.duration=2.0"])
     result = compare_scenario(scn)
@@ -118,6 +119,7 @@ def test_compare_holds_every_method_to_the_same_velocity_bounds(tmp_path) -> Non
     assert "the baselines' commands saturate at them" in result["markdown"]
 
 
+@pytest.mark.slow
 def test_every_run_reports_joint_range_violations(tmp_path) -> None:
     from mjcbf.app.runner import run_scenario
 

@@ -46,6 +46,7 @@ def _ik_loop(model: mujoco.MjModel, extra_limits: list, steps: int = 2000) -> np
     return sigma
 
 
+@pytest.mark.slow  # two whole 2,000-step IK runs
 def test_singularity_limit_keeps_sigma_through_the_wrist_singularity(ur5e) -> None:
     without = _ik_loop(ur5e, [])
     with_limit = _ik_loop(ur5e, [SingularityLimit(ur5e, "attachment_site", eps=EPS, gamma=1.0)])

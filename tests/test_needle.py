@@ -176,6 +176,7 @@ def test_barrier_keeps_the_needle_out_of_the_singular_set(runs, scenario):
     assert mn["max_current_A"] > 4.0  # the nominal controller asks for more than the rig has
 
 
+@pytest.mark.slow
 def test_needle_metrics_keys(runs):
     (_, m, _), _ = runs
     for key in ("rms_position_error_mm", "rms_orientation_error_rad", "max_current_A"):

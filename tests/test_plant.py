@@ -31,7 +31,12 @@ def _joint_ranges(scn) -> tuple[np.ndarray, np.ndarray]:
 ACTUATED = [
     # scenario, overrides beyond plant=actuated
     pytest.param("two_link_singularity.yaml", [], id="two_link"),
-    pytest.param("ur_singularities.yaml", ["barrier.sample_margin=0.003"], id="ur_arm"),
+    pytest.param(
+        "ur_singularities.yaml",
+        ["barrier.sample_margin=0.003"],
+        id="ur_arm",
+        marks=pytest.mark.slow,
+    ),
     pytest.param("ur5e_singularities.yaml", [], id="ur5e", marks=pytest.mark.slow),
     pytest.param("panda_singularities.yaml", [], id="panda", marks=pytest.mark.slow),
 ]
@@ -83,6 +88,7 @@ def test_substep_fields_are_written_to_rollout_npz(tmp_path: Path) -> None:
     assert np.array_equal(back.substep_min_sigma, r.substep_min_sigma)
 
 
+@pytest.mark.slow
 def test_sample_margin_moves_the_constraint_and_zero_changes_nothing() -> None:
     path = SCENARIOS / "ur_singularities.yaml"
     base = ["system.plant=actuated", "simulation.duration=1.5"]

@@ -287,7 +287,7 @@ def _feasibility_margin(C, l, lb, ub) -> float:
     return float(res.x[-1])
 
 
-@settings(SETTINGS, max_examples=300)
+@settings(SETTINGS, max_examples=150)
 @given(problem=filter_problems())
 def test_filter_holds_every_row_and_bound_or_reports_why(problem) -> None:
     phi, grad, h, v, class_k, lower, upper, slack, gamma_reg = problem

@@ -102,6 +102,7 @@ def _check_partial(run_dir: Path, steps: int, reason: str) -> None:
     assert m["interrupted"] is False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", [np.nan, np.inf])
 def test_non_finite_controller_output_stops_the_arm_run(tmp_path, monkeypatch, value) -> None:
     _nan_controller_after(monkeypatch, 7, value)
@@ -117,6 +118,7 @@ def test_non_finite_controller_output_stops_the_arm_run(tmp_path, monkeypatch, v
     _no_partial_files(tmp_path)
 
 
+@pytest.mark.slow
 def test_non_finite_reference_stops_the_arm_run(tmp_path, monkeypatch) -> None:
     original = WaypointReference.__call__
 
@@ -135,6 +137,7 @@ def test_non_finite_reference_stops_the_arm_run(tmp_path, monkeypatch) -> None:
     _check_partial(tmp_path / f"{ARM_NAME}-nocbf", 10, reason)
 
 
+@pytest.mark.slow
 def test_non_finite_state_stops_the_arm_run(tmp_path, monkeypatch) -> None:
     original = MujocoArm.step
 
@@ -194,6 +197,7 @@ def test_non_finite_needle_reference(monkeypatch) -> None:
 
 
 # --- QP infeasible, solver failures ----------------------------------------------------------
+@pytest.mark.slow
 def test_tight_bounds_with_slack_relax_count_and_report(tmp_path) -> None:
     sets = [OUTSIDE, *TIGHT, "filter.slack_penalty=1000", "simulation.duration=1.0"]
     rc, _, err = _call(
@@ -300,6 +304,7 @@ def test_solver_failure_falls_back_and_counts(monkeypatch, slack) -> None:
     assert r.filter_status[4] == STATUS_CODES["solved"]
 
 
+@pytest.mark.slow
 def test_solver_that_raises_falls_back(monkeypatch) -> None:
     import qpsolvers
 
@@ -348,6 +353,7 @@ def test_solver_and_fallback_failing_stop_the_run(monkeypatch) -> None:
 
 
 # --- starts outside the safe set, singular starts, targets out of reach -----------------------
+@pytest.mark.slow
 def test_arm_start_outside_safe_set_warns_and_recovers(tmp_path) -> None:
     sets = [
         OUTSIDE,
@@ -427,6 +433,7 @@ def test_arm_singular_start(tmp_path) -> None:
     assert np.all(r.h[r.t >= m["recovered_at_s"]] >= -1e-9)
 
 
+@pytest.mark.slow
 def test_arm_target_out_of_reach(tmp_path) -> None:
     rc, _, err = _call(
         ["run", ARM, "--no-video", "--no-cbf", "--out", tmp_path]
@@ -573,6 +580,7 @@ def test_interrupt_while_writing_the_video(tmp_path, how) -> None:
     _no_partial_files(tmp_path)
 
 
+@pytest.mark.slow
 def test_interrupt_during_simulation_saves_the_steps_so_far(tmp_path, monkeypatch) -> None:
     original = TaskSpaceController.compute
 

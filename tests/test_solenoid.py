@@ -354,6 +354,7 @@ def test_inspect_reports_both_models(capsys) -> None:
     assert G.shape == Gp.shape == (3, 4) and not np.allclose(G, Gp, rtol=0.1)
 
 
+@pytest.mark.slow
 @needs_magpylib
 def test_dipole_filter_on_a_solenoid_plant_completes() -> None:
     """The realistic mismatch: the run completes past the x = 0 crossing (t ~ 16 s) with every

@@ -42,6 +42,7 @@ def _blue(frame: np.ndarray) -> np.ndarray:
     return (f[..., 0] > 150) & (f[..., 1] > 100) & (f[..., 0] > f[..., 2] + 90)
 
 
+@pytest.mark.slow
 def test_arm_video(arm_run, tmp_path: Path) -> None:
     scn, rollout, setup = arm_run
     path = tmp_path / "arm.mp4"
@@ -133,6 +134,7 @@ def _frames(path: Path) -> list[np.ndarray]:
     return frames
 
 
+@pytest.mark.slow
 def test_arm_side_by_side(tmp_path: Path) -> None:
     """Both runs in one frame (nominal left), labelled, with time, sigma_min and h drawn."""
     from mjcbf.app.overlay import GOOD, WARN

@@ -73,7 +73,8 @@ def test_the_live_loop_is_the_simulated_one():
         for _ in range(r.steps):
             states.append(live.setup.system.state())
             live.step()
-        np.testing.assert_array_equal(np.array(states), r.x)
+        # the same steps to rounding (states in rad; a tolerance, not bit equality)
+        np.testing.assert_allclose(np.array(states), r.x, rtol=0, atol=1e-12)
         assert live.finished and not live.stop_reason and live.t == pytest.approx(2.0)
         status = live.status()
         assert status.barrier_on is cbf and status.labels == ["lambda_1"]

@@ -131,7 +131,6 @@ def _daqp_native():
         import daqp
     except ImportError:
         return None
-    from ctypes import c_int
 
     def solve(H, g, C, l, lb, ub):
         rows = C.shape[0]
@@ -140,7 +139,7 @@ def _daqp_native():
             bl = np.concatenate((np.maximum(lb, -1e30), l))
         else:
             bu, bl = np.full(rows, 1e30), l
-        x, _, flag, _ = daqp.solve(H, g, C, bu, bl, np.zeros(bu.size, dtype=c_int))
+        x, _, flag, _ = daqp.solve(H, g, C, bu, bl, np.zeros(bu.size, dtype=np.intc))
         return np.asarray(x) if flag > 0 else None
 
     return solve

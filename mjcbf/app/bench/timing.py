@@ -45,20 +45,15 @@ def _version(dist: str) -> str:
 
 
 def _openblas_core() -> str | None:
-    """OpenBLAS's detected core type (numpy's bundled library), if it can be asked."""
-    import ctypes
-
-    libdir = Path(np.__file__).resolve().parent.parent / "numpy.libs"
-    for lib in sorted(libdir.glob("*openblas*")):
-        try:
-            handle = ctypes.CDLL(str(lib))
-        except OSError:
-            continue
-        for sym in ("scipy_openblas_get_corename64_", "openblas_get_corename64_"):
-            fn = getattr(handle, sym, None)
-            if fn is not None:
-                fn.restype = ctypes.c_char_p
-                return fn().decode()
+    """The BLAS's detected core type (e.g. OpenBLAS's ``SkylakeX`` or ``Haswell``), as
+    threadpoolctl reports it (``pip install threadpoolctl``; None without it)."""
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:
+        return None
+    for info in threadpool_info():
+        if info.get("user_api") == "blas" and info.get("architecture"):
+            return str(info["architecture"])
     return None
 
 

@@ -60,7 +60,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--workers", type=int, default=None, help="parallel runs (default: the usable cores)"
     )
     p.add_argument(
-        "--ray-address", default=None, help="Ray cluster to join (default: start a local one)"
+        "--ray-address",
+        dest="ray_head",
+        default=None,
+        help="Ray cluster to join (default: start a local one)",
     )
     p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
     p.add_argument("--dry-run", action="store_true", help="list the planned runs and stop")
@@ -148,7 +151,7 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         _print_plan(sweep, count)
         return EXIT_OK
     backend = (
-        RayBackend(workers, args.ray_address, args.workers is not None)
+        RayBackend(workers, args.ray_head, args.workers is not None)
         if args.backend == "ray"
         else ProcessBackend(workers)
     )
