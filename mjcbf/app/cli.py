@@ -206,6 +206,22 @@ def _print_summary(m: dict, case_keys: tuple[tuple[str, str], ...]) -> None:
             print(f"  {label} {num(m[key])}")
     if "comparison" in m:
         print(f"  spike ratio (without / with CBF) {_rounded(m['comparison']['spike_ratio'], 1)}")
+    _print_deadlock(m)
+
+
+def _print_deadlock(m: dict) -> None:
+    """Safe but stuck: say so, where, and which rows held the arm (mjcbf.sim.deadlock)."""
+    reached = m.get("waypoints_reached")
+    if reached and not all(reached):
+        missed = [k for k, ok in enumerate(reached) if not ok]
+        print(f"  waypoints not reached: {missed} (of {len(reached)})")
+    if m.get("stuck_time_s"):
+        since = m.get("stuck_since_s")
+        end = f", and still at the end (since t = {since:.2f} s)" if since is not None else ""
+        rows = ", ".join(m.get("stuck_rows") or []) or "none"
+        print(f"  stuck {m['stuck_time_s']:.2f} s short of a target{end}; rows holding it: {rows}")
+    for e in m.get("escapes") or []:
+        print(f"  escape at t = {e['t']:.2f} s: waypoint {e['waypoint']} along its joint path")
 
 
 def _rounded(values: list[float], decimals: int) -> list[float]:

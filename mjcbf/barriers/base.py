@@ -51,13 +51,21 @@ class Barrier(ABC):
     Attributes:
         n_rows (int): The number of rows k.
         labels (list[str]): A name per row, for figures and records.
-        sample_margin (float): The filter keeps h >= sample_margin at the control samples, a
-            margin for what happens between them [the barrier's units]; default 0.0 (h >= 0).
+        sample_margin (float | None): The filter keeps h >= sample_margin at the control
+            samples, a margin for what happens between them [the barrier's units]; default
+            None: the filter's sampled-data term, learned online, where the filter knows its
+            control period (``control_dt``), else h >= 0 at the samples.
+        rows_reassigned (bool): Whether the rows are slots that different obstacles fill
+            from step to step (the filter's sampled-data term then shares what it learns
+            among them); default False.
     """
 
     n_rows: int
     labels: list[str]
-    sample_margin: float = 0.0
+    sample_margin: float | None = None
+    #: whether its rows are slots that different obstacles fill from step to step (what the
+    #: filter learns between samples is then shared by all its rows)
+    rows_reassigned: bool = False
 
     @abstractmethod
     def evaluate(self, system: ControlAffineSystem, x: np.ndarray) -> BarrierValues:

@@ -47,6 +47,8 @@ from mjcbf.filter.fallback import (
     solve_scaled,
 )
 from mjcbf.filter.result import CbfProblem, FilterResult, FilterStatus
+from mjcbf.filter.sampled_data import SampledDataTerm
+from mjcbf.filter.task_space import task_space_input
 from mjcbf.qp import INF, QpSolution, QpSolver, SolverFactory
 from mjcbf.qp.registry import checked_solver
 from mjcbf.systems.base import ControlAffineSystem
@@ -90,6 +92,10 @@ class SafetyFilter:
             Default 1e-7.
         velocity_limit: Adds the box ``|u_j| <= velocity_limit_j``: one number or (m,), > 0
             [input units]. Default None: none.
+        control_dt: The control period dt [s] over which each answer is held. Given, the
+            rows of every barrier without a ``sample_margin`` of its own get the sampled-data
+            term (:mod:`mjcbf.filter.sampled_data`): h >= 0 between the samples, not only at
+            them. Default None: the continuous-time rows alone.
 
     Attributes:
         system: The system.
@@ -105,6 +111,7 @@ class SafetyFilter:
         solver: The QP backend in use (wrapped in ``GuessThenSolve`` with ``active_set_guess``).
         solver_name: The backend's name.
         fallback_steps: Steps answered by the fallback after a failed solve.
+        sampled_data: The sampled-data term learned online (``control_dt`` given), else None.
 
     Raises:
         ModelError: ``system`` or a barrier has the wrong type, or an argument has the wrong
@@ -128,6 +135,7 @@ class SafetyFilter:
         active_set_guess: bool = True,
         active_tolerance: float = 1e-7,
         velocity_limit: np.ndarray | float | None = None,
+        control_dt: float | None = None,
     ) -> None:
         if not isinstance(system, ControlAffineSystem):
             raise ModelError(
@@ -169,6 +177,10 @@ class SafetyFilter:
         self.has_bounds = bool((lower > -INF).any() or (upper < INF).any())
         self.lower, self.upper = lower, upper
         self._lower_list, self._upper_list = lower.tolist(), upper.tolist()
+        # |u|^2 at most (the sampled-data term's speed bound; identity input: the state's)
+        self._box_speed2 = float(np.sum(np.maximum(np.abs(lower), np.abs(upper)) ** 2))
+        if not system.identity_input:
+            self._box_speed2 = math.inf
         self.slack_penalty = slack_penalty
         self.active_tolerance = active_tolerance
 
@@ -176,9 +188,16 @@ class SafetyFilter:
         self.n_rows = k = sum(b.n_rows for b in self.barriers)
         self.labels = [label for b in self.barriers for label in b.labels]
         # rows keep h >= margin at the samples (barrier.sample_margin); none: exactly h >= 0
-        margins = [float(getattr(b, "sample_margin", 0.0)) for b in self.barriers]
-        self._margin = np.repeat(np.array(margins), [b.n_rows for b in self.barriers])
+        # (a barrier's sample_margin None: the sampled-data term instead, given control_dt)
+        margins = [getattr(b, "sample_margin", None) for b in self.barriers]
+        per_row = [b.n_rows for b in self.barriers]
+        self._margin = np.repeat(np.array([m or 0.0 for m in margins], dtype=float), per_row)
         self._has_margin = bool(self._margin.any())
+        self._sampled_rows = np.repeat(np.array([m is None for m in margins], dtype=bool), per_row)
+        self._sampled_all = bool(self._sampled_rows.all())
+        self.sampled_data = SampledDataTerm.for_filter(self, control_dt)
+        self._g_last: np.ndarray | None = None  # g(x) of the last rows (not identity_input)
+        self._lfh = np.zeros(k)  # L_f h of the last rows (with drift)
         self._no_rows = np.zeros(k, dtype=bool)  # no row active (shared, read-only)
         self._no_rows.flags.writeable = False
         self._active_row = np.ones(1, dtype=bool)
@@ -280,14 +299,21 @@ class SafetyFilter:
             v = self._nominal(x, v, task_velocity)
         v = np.asarray(v, dtype=float)
         h, A, b = self._rows(x)  # 1. rows A u >= b
+        term = self.sampled_data
+        if term is not None:  # the second-order term of the coming period, at v's speed
+            b = b + term.raise_for(self, v, h)
         exact = self._shortcut(x, v, A, b)  # 2. exact shortcut
         if exact is not None:
             u, active, status = exact
+            if term is not None:
+                term.answered(self, x, h, A, u)
             # (positional: a dataclass built from nine keywords costs ~0.3 us more, every step)
             return FilterResult(u, h, active, status, False, 0.0, 0.0, 0, time.perf_counter() - t0)
         scale, sigma = self._cost_and_rows(x, v, A, b)  # 3. cost (and the normalized rows)
         sol = self._solve_step(h, scale, v, sigma)  # 4. solve
         u, margin, worst, slack, sol = self._check(sol, h, scale, v, sigma)  # 5. check
+        if term is not None:
+            term.answered(self, x, h, A, u)
         return FilterResult(
             u,
             h,
@@ -350,11 +376,20 @@ class SafetyFilter:
         else:
             h = np.concatenate([bv.h for bv in values])
             grad = np.concatenate([bv.grad for bv in values])
-        A = grad if sys.identity_input else grad @ sys.input_matrix(x)  # L_g h (k, m)
+        if sys.identity_input:
+            A = grad  # L_g h (k, m)
+        else:
+            self._g_last = sys.input_matrix(x)
+            A = grad @ self._g_last
         # -alpha(h - margin) - L_f h
-        b = self._negated_alpha(h - self._margin if self._has_margin else h)
+        term = self.sampled_data
+        if term is not None:  # the margin between samples, learned (sampled_data.py)
+            b = self._negated_alpha(h - term.margins_at(self, x, h, grad))
+        else:
+            b = self._negated_alpha(h - self._margin if self._has_margin else h)
         if not sys.driftless:
-            b -= grad @ sys.drift(x)
+            self._lfh = grad @ sys.drift(x)
+            b -= self._lfh
         return h, A, b
 
     # ----------------------------------------------------------------------------------------
@@ -639,23 +674,7 @@ class SafetyFilter:
         Raises:
             ModelError: ``task_velocity`` is not (d,).
         """
-        zdot = np.asarray(task_velocity, dtype=float)
-        if zdot.shape != (self.system.n_task,):
-            raise ModelError(
-                f"task_velocity must be ({self.system.n_task},) [task units/s], got {zdot.shape}"
-            )
-        sys = self.system
-        phi = sys.compute_phi(x)
-        if not sys.driftless:
-            zdot = zdot - sys.task_jacobian(x) @ sys.drift(x)
-        rhs = phi.T @ (zdot if self._unit_weight else self.weight @ zdot)
-        Q = self.compute_cost_matrix(x)
-        q_scale = Q.trace() / self._m
-        if q_scale > 0:
-            Q /= q_scale
-            rhs /= q_scale
-        Q += self._reg_eye
-        return np.linalg.solve(Q, rhs)
+        return task_space_input(self, x, task_velocity)
 
     def describe(self) -> dict:
         """Everything that decides the filter's answer, for metrics and logs.
@@ -674,4 +693,5 @@ class SafetyFilter:
             "slack_penalty": self.slack_penalty,
             "input_bounds": bool(self.has_bounds),
             "fallback_steps": self.fallback_steps,
+            "sampled_data": None if self.sampled_data is None else self.sampled_data.describe(),
         }

@@ -110,7 +110,7 @@ class EigenvalueType(BarrierType):
         eps = scn.barrier.eps
         assert eps is not None  # required by this type's parse
         barrier = EigenvalueBarrier(system, eps=eps)
-        barrier.sample_margin = scn.barrier.sample_margin
+        barrier.sample_margin = numeric_margin(scn.barrier.sample_margin)
         return [barrier, *self.limit_barriers(scn, system)]
 
     def singular_threshold(self, scn: Scenario) -> tuple[float, str] | None:
@@ -119,9 +119,19 @@ class EigenvalueType(BarrierType):
         return None if eps is None else (float(np.sqrt(eps)), "sqrt(barrier.eps)")
 
 
-def sample_margin(sec: Section) -> float:
-    """``barrier.sample_margin`` (>= 0, default 0), in the barrier's units."""
-    return sec.number("sample_margin", 0.0, min=0)
+def sample_margin(sec: Section) -> float | str | None:
+    """``barrier.sample_margin``: a margin >= 0 in the barrier's units that the rows keep at
+    the control samples, or ``auto``: the filter's sampled-data term learns it online
+    (mjcbf.filter.sampled_data); default None: none (h >= 0 at the samples)."""
+    if sec.raw("sample_margin", None) == "auto":
+        return "auto"
+    return sec.number("sample_margin", None, min=0)
+
+
+def numeric_margin(value: float | str | None) -> float | None:
+    """A barrier's own ``sample_margin`` from the scenario's: None where it is ``auto``
+    (the filter's term) or unset."""
+    return None if value is None or value == "auto" else float(value)
 
 
 def refuse_unsatisfiable_eps(scn: Scenario, best: float, how: str) -> None:

@@ -77,6 +77,8 @@ def build_filter(
             single_row_closed_form=f.single_row_closed_form,
             active_set_guess=f.active_set_guess,
             velocity_limit=f.velocity_limit,
+            # barrier.sample_margin: auto: the margin between samples learned online
+            control_dt=scn.control_dt if scn.barrier.sample_margin == "auto" else None,
         )
     except QpError as exc:
         raise ScenarioError(f"{scn.file}: filter.solver: {exc}") from None
@@ -85,6 +87,10 @@ def build_filter(
 
 
 def build_controller(scn: Scenario, system: ControlAffineSystem) -> TaskSpaceController:
+    """The case's nominal controller, else the task-space pseudo-inverse one."""
+    own = scn.case.build_controller(scn, system)
+    if own is not None:
+        return own
     return TaskSpaceController(system, scn.controller.reference.build(), scn.controller.kp)
 
 

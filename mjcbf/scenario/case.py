@@ -81,6 +81,11 @@ class Case:
         """Warnings about a scenario that runs but may not do what the user expects."""
         return []
 
+    def build_controller(self, scn: Scenario, system: ControlAffineSystem) -> Any:
+        """The nominal controller; default None: the task-space pseudo-inverse controller
+        (:class:`~mjcbf.control.TaskSpaceController`) on the scenario's reference."""
+        return None
+
     def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
         """What the scenario left to defaults and the case chose (printed by ``mjcbf run``)."""
         return []

@@ -77,8 +77,9 @@ class BarrierConfig:
     class_k: str
     gamma: float
     #: the rows keep h >= sample_margin at the control samples, so that h >= 0 holds between
-    #: them (a sampled-data margin, in the barrier's units)
-    sample_margin: float = 0.0
+    #: them (a sampled-data margin, in the barrier's units); 'auto': learned online by the
+    #: filter's sampled-data term (mjcbf.filter.sampled_data); None (default): none
+    sample_margin: float | str | None = None
 
 
 @dataclass

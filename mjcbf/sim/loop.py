@@ -11,6 +11,7 @@ import numpy as np
 from mjcbf.barriers.base import Barrier
 from mjcbf.exceptions import NoSolutionFound
 from mjcbf.filter.safety_filter import SafetyFilter
+from mjcbf.filter.sampled_data import SampledDataTerm
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
 from mjcbf.storage.io import checkpoint, interrupt_handled
@@ -73,6 +74,8 @@ def simulate(
     faulty = faults is not None or (plant is not None and plant is not system)
     plant = plant or system
     rec = _Record(plant, len(labels), steps)
+    if safety_filter is not None and safety_filter.sampled_data is not None:
+        safety_filter.sampled_data.reset()  # a run starts afresh
     every = max(1, steps // 50)
     done, i = steps, 0
     stop_reason, interrupted = "", False
@@ -224,7 +227,7 @@ def _step(
             rec.h[rec.i] = barriers[0].evaluate(system, x).h
         elif barriers:
             rec.h[rec.i] = np.concatenate([b.evaluate(system, x).h for b in barriers])
-    _record_and_step(rec, system, barriers, x, u_ref, z_ref, u, dt)
+    _record_and_step(rec, system, barriers, x, u_ref, z_ref, u, dt, safety_filter)
     return None
 
 
@@ -247,9 +250,11 @@ def _record_and_step(
     z_ref: np.ndarray,
     u: np.ndarray,
     dt: float,
+    safety_filter: SafetyFilter | None = None,
 ) -> None:
     """Record the step's state, references, task point, phi and applied input u on the
-    plant, then step the plant (and record its substeps)."""
+    plant, then step the plant (and record its substeps; the filter's sampled-data term
+    learns from them)."""
     i = rec.i
     rec.x[i] = x
     if rec.mujoco:
@@ -263,7 +268,8 @@ def _record_and_step(
     plant.step(u, dt)
     subs = plant.substep_states
     if subs is not None:
-        _record_substeps(rec, plant, barriers, subs)
+        term = safety_filter.sampled_data if safety_filter is not None else None
+        _record_substeps(rec, plant, barriers, subs, term)
 
 
 def _faulty_step(
@@ -300,18 +306,29 @@ def _faulty_step(
     if barriers:  # the truth: the barriers at the plant's state, on the plant
         rec.h[rec.i] = np.concatenate([b.values(plant, x) for b in barriers])
     rec.u_command.append(np.array(command, dtype=float))
-    _record_and_step(rec, plant, barriers, x, u_ref, z_ref, u, dt)
+    _record_and_step(rec, plant, barriers, x, u_ref, z_ref, u, dt, safety_filter)
     return None
 
 
 def _record_substeps(
-    rec: _Record, system: ControlAffineSystem, barriers: list[Barrier], subs: np.ndarray
+    rec: _Record,
+    system: ControlAffineSystem,
+    barriers: list[Barrier],
+    subs: np.ndarray,
+    term: SampledDataTerm | None = None,
 ) -> None:
     """Each barrier row's least value and the least sigma_min over the physics substeps of the
-    step just taken (states ``subs`` (n_sub, n)): what happened between control samples."""
+    step just taken (states ``subs`` (n_sub, n)): what happened between control samples; the
+    filter's sampled-data term ``term`` learns from the same values."""
     if barriers:
         hs = np.array([np.concatenate([b.values(system, xs) for b in barriers]) for xs in subs])
         rec.sub_h.append(hs.min(axis=0))
+        if term is not None:
+            n = len(subs)
+            x_model = term.model_end()  # the model's own hold: its second-order term
+            if x_model is not None:
+                term.learn_from_model(np.concatenate([b.values(system, x_model) for b in barriers]))
+            term.over_period(subs[-1], hs, np.arange(1, n + 1) / n)
     else:
         rec.sub_h.append(np.zeros(0))
     phis = np.array([system.compute_phi(xs) for xs in subs])

@@ -59,6 +59,16 @@ class ControlAffineSystem(ABC):
             x: The new state, shape (n,).
         """
 
+    def pending_motion(self) -> np.ndarray | None:
+        """The motion the plant will still make toward what was already commanded (a
+        servo's tracking lag), which the safety filter's sampled-data margin covers.
+
+        Returns:
+            The state change still to come (n,), or None (default): none (a plant that
+            moves as commanded within the control period, e.g. a kinematic one).
+        """
+        return None
+
     @abstractmethod
     def drift(self, x: np.ndarray) -> np.ndarray:
         """The drift f(x).

@@ -377,6 +377,11 @@ class MujocoArm(ControlAffineSystem):
         d.time += dt
         mujoco.mj_kinematics(self.model, d)
 
+    def pending_motion(self) -> np.ndarray | None:
+        """Actuated plant: the servos' tracking lag q_ref - q [rad or m] (n,), the motion
+        they still make toward the positions commanded so far; kinematic: None."""
+        return None if self._servos is None else self._servos.tracking_lag()
+
     # --- dynamics and task -----------------------------------------------------------------
     def drift(self, x: np.ndarray) -> np.ndarray:
         """f(x) = 0 (qdot = u).

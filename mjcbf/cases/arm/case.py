@@ -31,7 +31,7 @@ class ArmCase(Case):
     presenter = "mjcbf.app.presenters.arm:PRESENTER"
     barrier_types = ("two_link_analytic", "eigenvalue")
     #: [steps], [rad or m]: every run, with or without the filter (0 where no joint is limited)
-    metric_keys = ("joint_range_violation_steps", "max_joint_range_violation")
+    metric_keys = ("joint_range_violation_steps", "max_joint_range_violation", "stuck_time_s")
 
     def own_barrier_types(self) -> list[BarrierType]:
         return [TwoLinkAnalyticType()]
@@ -46,11 +46,54 @@ class ArmCase(Case):
         return len(cfg.chosen_joints)
 
     def parse_reference(self, ctl: Section, cfg: ArmConfig) -> WaypointsConfig:
-        from mjcbf.cases.arm.config import waypoint_target
-        from mjcbf.scenario.loader import parse_waypoints
+        from mjcbf.cases.arm.config import parse_arm_reference
 
-        arm = cfg.arm()  # quat / rpy for rotation rows; joints by forward kinematics
-        return parse_waypoints(ctl, lambda wp: waypoint_target(wp, cfg.components, arm))
+        return parse_arm_reference(ctl, cfg)
+
+    def build_controller(self, scn: Scenario, system: ControlAffineSystem):
+        """The task-space controller with the arm's joint-space objectives: the posture
+        (redundant arms), joint paths (``interpolate: joint``) and the escape."""
+        from mjcbf.cases.arm.config import ArmWaypointsConfig
+        from mjcbf.control.controllers import JointSpaceAwareController
+        from mjcbf.control.joint_space import Posture
+        from mjcbf.systems.mujoco_arm import MujocoArm
+
+        ref = scn.controller.reference
+        assert isinstance(system, MujocoArm) and isinstance(ref, ArmWaypointsConfig)
+        margin = float(getattr(scn.barrier, "joint_limit_margin", 0.0) or 0.0)
+        lo, hi = system.joint_limits()
+        inner_lo, inner_hi = lo + margin, hi - margin
+
+        def inside(q):  # the reference never asks beyond the ranges (less the margin)
+            return None if q is None else np.clip(q, inner_lo, np.maximum(inner_hi, inner_lo))
+
+        joints = [inside(q) for q in ref.joints]
+        q0 = system.state()
+        posture = None
+        if ref.posture is not None:
+            target = ref.posture.target
+            if isinstance(target, str):
+                start = inside(q0)
+
+                def at(t: float, k: int, word: str = target) -> np.ndarray:
+                    q = joints[k] if word == "waypoint" and k < len(joints) else None
+                    return start if q is None else q
+
+                posture = Posture(at, ref.posture.gain)
+            else:
+                posture = Posture(inside(np.asarray(target, dtype=float)), ref.posture.gain)
+        return JointSpaceAwareController(
+            system,
+            ref.build(),
+            scn.controller.kp,
+            kinematics=scn.system.arm(),
+            joints=joints,
+            posture=posture,
+            interpolate=ref.interpolate == "joint",
+            escape=ref.escape,
+            speed_limit=scn.filter.velocity_limit,
+            dt=scn.control_dt,
+        )
 
     def parse_mismatch(self, sec: Section, cfg: ArmConfig) -> dict[str, float | str]:
         """``link_scale``: every link of the plant (each body's offset from its parent below the
@@ -166,6 +209,25 @@ class ArmCase(Case):
         servos = setup.system.servos
         if servos is not None:  # how far the servos lagged behind the commanded motion
             out["max_tracking_lag"] = servos.max_lag
+        out.update(self._deadlock(scn, setup, rollout))
+        return out
+
+    @staticmethod
+    def _deadlock(scn: Scenario, setup: Setup, rollout: Rollout) -> dict:
+        """Stuck time, stuck rows, reached waypoints (mjcbf.sim.deadlock), and the escapes."""
+        from mjcbf.sim.deadlock import deadlock_metrics
+
+        system = setup.system
+        ref = scn.controller.reference
+        targets = ref.build()
+        goal = np.array([targets(t)[0] for t in rollout.t]).reshape(rollout.z.shape)
+        error = np.array(
+            [system.task_error(g, z) for g, z in zip(goal, rollout.z, strict=True)]
+        ).reshape(rollout.z.shape)
+        pos, rot = system.task_split()
+        out = deadlock_metrics(rollout, error, ref.segment_ends, pos, rot, scn.controller.kp)
+        escapes = getattr(setup.controller, "escapes", [])
+        out["escapes"] = [{"t": t, "waypoint": k} for t, k in escapes]
         return out
 
     def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mjcbf.exceptions import ModelError
+from mjcbf.scenario.model import WaypointsConfig
 from mjcbf.scenario.schema import Section
 from mjcbf.systems.orientation import (
     ROTATION_COMPONENTS,
@@ -171,6 +172,79 @@ def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
             "joints",
         )
         sec.fail("task_components" if key == "task component" else key, text)
+
+
+#: ``controller.interpolate``: how a waypoint given as joints is approached
+INTERPOLATIONS = ("task", "joint")
+#: ``controller.posture.target`` words: the current waypoint's joints, or the initial state
+POSTURE_TARGETS = ("waypoint", "initial")
+
+
+@dataclass
+class PostureConfig:
+    """``controller.posture``: the null-space posture of a redundant arm."""
+
+    #: 'waypoint' (the current waypoint's joints where given, else the initial state),
+    #: 'initial', or a joint vector [rad or m]
+    target: str | np.ndarray = "waypoint"
+    gain: float = 1.0  # [1/s]
+
+
+@dataclass
+class ArmWaypointsConfig(WaypointsConfig):
+    """The arm's waypoints, with what the joint-space objectives need."""
+
+    #: each waypoint's joint vector as given (None: given as a task target)
+    joints: list[np.ndarray | None] = field(default_factory=list)
+    interpolate: str = "task"
+    #: None: off (the scenario says ``posture: off``, or the arm is not redundant and says
+    #: nothing)
+    posture: PostureConfig | None = None
+    escape: bool = False
+
+
+def parse_arm_reference(ctl: Section, cfg: ArmConfig) -> ArmWaypointsConfig:
+    """``controller.waypoints`` and the joint-space keys ``interpolate``, ``posture`` and
+    ``escape``."""
+    from mjcbf.scenario.loader import parse_waypoints
+
+    arm = cfg.arm()  # quat / rpy for rotation rows; joints by forward kinematics
+    joints: list[np.ndarray | None] = []
+
+    def target(wp: Section) -> np.ndarray:
+        joints.append(
+            wp.vector("joints", arm.n_state, unit="rad or m") if wp.has("joints") else None
+        )
+        return waypoint_target(wp, cfg.components, arm)
+
+    base = parse_waypoints(ctl, target)
+    out = ArmWaypointsConfig(base.waypoints, joints=joints)
+    out.interpolate = ctl.choice("interpolate", INTERPOLATIONS, "task")
+    out.escape = ctl.boolean("escape", False)
+    redundant = len(cfg.chosen_joints) > len(cfg.components)
+    raw = ctl.raw("posture", None)
+    if raw is None:
+        out.posture = PostureConfig() if redundant else None
+    elif raw is False or raw == "off":
+        out.posture = None
+    elif isinstance(raw, str):
+        out.posture = PostureConfig(target=ctl.choice("posture", (*POSTURE_TARGETS, "off")))
+    else:
+        sec = ctl.section("posture")
+        gain = sec.number("gain", 1.0, min=0, strict_min=True, unit="1/s")
+        if sec.has("joints"):
+            q = sec.vector("joints", arm.n_state, unit="rad or m")
+            out.posture = PostureConfig(q, gain)
+        elif sec.has("keyframe"):
+            try:
+                q = arm.keyframe_state(sec.string("keyframe"))
+            except ModelError as exc:
+                sec.fail("keyframe", str(exc))
+            out.posture = PostureConfig(q, gain)
+        else:
+            out.posture = PostureConfig(sec.choice("target", POSTURE_TARGETS, "waypoint"), gain)
+        sec.finish()
+    return out
 
 
 def waypoint_target(

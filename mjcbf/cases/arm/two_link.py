@@ -11,7 +11,7 @@ import numpy as np
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.barriers.eigenvalue import eigenvalue_display
 from mjcbf.exceptions import ScenarioError
-from mjcbf.scenario.barrier_types import EigenvalueType, refuse_unsatisfiable_eps
+from mjcbf.scenario.barrier_types import EigenvalueType, numeric_margin, refuse_unsatisfiable_eps
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.units import SignalUnits
 
@@ -147,5 +147,5 @@ class TwoLinkAnalyticType(EigenvalueType):
     ) -> list[Barrier]:
         assert scn.barrier.eps is not None  # parse() requires it
         barrier = TwoLinkAnalyticBarrier(scn.barrier.eps, *self._lengths(scn, system))
-        barrier.sample_margin = scn.barrier.sample_margin
+        barrier.sample_margin = numeric_margin(scn.barrier.sample_margin)
         return [barrier, *self.limit_barriers(scn, system)]

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, TextIO
 from mjcbf.barriers.base import Barrier
 from mjcbf.barriers.class_k import CLASS_K_TYPES
 from mjcbf.cases.needle.config import SingularSetConfig, parse_singular_set, singular_set_config
-from mjcbf.scenario.barrier_types import BarrierType
+from mjcbf.scenario.barrier_types import BarrierType, numeric_margin
 from mjcbf.scenario.roundoff import stated
 from mjcbf.systems.base import ControlAffineSystem
 
@@ -31,7 +31,7 @@ class SingularSetType(BarrierType):
         cfg = singular_set_config(scn)
         _, geometry = scenario_obstacles(scn, log=log)
         barrier = SingularSetBarrier(geometry, cfg.delta, cfg.activation_distance, cfg.max_rows)
-        barrier.sample_margin = cfg.sample_margin
+        barrier.sample_margin = numeric_margin(cfg.sample_margin)
         return [barrier]
 
     def singular_threshold(self, scn: Scenario) -> tuple[float, str] | None:

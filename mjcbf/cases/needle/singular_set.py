@@ -104,6 +104,8 @@ class SingularSetBarrier(Barrier):
     report h = +inf and a zero gradient (always satisfied).
     """
 
+    rows_reassigned = True  # each row is the nearest obstacles' slot at that step
+
     def __init__(
         self,
         geometry: SingularObstacles,
