@@ -544,11 +544,17 @@ def test_no_opengl_writes_the_data_and_says_how_to_skip_video(tmp_path, backend)
 HOOKS = Path(__file__).resolve().parent / "interrupt_hooks.py"
 
 
+#: the interrupted runs' video: 2 s of the 10 s run at the scenario's 30 fps, 60 frames (frame:30
+#: lands in its middle; the whole run's 300 frames would only make the test slower)
+VIDEO_SECONDS, VIDEO_FRAMES = 2.0, 60
+
+
 def _run_interrupted(tmp_path: Path, where: str, how: str = "SIGINT") -> tuple[int, str]:
     """``mjcbf run`` of the arm with a signal sent at ``where`` (tests/interrupt_hooks.py)."""
     cmd = [sys.executable, str(HOOKS), where, how, "--", "run", str(ARM)]
     cmd += ["--out", str(tmp_path / "runs"), "--video", str(tmp_path / "v.mp4")]
     cmd += ["--set", "video.width=320", "--set", "video.height=240"]
+    cmd += ["--set", f"video.duration={VIDEO_SECONDS}"]
     p = subprocess.run(
         cmd,
         capture_output=True,
@@ -568,16 +574,17 @@ def _run_interrupted(tmp_path: Path, where: str, how: str = "SIGINT") -> tuple[i
 )
 def test_interrupt_while_writing_the_video(tmp_path, how) -> None:
     # "SIGINT-group" is what a terminal's Ctrl-C does: ffmpeg gets the signal too.
+    # Also the "frame:30" phase of test_interrupt_in_each_phase_leaves_only_whole_files (with
+    # SIGINT, "ctrl-c" here), checked here for every signal rather than run twice.
     rc, err = _run_interrupted(tmp_path, "frame:30", how)
-    assert rc == EXIT_INTERRUPTED, err
-    assert "Traceback" not in err and "interrupted while writing the video" in err
+    _check_interrupted_in_phase(tmp_path, "frame:30", rc, err)
+    assert "interrupted while writing the video" in err
     video, run_dir = tmp_path / "v.mp4", tmp_path / "runs" / ARM_NAME
     assert not video.exists()
     m = _metrics(run_dir)
     assert m["interrupted"] is True and m["video"] == {"path": str(video), "interrupted": True}
     assert m["complete"] is True  # the simulation had finished; only the video did not
     assert Rollout.load(run_dir / "rollout.npz").steps == 1000
-    _no_partial_files(tmp_path)
 
 
 @pytest.mark.slow
@@ -649,7 +656,7 @@ def _check_complete_file(path: Path) -> None:
         assert imageio.imread(path).size > 0
     elif path.suffix == ".mp4":
         reader = imageio.get_reader(str(path))
-        assert sum(1 for _ in reader) == 300
+        assert sum(1 for _ in reader) == VIDEO_FRAMES
         reader.close()
     else:
         raise AssertionError(f"unexpected output {path}")
@@ -676,13 +683,10 @@ PHASES = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("where", list(PHASES))
-def test_interrupt_in_each_phase_leaves_only_whole_files(tmp_path, where) -> None:
-    # Wherever the signal lands, the run exits 130 with one line, every file under a final
-    # name is complete, no temporary file is left, and once a rollout is saved its
-    # metrics.json is too, saying what was interrupted.
-    rc, err = _run_interrupted(tmp_path, where)
+def _check_interrupted_in_phase(tmp_path: Path, where: str, rc: int, err: str) -> None:
+    """Wherever the signal lands, the run exits 130 with one line, every file under a final
+    name is complete, no temporary file is left, and once a rollout is saved its
+    metrics.json is too, saying what was interrupted (PHASES[where])."""
     assert rc == EXIT_INTERRUPTED, err
     assert "Traceback" not in err and "Exception ignored" not in err
     assert err.strip().splitlines()[-1].startswith("mjcbf: interrupted")
@@ -705,3 +709,10 @@ def test_interrupt_in_each_phase_leaves_only_whole_files(tmp_path, where) -> Non
     m = _metrics(run_dir)
     assert m["interrupted"] is True
     assert {k: m.get(k) for k in expected} == expected
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", [w for w in PHASES if w != "frame:30"])  # frame:30: above
+def test_interrupt_in_each_phase_leaves_only_whole_files(tmp_path, where) -> None:
+    rc, err = _run_interrupted(tmp_path, where)
+    _check_interrupted_in_phase(tmp_path, where, rc, err)
