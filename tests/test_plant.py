@@ -29,16 +29,23 @@ def _joint_ranges(scn) -> tuple[np.ndarray, np.ndarray]:
 
 
 ACTUATED = [
-    # scenario, overrides beyond plant=actuated
+    # scenario, overrides beyond plant=actuated. The 6-D arms run their first targets only: on
+    # the actuated plant the filtered run's closest approach to sqrt(eps) is at t = 4.03 s (UR
+    # arm, end of the wrist target), 7.998 s (UR5e) and 4.998 s (Panda), and each nominal run is
+    # below 0.6 sqrt(eps) before 2.1 s; the later targets only repeat the check, at 2-3x the cost.
     pytest.param("two_link_singularity.yaml", [], id="two_link"),
     pytest.param(
         "ur_singularities.yaml",
-        ["barrier.sample_margin=0.003"],
+        ["barrier.sample_margin=0.003", "simulation.duration=8.0"],  # wrist and elbow targets
         id="ur_arm",
         marks=pytest.mark.slow,
     ),
-    pytest.param("ur5e_singularities.yaml", [], id="ur5e", marks=pytest.mark.slow),
-    pytest.param("panda_singularities.yaml", [], id="panda", marks=pytest.mark.slow),
+    pytest.param(
+        "ur5e_singularities.yaml", ["simulation.duration=8.0"], id="ur5e", marks=pytest.mark.slow
+    ),
+    pytest.param(
+        "panda_singularities.yaml", ["simulation.duration=6.0"], id="panda", marks=pytest.mark.slow
+    ),
 ]
 
 
@@ -123,9 +130,13 @@ def test_needle_started_inside_the_margin_stays_safe_between_samples(
     margin: float, safe: bool
 ) -> None:
     """Started inside the barrier's margin, the needle recovers; between samples its rows dip
-    below 0 again after recovery unless the sampled-data margin is on."""
+    below 0 again after recovery unless the sampled-data margin is on.
+
+    The first 4 s of the 34 s scenario: it recovers at 1.2-1.4 s, and without the margin every
+    dip after recovery lies in 2.2-2.3 s (with it there is none over the whole run)."""
     scn = load_scenario(
-        SCENARIOS / "needle_suture.yaml", [*NEEDLE_NEAR, f"barrier.sample_margin={margin}"]
+        SCENARIOS / "needle_suture.yaml",
+        [*NEEDLE_NEAR, f"barrier.sample_margin={margin}", "simulation.duration=4.0"],
     )
     r, m, _ = simulate_scenario(scn, cbf=True)
     assert r.complete and m["qp"]["failed"] == 0
