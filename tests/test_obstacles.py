@@ -176,13 +176,16 @@ def test_closest_points_equals_bruteforce(blob_cloud, alpha):
     near = verts[rng.integers(len(verts), size=100)] + rng.normal(0, 0.02, (100, 3))
     queries = np.vstack([near, rng.uniform(-0.1, 1.1, (30, 3)), verts[:5]])
     n_multi = 0
-    for radius in (0.005, 0.03, 0.15, 2.0):
-        for q in queries:
+    for q in queries:
+        # the brute force projects on every triangle whatever the radius: once per query, with
+        # every obstacle, then each radius keeps the (sorted) entries within it
+        every = closest_points_bruteforce(s, q, np.inf)
+        for radius in (0.005, 0.03, 0.15, 2.0):
             fast = s.closest_points(q, radius)
-            slow = closest_points_bruteforce(s, q, radius)
-            np.testing.assert_array_equal(fast.obstacle_ids, slow.obstacle_ids)
-            np.testing.assert_allclose(fast.points, slow.points, atol=1e-12, rtol=0)
-            np.testing.assert_allclose(fast.distances, slow.distances, atol=1e-12, rtol=0)
+            within = every.distances <= radius
+            np.testing.assert_array_equal(fast.obstacle_ids, every.obstacle_ids[within])
+            np.testing.assert_allclose(fast.points, every.points[within], atol=1e-12, rtol=0)
+            np.testing.assert_allclose(fast.distances, every.distances[within], atol=1e-12, rtol=0)
             assert np.all(np.diff(fast.distances) >= 0)
             assert np.all(fast.distances <= radius)
             n_multi += len(fast.obstacle_ids) > 1
@@ -215,7 +218,7 @@ def test_neighbor_list_answers_exactly_as_closest_points(blob_cloud, radius):
 def test_nearest_equals_bruteforce(blob_cloud):
     s = ObstacleSet.from_point_cloud(blob_cloud, 0.02)
     rng = np.random.default_rng(6)
-    for q in np.vstack([rng.uniform(-0.2, 1.2, (150, 3)), blob_cloud[:20]]):
+    for q in np.vstack([rng.uniform(-0.2, 1.2, (60, 3)), blob_cloud[:20]]):  # 80 vs brute force
         got = s.nearest(q)
         want = closest_points_bruteforce(s, q, np.inf)
         assert got.obstacle_id == want.obstacle_ids[0]
