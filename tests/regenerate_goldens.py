@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,13 +35,19 @@ def compute_golden(name: str, extra_overrides: list[str] | None = None) -> dict[
     rollout, metrics, _ = simulate_scenario(scn, cbf=True)
     if not rollout.complete:
         raise RuntimeError(f"{name}: run stopped early: {rollout.stop_reason}")
-    keep = slice(None, None, STRIDE)
+    return golden_arrays(rollout)
+
+
+def golden_arrays(rollout: Any, steps: int | None = None) -> dict[str, np.ndarray]:
+    """The golden's arrays of a filtered rollout's first ``steps`` steps (default: all)."""
+    steps = rollout.steps if steps is None else steps
+    keep = slice(None, steps, STRIDE)
     return {
         "t": rollout.t[keep],
         "x": rollout.x[keep],
         "u": rollout.u[keep],
         "h": rollout.h[keep],
-        "steps": np.array(rollout.steps),
+        "steps": np.array(steps),
         "stride": np.array(STRIDE),
         "dt": np.array(rollout.dt),
     }

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjcbf.app.runner import simulate_scenario
 from mjcbf.cases.arm.two_link import two_link_eigenvalues
 from mjcbf.scenario import load_scenario
 from mjcbf.sim.metrics import spike_ratio
@@ -17,10 +16,11 @@ ARM = Path(__file__).resolve().parents[1] / "scenarios" / "two_link_singularity.
 
 
 @pytest.fixture(scope="module")
-def runs():
+def runs(shipped_run):
+    """The shipped scenario with and without the barrier (shared, conftest.py)."""
     scn = load_scenario(ARM)
-    filtered, m_filtered, _ = simulate_scenario(scn, cbf=True)
-    nominal, m_nominal, _ = simulate_scenario(scn, cbf=False)
+    filtered, m_filtered, _ = shipped_run("two_link_singularity", cbf=True)
+    nominal, m_nominal, _ = shipped_run("two_link_singularity", cbf=False)
     return scn, filtered, m_filtered, nominal, m_nominal
 
 

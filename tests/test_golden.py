@@ -66,9 +66,16 @@ def _compare(name: str, actual: dict, golden: dict) -> None:
 
 
 @pytest.mark.parametrize("name", GOLDEN_NAMES)
-def test_golden_trajectory(name: str) -> None:
+def test_golden_trajectory(name: str, shipped_run) -> None:
+    """The shipped scenario's filtered run (shared with the acceptance tests, conftest.py) over
+    the golden's steps: the needle's golden is the first 20 s of its 34 s run, and a run is
+    causal (its first 2,000 steps are those of a 20 s run, measured to 3e-11 m)."""
+    path, overrides = REGEN.GOLDENS[name]
+    assert path.stem == name and all(o.startswith("simulation.duration=") for o in overrides)
     golden = _load_golden(name)
-    _compare(name, REGEN.compute_golden(name), golden)
+    rollout, _, _ = shipped_run(name)
+    assert rollout.complete and rollout.steps >= int(golden["steps"])
+    _compare(name, REGEN.golden_arrays(rollout, int(golden["steps"])), golden)
 
 
 @pytest.mark.parametrize("name", GOLDEN_NAMES)

@@ -235,18 +235,15 @@ def test_the_planar_case_keeps_numpy():
 
 
 @pytest.mark.slow
-def test_whole_run_agrees_with_numpy():
+def test_whole_run_agrees_with_numpy(shipped_run):
     """The UR-type arm's whole filtered run with and without the kernels: the same path to
     rounding (the QPs' active sets are the same at every step)."""
     from mjcbf.app.runner import simulate_scenario
     from mjcbf.scenario import load_scenario
 
     scn = load_scenario(ROOT / "scenarios/ur_singularities.yaml")
-    kernels.set_backend("numpy")
-    try:
-        ref = simulate_scenario(scn, cbf=True)[0]
-    finally:
-        kernels.set_backend("numba")
+    ref = shipped_run("ur_singularities")[0]  # on the numpy backend (conftest.py)
+    assert kernels.get_backend() == "numba"
     run = simulate_scenario(scn, cbf=True)[0]
     assert run.steps == ref.steps and run.complete
     np.testing.assert_allclose(run.x, ref.x, atol=1e-8)

@@ -32,11 +32,9 @@ def scenario():
 
 
 @pytest.fixture(scope="module")
-def runs(scenario):
-    """The shipped scenario with and without the barrier (full length)."""
-    filtered = simulate_scenario(scenario, cbf=True)
-    nominal = simulate_scenario(scenario, cbf=False)
-    return filtered, nominal
+def runs(shipped_run):
+    """The shipped scenario with and without the barrier (full length; shared, conftest.py)."""
+    return shipped_run("needle_suture", cbf=True), shipped_run("needle_suture", cbf=False)
 
 
 # --- plant ----------------------------------------------------------------------------------
@@ -234,11 +232,14 @@ def test_build_gives_fresh_systems(scenario):
 def test_active_set_guess_gives_proxsuites_trajectory(runs, scenario):
     # The default filter answers most solver-calling steps from a certified active-set guess;
     # the run must be the one ProxSuite alone gives (its answers are within ~2e-9 of exact).
+    # Compared over the first 20 s (the golden's window: approach, two stitches, the barrier's
+    # tilt at 14-18 s); the run is causal, so they are the whole run's first 2,000 steps.
     (r, m, _), _ = runs
     guess = m["filter"]["solver"]["active_set_guess"]
     assert guess["certified_solves"] > max(100, 10 * guess["fallback_solves"])
-    alone = load_scenario(SCENARIO, ["filter.active_set_guess=false"])
+    alone = load_scenario(SCENARIO, ["filter.active_set_guess=false", "simulation.duration=20.0"])
     ra, ma, _ = simulate_scenario(alone, cbf=True)
     assert "active_set_guess" not in ma["filter"]["solver"]
-    np.testing.assert_allclose(r.u, ra.u, rtol=0, atol=1e-6)  # currents [A]
-    np.testing.assert_allclose(r.x, ra.x, rtol=0, atol=1e-8)  # pose [m, rad]
+    assert ra.complete and ra.steps == 2000 < r.steps
+    np.testing.assert_allclose(r.u[: ra.steps], ra.u, rtol=0, atol=1e-6)  # currents [A]
+    np.testing.assert_allclose(r.x[: ra.steps], ra.x, rtol=0, atol=1e-8)  # pose [m, rad]
