@@ -12,9 +12,15 @@ import pytest
 
 from mjcbf.app import bench
 from mjcbf.app.bench import qp_replay, report, runs
+from mjcbf.app.bench.command import default_scenarios
+from mjcbf.scenario.shipped import shipped_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow  # the whole quick bench runs once for the module
+
+#: the default list but one of the two Menagerie arms: the Panda (7 joints, fingers, joint
+#: ranges and a velocity box) takes every path the UR5e takes, and costs 40 % less
+BENCHED = ["two_link_singularity", "needle_suture", "panda_singularities"]
 
 
 @pytest.fixture(scope="module")
@@ -23,8 +29,9 @@ def quick(tmp_path_factory):
     parser = argparse.ArgumentParser()
     bench.add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(
-        ["bench", "--quick", "--json", str(out / "b.json"), "--markdown", str(out / "b.md")]
-    )
+        ["bench", "--quick", "--json", str(out / "b.json"), "--markdown", str(out / "b.md"),
+         "--scenarios", *(str(shipped_scenario(n)) for n in BENCHED)]
+    )  # fmt: skip
     assert bench.run_bench(args) == 0
     return json.loads((out / "b.json").read_text()), (out / "b.md").read_text()
 
@@ -43,16 +50,20 @@ def test_meta(quick) -> None:
     assert results["quick"] is True
 
 
-def test_every_scenario_section(quick) -> None:
-    results, _ = quick
-    names = [s["name"] for s in results["scenarios"]]
+def test_default_scenarios_are_the_case_studies_and_the_menagerie_arms() -> None:
     # the Menagerie arms too: their models come with the test extras
-    assert names == [
+    assert [p.stem for p in default_scenarios()] == [
         "two_link_singularity",
         "needle_suture",
         "ur5e_singularities",
         "panda_singularities",
     ]
+
+
+def test_every_scenario_section(quick) -> None:
+    results, _ = quick
+    assert [s["name"] for s in results["scenarios"]] == BENCHED
+    assert results["command"].startswith("mjcbf bench --quick --scenarios ")
     for s in results["scenarios"]:
         fr = s["filter_in_rollout"]
         assert fr["solver_calls"] > 0
@@ -74,19 +85,20 @@ def test_every_scenario_section(quick) -> None:
 
 
 def test_peer_tools_on_the_6d_arms(quick) -> None:
-    """mink's step on the UR5e and Panda paths, alone and with SingularityLimit."""
+    """mink's step on the Panda's path (the UR5e's is the same code), alone and with
+    SingularityLimit."""
     results, md = quick
     by_name = {s["name"]: s for s in results["scenarios"]}
     for name in ("two_link_singularity", "needle_suture"):
         assert by_name[name]["peers"] is None  # no 6-D pose task: no peer
-    for name in ("ur5e_singularities", "panda_singularities"):
+    for name in ("panda_singularities",):
         peers = by_name[name]["peers"]
         for key in ("mink", "mink_singularity_limit"):
             assert _finite(peers[key]["median_us"]) and _finite(peers[key]["min_sigma"])
         assert "SingularityLimit" in peers["mink_singularity_limit"]["limits"]
         assert "VelocityLimit" in peers["mink"]["limits"]
     targets = [t for t in results["targets"] if "mink step median" in t["target"]]
-    assert len(targets) == 2 and all(_finite(t["measured"]) for t in targets)
+    assert len(targets) == 1 and all(_finite(t["measured"]) for t in targets)
     assert "### Control step, and peer tools on the same path" in md
 
 
