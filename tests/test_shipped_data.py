@@ -11,14 +11,17 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mjcbf.app.cli import EXIT_USAGE, main
+from mjcbf.app.cli import EXIT_OK, EXIT_USAGE, main
+from mjcbf.app.sweep import load_sweep
 from mjcbf.exceptions import ScenarioError
 from mjcbf.scenario import load_scenario
 from mjcbf.scenario.shipped import (
     resolve_scenario,
+    resolve_sweep,
     shipped_dir,
     shipped_scenario,
     shipped_scenarios,
+    shipped_sweep,
     shipped_sweeps,
 )
 from mjcbf.systems.menagerie import MenagerieUnavailable, is_menagerie, menagerie_path
@@ -47,6 +50,25 @@ def test_a_bare_name_loads_the_shipped_scenario_from_any_folder(
     scn = load_scenario("two_link_singularity")
     assert scn.name == "two_link_singularity"
     assert scn.file == shipped_scenario("two_link_singularity")
+
+
+def test_a_bare_name_is_the_shipped_sweep_from_any_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    path = shipped_sweeps()["two_link_random"]
+    assert shipped_sweep("two_link_random") == resolve_sweep("two_link_random") == path
+    sweep = load_sweep("two_link_random")
+    assert sweep.name == "two_link_random" and sweep.runs
+    assert main(["sweep", "two_link_random", "--dry-run", "--out", str(tmp_path)]) == EXIT_OK
+    assert f"{len(sweep.runs)} runs of " in capsys.readouterr().out
+    with pytest.raises(ScenarioError) as info:
+        load_sweep("no_such_sweep")
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("no_such_sweep: no such file")
+    assert all(name in message for name in shipped_sweeps())
+    (tmp_path / "two_link_random").write_text("name: mine\n")  # an existing path wins
+    assert resolve_sweep("two_link_random") == Path("two_link_random")
 
 
 @pytest.mark.parametrize("name", sorted(shipped_scenarios()))

@@ -8,7 +8,8 @@ is the same in both, so a scenario's relative ``model: ../assets/x.xml`` and a s
 ``base: ../scenarios/x.yaml`` resolve in an installed package as in a checkout.
 
 ``mjcbf run two_link_singularity``: a bare name (no suffix, no folder) that is not an existing
-path is the shipped scenario of that name (:func:`resolve_scenario`).
+path is the shipped scenario of that name (:func:`resolve_scenario`); ``mjcbf sweep
+two_link_random`` likewise names a shipped sweep (:func:`resolve_sweep`).
 """
 
 from __future__ import annotations
@@ -43,11 +44,19 @@ def shipped_sweeps() -> dict[str, Path]:
 
 def shipped_scenario(name: str) -> Path:
     """The shipped scenario called ``name``; a one-line ScenarioError listing them otherwise."""
-    found = shipped_scenarios()
+    return _by_name(name, shipped_scenarios(), "scenario")
+
+
+def shipped_sweep(name: str) -> Path:
+    """The shipped sweep called ``name``; a one-line ScenarioError listing them otherwise."""
+    return _by_name(name, shipped_sweeps(), "sweep")
+
+
+def _by_name(name: str, found: dict[str, Path], kind: str) -> Path:
     if name in found:
         return found[name]
     raise ScenarioError(
-        f"{name}: no such file, and no shipped scenario of that name "
+        f"{name}: no such file, and no shipped {kind} of that name "
         f"(shipped: {', '.join(found) or 'none'})"
     )
 
@@ -66,3 +75,12 @@ def resolve_scenario(path: str | Path) -> Path:
     if p.exists() or p.is_symlink() or not is_bare_name(path):
         return p
     return shipped_scenario(str(path))
+
+
+def resolve_sweep(path: str | Path) -> Path:
+    """``path`` as a sweep file: itself when it exists or is not a bare name, else the shipped
+    sweep of that name (ScenarioError when there is none)."""
+    p = Path(path)
+    if p.exists() or p.is_symlink() or not is_bare_name(path):
+        return p
+    return shipped_sweep(str(path))

@@ -41,7 +41,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "sweep",
         type=Path,
         metavar="SWEEP.yaml",
-        help="sweep file (YAML: a base scenario and the keys to vary; see sweeps/)",
+        help="sweep file (YAML: a base scenario and the keys to vary; see sweeps/), or a "
+        "shipped sweep by name (e.g. two_link_random)",
     )
     p.add_argument(
         "--out",

@@ -20,6 +20,7 @@ from mjcbf.app.sweep.expressions import evaluate_template, names_in, plain
 from mjcbf.exceptions import ScenarioError
 from mjcbf.scenario.loader import apply_overrides
 from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
+from mjcbf.scenario.shipped import resolve_sweep
 from mjcbf.scenario.yaml_reader import parse_yaml_file, read_yaml, read_yaml_bytes
 from mjcbf.storage.files import not_regular
 
@@ -77,8 +78,9 @@ class Sweep:
 
 
 def load_sweep(path: str | Path) -> Sweep:
-    """Read and validate a sweep file and plan its runs (raises ScenarioError)."""
-    path = Path(path)
+    """Read and validate a sweep file (or a shipped sweep by bare name, e.g.
+    ``two_link_random``) and plan its runs (raises ScenarioError)."""
+    path = resolve_sweep(path)
     data = read_yaml(path)
     if isinstance(data, dict) and "system" in data and "base" not in data:
         raise ScenarioError(
