@@ -37,7 +37,7 @@ def test_committed_gallery_is_small_and_complete() -> None:
 
 @pytest.mark.slow
 def test_gallery_command_on_one_scenario(tmp_path, monkeypatch) -> None:
-    monkeypatch.chdir(ROOT)  # it reads scenarios/ and sweeps/ from the repository's folder
+    monkeypatch.chdir(tmp_path)  # the shipped scenarios and sweep, not the folder's
     out = tmp_path / "gallery"
     rc = gallery.main([str(out), "--only", "two_link_singularity", "--sweep-samples", "3"])
     assert rc == 0

@@ -1,7 +1,7 @@
 """``python -m mjcbf.app.gallery OUTDIR``: the docs gallery, regenerated from the public commands.
 
-From the repository's folder (it reads ``scenarios/`` and ``sweeps/``), every shipped scenario
-whose model is available is run by ``mjcbf run`` (in-process, into a temporary folder) and its
+Every shipped scenario (the package data, :mod:`mjcbf.scenario.shipped`) whose model is
+available is run by ``mjcbf run`` (in-process, into a temporary folder) and its
 video's frame at half the run's duration becomes ``OUTDIR/<scenario>-video.jpg``; ``mjcbf run``,
 ``map``, ``compare`` and ``sweep`` give one PNG of each figure type,
 ``OUTDIR/<scenario or sweep>-<figure>.png`` (palette-quantized). ``OUTDIR.md`` (docs/gallery.md
@@ -24,13 +24,15 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from mjcbf.scenario.shipped import shipped_dir, shipped_sweep
 from mjcbf.storage.io import atomic_path
 
 #: the largest file the gallery keeps [bytes]
 MAX_BYTES = 300_000
 JPEG_QUALITY = 85
 PNG_COLOURS = 128
-SWEEP = Path("sweeps") / "two_link_random.yaml"
+#: the shipped sweep whose figures the gallery shows
+SWEEP = "two_link_random"
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     out: Path = args.outdir
     out.mkdir(parents=True, exist_ok=True)
-    shipped = available_scenarios(Path("scenarios"), args.only)
+    shipped = available_scenarios(shipped_dir("scenarios"), args.only)
     scenarios = {k: v for k, v in shipped.items() if not args.only or k in args.only}
     with tempfile.TemporaryDirectory(prefix="mjcbf-gallery-") as tmp:
         work = Path(tmp)
@@ -107,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if fig.scenario not in scenarios:
                 continue
             source = figure_source(fig, scenarios[fig.scenario][0], work, args)
-            stem = Path(SWEEP).stem if fig.command == "sweep" else fig.scenario
+            stem = SWEEP if fig.command == "sweep" else fig.scenario
             write_png(source, out / f"{stem}-{fig.file}")
             print(f"gallery: {stem}-{fig.file}")
     sizes = {p.name: p.stat().st_size for p in pictures(out)}
@@ -172,13 +174,14 @@ def figure_source(fig: Figure, scenario: Path, work: Path, args: argparse.Namesp
             run(["compare", scenario, "--out", out])
         return out / f"{name}-compare" / fig.file
     assert fig.command == "sweep"
-    spec = yaml.safe_load(SWEEP.read_text())
+    sweep = shipped_sweep(SWEEP)
+    spec = yaml.safe_load(sweep.read_text())
     out = work / "sweeps" / spec["name"]
     if not (out / fig.file).is_file():
-        spec["base"] = str((SWEEP.parent / spec["base"]).resolve())
+        spec["base"] = str((sweep.parent / spec["base"]).resolve())
         if args.sweep_samples is not None:
             spec["random"]["samples"] = args.sweep_samples
-        file = work / SWEEP.name
+        file = work / sweep.name
         file.write_text(yaml.safe_dump(spec, sort_keys=False))
         workers = ["--workers", str(args.workers)] if args.workers else []
         run(["sweep", file, "--out", work / "sweeps", *workers])
@@ -243,9 +246,7 @@ def pictures(out: Path) -> list[Path]:
 
 def ordered(names: Iterable[str]) -> list[str]:
     """Stills by scenario, then the figures in the order of FIGURES, then anything else."""
-    known = [
-        f"{Path(SWEEP).stem if f.command == 'sweep' else f.scenario}-{f.file}" for f in FIGURES
-    ]
+    known = [f"{SWEEP if f.command == 'sweep' else f.scenario}-{f.file}" for f in FIGURES]
     names = list(names)
     stills = sorted(n for n in names if n.endswith("-video.jpg"))
     figures = [n for n in known if n in names]
@@ -261,7 +262,7 @@ def describe(name: str, scenarios: dict[str, tuple]) -> str:
         what = info[1] if info and info[1] else stem
         return f"`mjcbf run scenarios/{stem}.yaml`: {what} (video frame{when})"
     for fig in FIGURES:
-        source = Path(SWEEP).stem if fig.command == "sweep" else fig.scenario
+        source = SWEEP if fig.command == "sweep" else fig.scenario
         if (source, fig.file) == (stem, kind):
             return f"`{fig.file}` of {source}: {fig.caption}"
     return name
