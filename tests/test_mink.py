@@ -71,8 +71,10 @@ def test_rows_are_the_eigenvalue_barrier_in_minks_form(ur5e) -> None:
 def test_geom_and_body_frames_and_their_errors(ur5e) -> None:
     body = ur5e.body(int(ur5e.site("attachment_site").bodyid[0])).name
     assert SingularityLimit(ur5e, body, "body", eps=EPS).barrier.n_rows == 6
-    with pytest.raises(ModelError, match="eps must be > 0"):
+    with pytest.raises(TypeError, match="eps"):
         SingularityLimit(ur5e, "attachment_site")
+    with pytest.raises(ModelError, match="eps must be > 0"):
+        SingularityLimit(ur5e, "attachment_site", eps=0.0)
     with pytest.raises(ModelError, match="frame_type must be one of"):
         SingularityLimit(ur5e, "attachment_site", "joint", eps=EPS)
     with pytest.raises(ModelError, match="site 'nowhere' does not exist"):

@@ -46,15 +46,18 @@ class SingularityLimit(mink.Limit):
         frame_type: ``"site"``, ``"body"`` (its origin) or ``"geom"`` (its centre); default
             ``"site"``.
         eps: The least eigenvalue kept, > 0 [task units^2 per rad^2, e.g. m^2/rad^2], i.e.
-            sigma_min >= sqrt(eps). Required: the default None is refused.
-        gamma: The class-K gain, how fast the margin may shrink [1/s], > 0; default 1.0.
+            sigma_min >= sqrt(eps). Required, keyword only, as for
+            :class:`~mjcbf.barriers.eigenvalue.EigenvalueBarrier`: no default decides it.
+        gamma: The class-K gain, how fast the margin may shrink [1/s], > 0 (keyword only);
+            default 1.0.
         components: The Jacobian rows (world frame), as for :class:`MujocoArm` (keyword
             only); default all six, ``("x", "y", "z", "rx", "ry", "rz")``, the rows a
             ``FrameTask`` uses.
 
     Raises:
-        ModelError: ``eps`` or ``gamma`` not > 0 (or ``eps`` missing), an unknown frame or
-            frame type, or a ball or free joint on the chain to the frame.
+        TypeError: ``eps`` is missing.
+        ModelError: ``eps`` or ``gamma`` not > 0, an unknown frame or frame type, or a ball or
+            free joint on the chain to the frame.
 
     Attributes:
         model (mujoco.MjModel): The model.
@@ -73,12 +76,12 @@ class SingularityLimit(mink.Limit):
         model: mujoco.MjModel,
         frame_name: str,
         frame_type: str = "site",
-        eps: float | None = None,
-        gamma: float = 1.0,
         *,
+        eps: float,
+        gamma: float = 1.0,
         components: Sequence[str] = ("x", "y", "z", "rx", "ry", "rz"),
     ) -> None:
-        if eps is None or not eps > 0:
+        if not eps > 0:
             raise ModelError(
                 f"SingularityLimit: eps must be > 0 (the least eigenvalue of J^T J to keep, "
                 f"sigma_min >= sqrt(eps)), got {eps}"
