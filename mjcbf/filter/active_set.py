@@ -74,38 +74,17 @@ def project_2_floats(
     return (u0, u1) if math.isfinite(u0 + u1) else None
 
 
-def project_2(
-    h00: float, h01: float, h10: float, h11: float, v0: float, v1: float, a: np.ndarray, b: float
-) -> np.ndarray | None:
-    """:func:`project_onto_row` for two inputs with ``H = [[h00, h01], [h10, h11]]`` and
-    ``v = (v0, v1)`` given as floats.
-
-    Args:
-        h00: ``H[0, 0]``.
-        h01: ``H[0, 1]``.
-        h10: ``H[1, 0]``.
-        h11: ``H[1, 1]``.
-        v0: ``v[0]``.
-        v1: ``v[1]``.
-        a: The row (2,).
-        b: Its bound.
-
-    Returns:
-        u (2,) (v itself where the row holds), or None where the row or the answer is not finite
-        or H is not positive definite along a.
-    """
+def _project_2(H: np.ndarray, v0: float, v1: float, a: np.ndarray, b: float) -> np.ndarray | None:
+    """:func:`project_onto_row` for two inputs with ``v = (v0, v1)`` as floats: u (2,) (v
+    itself where the row holds), or None where the row or the answer is not finite or H is
+    not positive definite along a."""
+    (h00, h01), (h10, h11) = H.tolist()
     a0, a1 = a.tolist()
     gap = b - (a0 * v0 + a1 * v1)
     if not gap > 0.0:
         return np.array((v0, v1)) if gap <= 0.0 else None  # NaN gap: None
     u = project_2_floats(h00, h01, h10, h11, v0, v1, a0, a1, gap)
     return None if u is None else np.array(u)
-
-
-def _project_2(H: np.ndarray, v0: float, v1: float, a: np.ndarray, b: float):
-    """project_onto_row for two inputs, in plain floats; v = (v0, v1)."""
-    (h00, h01), (h10, h11) = H.tolist()
-    return project_2(h00, h01, h10, h11, v0, v1, a, b)
 
 
 def project_onto_row(H: np.ndarray, v: np.ndarray, a: np.ndarray, b: float) -> np.ndarray | None:
