@@ -50,35 +50,3 @@ html_static_path: list[str] = []
 # docs/benchmarks.md is written by `mjcbf bench --markdown` (H1, then H3 sections): its heading
 # levels are the generator's, not a mistake to fail the build on.
 suppress_warnings = ["myst.header"]
-
-
-def _plain_bars(app, what, name, obj, options, lines):  # noqa: ARG001
-    """Docstrings write absolute values as plain text (``|h|``, ``|u_j| <= v_j``), which
-    reStructuredText reads as substitution references. Escape such bars outside inline literals
-    and tables; docs/_ext/mjcbf_docs.py records where (see ``mjcbf_docs.BARS``)."""
-    import mjcbf_docs
-
-    for i, line in enumerate(lines):
-        fixed = mjcbf_docs.escape_bars(line)
-        if fixed != line:
-            mjcbf_docs.BARS.append(f"{name}: {line.strip()}")
-            lines[i] = fixed
-
-
-def _attribute_colons(app, what, name, obj, options, lines):  # noqa: ARG001
-    """napoleon reads an attribute docstring's first line as ``type: description``; a ``#:``
-    comment that is a sentence with a colon ('targets of named scenarios, ...: 'filter_us'')
-    would become a type of cross-references. Such a colon (after words, not a type) is shown
-    as a dash instead; recorded in ``mjcbf_docs.COLONS``."""
-    import mjcbf_docs
-
-    if what == "attribute" and lines:
-        head, colon, _ = lines[0].partition(": ")
-        if colon and " " in head.strip() and "`" not in head:
-            mjcbf_docs.COLONS.append(f"{name}: {lines[0].strip()}")
-            lines[0] = lines[0].replace(": ", " \u2014 ", 1)
-
-
-def setup(app):
-    app.connect("autodoc-process-docstring", _plain_bars)
-    app.connect("autodoc-process-docstring", _attribute_colons, priority=400)  # before napoleon

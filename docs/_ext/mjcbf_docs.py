@@ -587,22 +587,3 @@ def setup(app: Any) -> dict[str, Any]:
     app.add_directive("mjcbf-scenario-keys", ScenarioKeys)
     app.add_directive("mjcbf-cli", CommandLine)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
-
-
-# --- plain-text absolute values in docstrings -------------------------------------------------
-#: docstring lines whose bars were escaped (name: line), for whoever tidies the docstrings
-BARS: list[str] = []
-#: attribute docstrings whose first colon napoleon would read as a type (name: line)
-COLONS: list[str] = []
-_BAR = re.compile(r"(?<![\\|\w`])\|(?=[^\s|])([^|`]*?[^\s|\\])\|(?![\w|`])")
-
-
-def escape_bars(line: str) -> str:
-    """``|h|`` -> ``\\|h\\|`` outside ``inline literals``; table rows (a line starting with
-    ``|`` or ``+``) are left alone."""
-    if line.lstrip().startswith(("|", "+")):
-        return line
-    parts = line.split("``")
-    for k in range(0, len(parts), 2):  # the even parts are outside inline literals
-        parts[k] = _BAR.sub(lambda m: "\\|" + m.group(1) + "\\|", parts[k])
-    return "``".join(parts)

@@ -30,7 +30,8 @@ class RunOutput:
     nominal: Rollout | None = None
     video: Path | None = None
     files: list[Path] = field(default_factory=list)
-    #: wall time [s] of the run's phases: simulate (both runs), plots, video
+    #: wall time [s] of each phase of the run, by key ``simulate_s`` (both runs), ``plots_s``
+    #: and ``video_s``
     phase_s: dict[str, float] = field(default_factory=dict)
     #: render time of each video frame [ns] (rasterization and read-back)
     render_times_ns: list[int] = field(default_factory=list)

@@ -37,7 +37,7 @@ class BenchSettings:
     quick_overrides: tuple[str, ...] = ()
     #: clean rollouts pooled for the filter-step statistics
     rollout_repeats: int = 3
-    #: acceptance target of the filter step median [us] (None: no target)
+    #: acceptance target of the filter step median [us], or None for no target
     filter_target_us: float | None = None
     #: target of the whole run with video [s] and whether ``mjcbf run`` is timed in a new
     #: process (None: neither)
@@ -46,9 +46,9 @@ class BenchSettings:
     render_benchmark: bool = False
     #: pieces of the filter step the case times itself (``Case.bench_pieces``): name -> label
     piece_labels: tuple[tuple[str, str], ...] = ()
-    #: targets of named scenarios, replacing the case-wide ones above: 'filter_us',
-    #: 'run_with_video_s', 'loop_over_filter' (whole loop step / filter step, means) and
-    #: 'real_time_factor' (the simulation alone)
+    #: targets of named scenarios, replacing the case-wide ones above; the keys are
+    #: 'filter_us', 'run_with_video_s', 'loop_over_filter' (whole loop step / filter step,
+    #: means) and 'real_time_factor' (the simulation alone)
     scenario_targets: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
 
     def target(self, scenario: str, key: str) -> float | None:
