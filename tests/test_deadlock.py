@@ -54,9 +54,25 @@ def test_a_stuck_run_is_reported_and_the_joint_path_reaches_the_pose(tmp_path: P
 
 @pytest.mark.slow
 def test_the_sampled_data_term_keeps_h_between_samples_on_the_actuated_ur_arm() -> None:
-    sets = ["system.plant=actuated"]
-    _, without, _ = simulate_scenario(load_scenario(UR, sets), True)
-    _, learned, _ = simulate_scenario(load_scenario(UR, [*sets, "barrier.sample_margin=auto"]), True)
+    sets = ["system.plant=actuated", "simulation.duration=4.5"]  # the dip: t = 4.03 s
+    _, without, _ = simulate_scenario(load_scenario(UR, [*sets, "barrier.sample_margin=0"]), True)
+    _, learned, _ = simulate_scenario(load_scenario(UR, sets), True)  # the default: auto
     assert without["min_barrier_substeps"] < 0.0  # the continuous-time rows alone dip
     assert learned["min_barrier_substeps"] >= 0.0
     assert learned["filter"]["sampled_data"]["margin_max"] > 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("scenario", "sets"),
+    [
+        ("two_link_singularity", ["system.plant=actuated"]),
+        ("ur5e_singularities", ["system.plant=actuated", "simulation.duration=4.0"]),
+        ("panda_singularities", ["system.plant=actuated", "simulation.duration=5.0"]),
+    ],
+)
+def test_every_substep_holds_without_a_margin_set_by_the_user(scenario: str, sets: list) -> None:
+    """(The solenoid suture, 34 s of needle, is measured in docs/robustness.md.)"""
+    _, m, _ = simulate_scenario(load_scenario(ROOT / "scenarios" / f"{scenario}.yaml", sets), True)
+    assert m["complete"]
+    assert m["min_barrier_substeps"] >= 0.0

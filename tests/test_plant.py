@@ -99,10 +99,11 @@ def test_substep_fields_are_written_to_rollout_npz(tmp_path: Path) -> None:
 def test_sample_margin_moves_the_constraint_and_zero_changes_nothing() -> None:
     path = SCENARIOS / "ur_singularities.yaml"
     base = ["system.plant=actuated", "simulation.duration=1.5"]
-    r0, m0, _ = simulate_scenario(load_scenario(path, base), cbf=True)
-    rz, _, _ = simulate_scenario(load_scenario(path, [*base, "barrier.sample_margin=0"]), cbf=True)
-    # a zero margin is the plain filter (to rounding)
-    np.testing.assert_allclose(rz.x, r0.x, rtol=0, atol=1e-12)
+    # a zero margin is the continuous-time rows alone (the default learns one instead)
+    r0, m0, _ = simulate_scenario(load_scenario(path, [*base, "barrier.sample_margin=0"]), True)
+    assert m0["filter"]["sampled_data"] is None
+    _, m_auto, _ = simulate_scenario(load_scenario(path, base), cbf=True)
+    assert m_auto["filter"]["sampled_data"]["observed_steps"] > 0
     r1, m1, _ = simulate_scenario(
         load_scenario(path, [*base, "barrier.sample_margin=0.003"]), cbf=True
     )

@@ -53,12 +53,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--methods",
         default=None,
         metavar="M1,M2,...",
-        help="subset of pinv,dls,dls_adaptive,nullspace,scaling,cbf (default: all)",
+        help="subset of pinv,dls,dls_adaptive,nullspace,scaling,cbf (default: all; with "
+        "--targets: of mjcbf.app.targets.METHODS)",
     )
+    from mjcbf.app.targets import add_arguments
+
+    add_arguments(c)
     return c
 
 
 def run_compare(args: argparse.Namespace) -> int:
+    if getattr(args, "targets", None) is not None:  # many random targets, not the path
+        from mjcbf.app.targets import run_command
+
+        return run_command(args)
     from mjcbf.control.baselines import METHODS
     from mjcbf.exceptions import ScenarioError
     from mjcbf.scenario import load_scenario

@@ -40,6 +40,8 @@ MEMORY_S = 2.0
 #: [barrier units per state unit^2]
 CURVATURE_GROWTH = 2.0
 CURVATURE_FLOOR = 0.5
+#: A period whose input was this many times faster than the nominal's teaches nothing
+RUNAWAY = 3.0
 #: A row more than this many periods' loss from its boundary gets no compensation (and
 #: twice as many: none at all)
 REACH_STEPS = 50.0
@@ -74,7 +76,7 @@ class SampledDataTerm:
         self,
         n_rows: int,
         control_dt: float,
-        negated_alpha: Callable[[np.ndarray], np.ndarray],
+        negated_alpha: Callable[[Any], Any],
         safety: float = SAFETY,
         memory_s: float = MEMORY_S,
         shared: Sequence[tuple[int, int]] = (),
@@ -85,22 +87,15 @@ class SampledDataTerm:
         self.negated_alpha = negated_alpha
         self.safety = float(safety)
         self.decay = math.exp(-self.dt / memory_s)
-        self.margin = np.zeros(n_rows)
-        self.shared = [slice(a, b) for a, b in shared if b > a]
+        self.k = int(n_rows)
+        self.shared = [(a, b) for a, b in shared if b > a]
         self.largest = 0.0
         self.observed_steps = 0
-        self._deficit = np.zeros(n_rows)  # D, the deficit now
-        self._held = np.zeros(n_rows)  # D*, its largest recent value
-        self._h = np.zeros(n_rows)  # h_k of the last answered sample
-        self._a = np.zeros(n_rows)  # its rows' rates dh/dt under the input chosen
-        self._x = np.zeros(0)  # its state, and the state's rate under the input chosen
-        self._xdot = np.zeros(0)
-        self._last_move = 0.0  # |x_k - x_{k-1}| of the last period learned from
-        self._pending = False  # a sample answered, its period not yet learned from
-        #: the second-order term: each row's curvature bound (k,) [units / state unit^2]
-        self.curvature = np.zeros(n_rows)
-        self._compensation = np.zeros(n_rows)  # the rate c_k the rows were raised by
         self.speed2 = 0.0  # |xdot|^2 of the period held
+        self.nominal_speed2 = 0.0  # |xdot|^2 the nominal asked for in it
+        self._zeros = np.zeros(self.k)
+        self._zeros.flags.writeable = False
+        self.reset()
 
     @classmethod
     def for_filter(cls, flt: Any, control_dt: float | None) -> SampledDataTerm | None:
@@ -125,7 +120,9 @@ class SampledDataTerm:
         the learned one."""
         self.at_sample(x, h)
         auto = self.margin_now(grad, flt.system.pending_motion())
-        return flt._margin + (auto if flt._sampled_all else auto * flt._sampled_rows)
+        if flt._sampled_all:
+            return flt._margin + auto if flt._has_margin else auto
+        return flt._margin + auto * flt._sampled_rows
 
     def describe(self) -> dict:
         """The control period [s], the largest margin used [barrier units], the periods
@@ -135,11 +132,13 @@ class SampledDataTerm:
 
     def raise_for(self, flt: Any, v: np.ndarray, h: np.ndarray) -> np.ndarray:
         """The filter's rows' compensation (k,) for the coming period at a bound on the
-        state's speed: that of the nominal v (no faster than the input bounds allow), or of
-        the last answer if faster; zero on rows with a ``sample_margin`` of their own."""
+        state's speed: that of the nominal v, no faster than the input bounds allow (the
+        answer's own speed would feed back: a raised row asks for a faster input); zero on
+        rows with a ``sample_margin`` of their own."""
         sys = flt.system
         xdot = v if sys.identity_input or flt._g_last is None else flt._g_last @ v
-        c = self.compensation(max(min(float(xdot @ xdot), flt._box_speed2), self.speed2), h)
+        self.nominal_speed2 = min(sum(c * c for c in xdot.tolist()), flt._box_speed2)
+        c = self.compensation(self.nominal_speed2, h)
         return c if flt._sampled_all else c * flt._sampled_rows
 
     def answered(
@@ -157,23 +156,38 @@ class SampledDataTerm:
 
     def reset(self) -> None:
         """Forget everything (a new run)."""
-        for a in (self.margin, self._deficit, self._held, self.curvature, self._compensation):
-            a[:] = 0.0
+        k = self.k
+        # plain floats per row: the rows are few, and numpy's per-call cost (~1 us) would
+        # dominate (every list (k,))
+        self._deficit = [0.0] * k  # D, the deficit now
+        self._held = [0.0] * k  # D*, its largest recent value
+        self._curvature = [0.0] * k  # the curvature bound L [units / state unit^2]
+        self._compensation = [0.0] * k  # the rate c_k the rows were raised by
+        self._h = [0.0] * k  # h_k of the last answered sample (unused rows: nan)
+        self._a = [0.0] * k  # its rows' rates dh/dt under the input chosen
+        self.margin = self._zeros  # (k,) the learned margins as an array
+        self._x: list[float] = []  # the sample's state, and its rate under the input chosen
+        self._xdot: list[float] = []
+        self._last_move = 0.0  # |x_k - x_{k-1}| of the last period learned from
+        self._pending = False  # a sample answered, its period not yet learned from
         self.largest = 0.0
         self.observed_steps = 0
-        self._pending = False
-        self._last_move = 0.0
+
+    @property
+    def curvature(self) -> np.ndarray:
+        """Each row's curvature bound L (k,) [barrier units per state unit^2]."""
+        return np.array(self._curvature)
 
     # --- the filter's side ---------------------------------------------------------------
     def record(self, x: np.ndarray, h: np.ndarray, rate: np.ndarray, xdot: np.ndarray) -> None:
         """The sample the filter just answered: state x (n,), values h (k,), the rows' rates
         dh/dt = a (k,) and the state's rate xdot (n,) under the input chosen (held for the
         coming period)."""
-        self._x = x.copy()
-        self._xdot = xdot
-        self.speed2 = float(xdot @ xdot)
-        self._h[:] = h
-        self._a[:] = rate
+        self._x = x.tolist()
+        self._xdot = xdot.tolist()
+        self.speed2 = sum(v * v for v in self._xdot)
+        self._h = h.tolist()
+        self._a = rate.tolist()
         self._pending = True
 
     def compensation(self, speed2: float, h: np.ndarray) -> np.ndarray:
@@ -186,20 +200,28 @@ class SampledDataTerm:
         :data:`REACH_STEPS` periods' loss away cannot reach 0 in the coming period, and the
         term is faded out over the next as many (a kink where two eigenvalues cross reads as
         a large curvature, which must not burden rows far from their boundary)."""
-        c = self._compensation
-        np.multiply(self.curvature, 0.5 * self.dt * self.safety * speed2, out=c)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fade = 2.0 - h / (REACH_STEPS * self.dt * c)
-        np.clip(fade, 0.0, 1.0, out=fade)
-        np.nan_to_num(fade, copy=False, nan=0.0)
-        c *= fade
-        return c
+        scale = 0.5 * self.dt * self.safety * speed2
+        reach = REACH_STEPS * self.dt
+        out = self._compensation
+        any_c = False
+        for i, (curv, hi) in enumerate(zip(self._curvature, h.tolist(), strict=True)):
+            c = curv * scale
+            if c > 0.0:
+                fade = 2.0 - hi / (reach * c)  # (h = +inf: -inf, faded out)
+                c = 0.0 if not fade > 0.0 else (c if fade >= 1.0 else c * fade)
+                any_c = any_c or c > 0.0
+            out[i] = c
+        return np.array(out) if any_c else self._zeros
 
     def at_sample(self, x: np.ndarray, h: np.ndarray) -> None:
         """The next sample, (x, h): learn from the period that ended here, unless the loop
         already reported its substeps (:meth:`over_period`)."""
-        if self._pending:
-            self.over_period(x, h[None, :], np.ones(1), samples_only=True)
+        if self._pending and self._teaches(x):
+            h_end = h.tolist()
+            dt = self.dt
+            loss = [hk + dt * ak - he for hk, ak, he in zip(self._h, self._a, h_end, strict=True)]
+            self._learn_curvature(loss)  # the plant is the model (a kinematic one's hold)
+            self._learn_deficit(loss)
 
     def margin_now(self, grad: np.ndarray, pending: np.ndarray | None) -> np.ndarray:
         """The rows' margins at this sample (k,): the learned one, and where the plant still
@@ -208,83 +230,107 @@ class SampledDataTerm:
         if pending is None:
             return self.margin
         owed = grad @ pending
-        np.negative(owed, out=owed)
+        np.multiply(owed, -LAG_FACTOR, out=owed)
         np.maximum(owed, 0.0, out=owed)
-        owed *= LAG_FACTOR
         owed += self.margin
         self.largest = max(self.largest, float(owed.max(initial=0.0)))
         return owed
 
     # --- the loop's side -----------------------------------------------------------------
-    def over_period(
-        self, x_end: np.ndarray, h_sub: np.ndarray, tau: np.ndarray, samples_only: bool = False
-    ) -> None:
+    def over_period(self, x_end: np.ndarray, h_sub: np.ndarray, tau: np.ndarray) -> None:
         """Learn from the period just held: the rows' values h_sub (s, k) at the fractions tau
         (s,) of it (the last one the period's end, state x_end), from the physics substeps of
-        an actuated or a simulated plant, or the next sample alone."""
-        if not self._pending:
+        an actuated or a simulated plant."""
+        if not (self._pending and self._teaches(x_end)):
             return
-        self._pending = False
-        if self._x.size != x_end.size:
-            return
-        step = x_end - self._x
-        moved = float(np.linalg.norm(step))
-        predicted = float(np.linalg.norm(self._xdot)) * self.dt
-        step -= self.dt * self._xdot
-        if not float(np.linalg.norm(step)) <= JUMP_FACTOR * max(predicted, self._last_move):
-            self._forget()  # a jump (a state set by hand): nothing to learn
-            return
-        self._last_move = moved
-        # each row's loss over the period, l = h_k + tau dt a_k - h(tau) at its worst fraction
-        # (negative: the plant did better than the model); unused rows (h = +inf) give NaN,
-        # which fmax skips
-        with np.errstate(invalid="ignore"):
-            pred = self._h[None, :] + (tau * self.dt)[:, None] * self._a[None, :]
+        # each row's loss l = h_k + tau dt a_k - h(tau) at its worst fraction
+        with np.errstate(invalid="ignore"):  # (unused rows: inf - inf, NaN: no loss)
+            pred = np.add.outer(tau * self.dt, np.zeros(self.k))
+            pred *= np.array(self._a)
+            pred += np.array(self._h)
             loss = np.fmax.reduce(pred - h_sub, axis=0, initial=-math.inf)
-        np.nan_to_num(loss, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        if samples_only:  # the plant is the model (a kinematic one's exact hold)
-            self._learn_curvature(loss)
-        # D' = (l - c dt) / dt - alpha(D): what the compensation c left of the loss adds to
-        # the deficit D, and the row wins back alpha(D) per second of it
-        d = self._deficit
-        d += loss - self.dt * self._compensation + self.dt * self.negated_alpha(d)
-        np.maximum(d, 0.0, out=d)
-        self._forget()
-        np.maximum(self._held, d, out=self._held)
-        for rows in self.shared:  # slots: what one learned holds for all
-            self._held[rows] = self._held[rows].max()
-        np.multiply(self._held, self.safety, out=self.margin)
-        self.largest = max(self.largest, float(self.margin.max(initial=0.0)))
-        self.observed_steps += 1
+        self._learn_deficit(loss.tolist())
 
     def model_end(self) -> np.ndarray | None:
         """Where the filter's model would be at the end of the period held (x_k + dt xdot_k),
         for a plant seen between samples too (:meth:`learn_from_model`); None before the first
         answer."""
-        return None if self._x.size == 0 else self._x + self.dt * self._xdot
+        if not self._x:
+            return None
+        return np.array(self._x) + self.dt * np.array(self._xdot)
 
     def learn_from_model(self, h_end: np.ndarray) -> None:
         """The rows' values h_end (k,) at :meth:`model_end`: the second-order term of the
         model's own hold, apart from what the plant adds to it (lag, forces)."""
-        with np.errstate(invalid="ignore"):
-            loss = self._h + self.dt * self._a - h_end
-        np.nan_to_num(loss, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        self._learn_curvature(loss)
+        dt = self.dt
+        ends = h_end.tolist()
+        self._learn_curvature(
+            [hk + dt * ak - he for hk, ak, he in zip(self._h, self._a, ends, strict=True)]
+        )
 
-    def _learn_curvature(self, loss: np.ndarray) -> None:
+    # --- learning ------------------------------------------------------------------------
+    def _teaches(self, x_end: np.ndarray) -> bool:
+        """Whether the period that ended at x_end can be learned from (consumes it)."""
+        self._pending = False
+        end = x_end.tolist()
+        if len(end) != len(self._x):
+            return False
+        dt, moved2, off2 = self.dt, 0.0, 0.0
+        for e, x0, xd in zip(end, self._x, self._xdot, strict=True):
+            moved2 += (e - x0) * (e - x0)
+            off2 += (e - x0 - dt * xd) * (e - x0 - dt * xd)
+        moved = math.sqrt(moved2)
+        predicted = math.sqrt(self.speed2) * dt
+        if not math.sqrt(off2) <= JUMP_FACTOR * max(predicted, self._last_move):
+            self._forget()  # a jump (a state set by hand): nothing to learn
+            return False
+        self._last_move = moved
+        if self.speed2 > RUNAWAY * RUNAWAY * self.nominal_speed2 + 1e-300:
+            # the filter itself moved far faster than the nominal asked (a row pushing out):
+            # what such a period lost is no measure of the coming ones, and learning from it
+            # would raise the rows further
+            self._forget()
+            return False
+        return True
+
+    def _learn_curvature(self, loss: list[float]) -> None:
         """The curvature bound from a period's loss under the model's exact hold,
-        l = 1/2 dt^2 xdot^T H xdot."""
+        l = 1/2 dt^2 xdot^T H xdot. A smooth row's curvature changes little from one period
+        to the next; a kink (two eigenvalues crossing) reads as a huge one for a period or
+        two: its growth is capped (:data:`CURVATURE_GROWTH`)."""
         if self.speed2 <= 0.0:
             return
-        seen = np.maximum(loss, 0.0) * (2.0 / (self.dt * self.dt * self.speed2))
-        # a smooth row's curvature changes little from one period to the next; a kink (two
-        # eigenvalues crossing) reads as a huge one for a period or two: growth is capped
-        np.minimum(seen, CURVATURE_GROWTH * self.curvature + CURVATURE_FLOOR, out=seen)
-        self.curvature *= self.decay
-        np.maximum(self.curvature, seen, out=self.curvature)
-        for rows in self.shared:
-            self.curvature[rows] = self.curvature[rows].max()
+        per = 2.0 / (self.dt * self.dt * self.speed2)
+        decay, curv = self.decay, self._curvature
+        for i, lo in enumerate(loss):
+            # (NaN or inf: a row unused at one end of the period, no loss)
+            seen = lo * per if 0.0 < lo < 1e300 else 0.0
+            seen = min(seen, CURVATURE_GROWTH * curv[i] + CURVATURE_FLOOR)
+            curv[i] = max(curv[i] * decay, seen)
+        for a, b in self.shared:  # slots: what one learned holds for all
+            curv[a:b] = [max(curv[a:b])] * (b - a)
+
+    def _learn_deficit(self, loss: list[float]) -> None:
+        """D' = (l - c dt) / dt - alpha(D): what the compensation c left of the loss adds to
+        the deficit D, and the row wins back alpha(D) per second of it; D* the largest recent
+        D, the margin ``safety D*``."""
+        dt, decay, neg_alpha = self.dt, self.decay, self.negated_alpha
+        d, held = self._deficit, self._held
+        for i, (lo, c) in enumerate(zip(loss, self._compensation, strict=True)):
+            if lo < 1e300:  # (NaN or inf: a row unused at one end of the period)
+                di = d[i] + max(lo - c * dt, -1e300) + dt * neg_alpha(d[i])
+                d[i] = di if di > 0.0 else 0.0
+            held[i] = max(held[i] * decay, d[i])
+        for a, b in self.shared:
+            held[a:b] = [max(held[a:b])] * (b - a)
+        top = max(held, default=0.0)
+        self.margin = np.multiply(held, self.safety) if top > 0.0 else self._zeros
+        self.largest = max(self.largest, self.safety * top)
+        self.observed_steps += 1
 
     def _forget(self) -> None:
-        self._held *= self.decay
-        np.multiply(self._held, self.safety, out=self.margin)
+        held = self._held
+        for i in range(self.k):
+            held[i] *= self.decay
+        top = max(held, default=0.0)
+        self.margin = np.multiply(held, self.safety) if top > 0.0 else self._zeros

@@ -120,12 +120,13 @@ class EigenvalueType(BarrierType):
 
 
 def sample_margin(sec: Section) -> float | str | None:
-    """``barrier.sample_margin``: a margin >= 0 in the barrier's units that the rows keep at
-    the control samples, or ``auto``: the filter's sampled-data term learns it online
-    (mjcbf.filter.sampled_data); default None: none (h >= 0 at the samples)."""
-    if sec.raw("sample_margin", None) == "auto":
+    """``barrier.sample_margin``: ``auto`` (default): the filter's sampled-data term learns
+    the margin between samples online (mjcbf.filter.sampled_data); or a margin >= 0 in the
+    barrier's units that the rows keep at the control samples instead (0: the
+    continuous-time rows alone, h >= 0 at the samples only)."""
+    if sec.raw("sample_margin", "auto") == "auto":
         return "auto"
-    return sec.number("sample_margin", None, min=0)
+    return sec.number("sample_margin", min=0)
 
 
 def numeric_margin(value: float | str | None) -> float | None:

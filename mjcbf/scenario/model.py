@@ -76,10 +76,10 @@ class BarrierConfig:
     eps: float | None  # eigenvalue barriers: lambda_i >= eps
     class_k: str
     gamma: float
-    #: the rows keep h >= sample_margin at the control samples, so that h >= 0 holds between
-    #: them (a sampled-data margin, in the barrier's units); 'auto': learned online by the
-    #: filter's sampled-data term (mjcbf.filter.sampled_data); None (default): none
-    sample_margin: float | str | None = None
+    #: 'auto' (default): the margin between control samples learned online by the filter's
+    #: sampled-data term (mjcbf.filter.sampled_data); a number: the rows keep h >=
+    #: sample_margin at the samples instead (in the barrier's units; 0: no margin)
+    sample_margin: float | str | None = "auto"
 
 
 @dataclass

@@ -370,8 +370,8 @@ def parse_singular_set(
         activation_distance=bar.number("activation_distance", 0.15, min=0, strict_min=True),
         max_rows=bar.integer("max_rows", 4, min=1, max=64),
         sample_margin="auto"
-        if bar.raw("sample_margin", None) == "auto"
-        else bar.number("sample_margin", None, min=0, unit="unit-cube units"),
+        if bar.raw("sample_margin", "auto") == "auto"
+        else bar.number("sample_margin", min=0, unit="unit-cube units"),
     )
     if cfg.activation_distance <= cfg.delta:
         bar.fail("activation_distance", f"must exceed delta ({cfg.delta:g})")
