@@ -145,7 +145,7 @@ def input_bounds(scn: Scenario) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def _run_method(
-    scn: Scenario, method: str, out: dict, log: TextIO | None
+    scn: Scenario, method: str, out: dict, log: TextIO | None, check: bool = True
 ) -> tuple[dict, Any, np.ndarray]:
     """One method on freshly built objects: its table entry, rollout and task errors (N, d).
     The first method resolves the baselines' settings into ``out``."""
@@ -161,7 +161,7 @@ def _run_method(
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
 
-    setup = build(scn, cbf=method == "cbf")
+    setup = build(scn, cbf=method == "cbf", check=check)
     system = setup.system
     if "settings" not in out:
         out["settings"] = resolve_settings(

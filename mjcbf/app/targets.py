@@ -42,7 +42,6 @@ METHODS = {
     "cbf_joint": "mjcbf filter, joint-path reference",
     "manipulability_barrier": "CBF on Yoshikawa's w = sqrt(det M) (OSCBF-style)",
     "pinv": "pseudo-inverse (no filter)",
-    "dls": "damped least squares",
     "scaling": "velocity scaling (MoveIt Servo's rule)",
     "nullspace": "soft manipulability (null-space gradient, pink's idea)",
     "mink": "mink solve_ik + ConfigurationLimit + VelocityLimit",
@@ -132,21 +131,30 @@ def _run_one(base: Any, target: dict, method: str) -> dict:
             "wall_s": wall, **_score(scn, q, step_us)}  # fmt: skip
 
 
+#: Scoring every step of every run costs as much as a run; the error, sigma_min and ranges are
+#: read every SCORE_STRIDE steps and at the end (a dip shorter than that can be missed: the
+#: filtered runs' own records, every step, are what the tests assert on)
+SCORE_STRIDE = 4
+
+
 def _run_mjcbf(scn: Any, method: str) -> tuple[np.ndarray, np.ndarray]:
     """The joint trajectory (steps + 1, n) and the step times [us] of an mjcbf method or a
     baseline (the baselines without rows, saturated to the velocity box as in compare)."""
     from mjcbf.app.compare import _run_method
 
     if method in ("cbf", "cbf_escape", "cbf_joint"):
-        from mjcbf.app.runner import simulate_scenario
+        from mjcbf.scenario.build import build
+        from mjcbf.sim.loop import simulate
 
-        r, _, setup = simulate_scenario(scn, True)
-        q_end = setup.system.state()
-        return np.vstack([r.x, q_end]), r.filter_time_us + _nominal_us(r)
+        setup = build(scn, check=False)  # (the scenario was checked when the set was drawn)
+        r = simulate(
+            setup.system, setup.controller, scn.duration, scn.control_dt, setup.safety_filter
+        )
+        return np.vstack([r.x, setup.system.state()]), r.filter_time_us + _nominal_us(r)
     if method == "manipulability_barrier":
         return _run_manipulability(scn)
     out: dict = {"eps": float(scn.barrier.eps), "threshold_sigma": math.sqrt(scn.barrier.eps)}
-    entry, r, _ = _run_method(scn, method, out, None)
+    entry, r, _ = _run_method(scn, method, out, None, check=False)
     q = np.vstack([r.x, r.x[-1:]]) if r.steps else r.x
     return q, np.full(r.steps, entry["step_time_us_median"] or np.nan)
 
@@ -163,7 +171,7 @@ def _run_manipulability(scn: Any) -> tuple[np.ndarray, np.ndarray]:
     from mjcbf.scenario.build import build, build_filter
     from mjcbf.sim.loop import simulate
 
-    setup = build(scn, cbf=False)
+    setup = build(scn, cbf=False, check=False)
     system = setup.system
     rows = [b for b in setup.barriers if "lambda" not in b.labels[0]]  # the joint ranges
     w_min = manipulability_floor(scn)
@@ -180,7 +188,7 @@ def manipulability_floor(scn: Any) -> float:
     lo, hi = arm.joint_limits()
     lo = np.maximum(np.where(np.isfinite(lo), lo, -math.pi), -math.pi)
     hi = np.minimum(np.where(np.isfinite(hi), hi, math.pi), math.pi)
-    ratios = []
+    ratios: list[float] = []
     while len(ratios) < 500:
         s = arm.phi_svd(rng.uniform(lo, hi))[1]
         if s[-1] >= REGULAR * math.sqrt(scn.barrier.eps):
@@ -230,6 +238,9 @@ def _score(scn: Any, q: np.ndarray, step_us: np.ndarray) -> dict:
     goal = scn.controller.reference.waypoints[0].target
     pos, rot = arm.task_split()
     dt = scn.control_dt
+    speed = np.abs(np.diff(q, axis=0)) / dt if len(q) > 1 else np.zeros((0, q.shape[1]))
+    q = np.vstack([q[:-1:SCORE_STRIDE], q[-1:]])
+    dt = dt * SCORE_STRIDE  # (the last interval is shorter: counted as one stride)
     z = np.array([arm.task(qi) for qi in q])
     err = np.array([arm.task_error(goal, zi) for zi in z])
     pos_err = np.linalg.norm(err[:, pos], axis=1)
@@ -238,7 +249,6 @@ def _score(scn: Any, q: np.ndarray, step_us: np.ndarray) -> dict:
     lo, hi = arm.joint_limits()
     out_of_range = np.maximum(lo - q, q - hi).max(axis=1) > 0
     far = (pos_err > POSITION_TOLERANCE) | (rot_err > ROTATION_TOLERANCE)
-    speed = np.abs(np.diff(q, axis=0)) / dt if len(q) > 1 else np.zeros((0, q.shape[1]))
     moved = np.linalg.norm(np.diff(z, axis=0), axis=1) / dt
     kp = float(np.mean(scn.controller.kp))
     asked = kp * np.linalg.norm(err[:-1], axis=1)
@@ -252,8 +262,8 @@ def _score(scn: Any, q: np.ndarray, step_us: np.ndarray) -> dict:
         "rms_task_error": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
         "peak_joint_speed": float(speed.max(initial=0.0)),
         "min_sigma": float(np.nanmin(sig)),
-        "steps_below_threshold": int(np.sum(sig < math.sqrt(eps))),
-        "steps_out_of_range": int(out_of_range.sum()),
+        "steps_below_threshold": int(np.sum(sig < math.sqrt(eps))) * SCORE_STRIDE,
+        "steps_out_of_range": int(out_of_range.sum()) * SCORE_STRIDE,
         "step_us_median": float(np.nanmedian(step_us)) if np.isfinite(step_us).any() else None,
     }
 
@@ -274,8 +284,10 @@ def run_targets(
     methods: list[str],
     workers: int = 1,
     log: TextIO | None = None,
+    partial: Path | None = None,
 ) -> dict:
-    """Every method on n seeded targets of the scenario ``file``: the records and the table."""
+    """Every method on n seeded targets of the scenario ``file``: the records and the table.
+    ``partial``: a JSON file rewritten every 10 targets with the records so far."""
     from mjcbf.scenario import load_scenario
 
     base = load_scenario(file, overrides)
@@ -291,13 +303,24 @@ def run_targets(
             for k, recs in enumerate(pool.map(_job, jobs), 1):
                 records.extend(recs)
                 _progress(log, k, n, started)
+                _save_partial(partial, k, records, targets)
     else:
         for k, job in enumerate(jobs, 1):
             records.extend(_job(job))
             _progress(log, k, n, started)
-    return {"scenario": base.name, "seed": seed, "n": n, "eps": float(base.barrier.eps),
+            _save_partial(partial, k, records, targets)
+    eps = float(base.barrier.eps or 0.0)  # (compare refuses a scenario without eps)
+    return {"scenario": base.name, "seed": seed, "n": n, "eps": eps,
             "targets": targets, "records": records,
-            "table": table(records, methods, float(base.barrier.eps))}  # fmt: skip
+            "table": table(records, methods, eps)}  # fmt: skip
+
+
+def _save_partial(path: Path | None, k: int, records: list[dict], targets: list[dict]) -> None:
+    if path is not None and k % 10 == 0:
+        from mjcbf.storage.io import write_json
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json(path, {"done": k, "targets": targets[:k], "records": records})
 
 
 def _progress(log: TextIO, k: int, n: int, started: float) -> None:
@@ -427,8 +450,15 @@ def run_command(args: Any) -> int:
 
     if importlib.util.find_spec("mink") is None:
         methods = [m for m in methods if m not in MINK_METHODS]
+    name = Path(args.scenario).stem
     result = run_targets(
-        Path(args.scenario), args.overrides, args.targets, args.seed, methods, args.workers
+        Path(args.scenario),
+        args.overrides,
+        args.targets,
+        args.seed,
+        methods,
+        args.workers,
+        partial=Path(args.out) / f"{name}-targets" / "partial.json",
     )
     out_dir = Path(args.out) / f"{result['scenario']}-targets"
     write(result, out_dir)

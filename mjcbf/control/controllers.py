@@ -14,7 +14,7 @@ from mjcbf.control.joint_space import (
     StallDetector,
     null_space_term,
 )
-from mjcbf.control.references import Reference
+from mjcbf.control.references import Reference, WaypointReference
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.linalg import PINV_RCOND, pinv_from_svd
 
@@ -125,7 +125,7 @@ class JointSpaceAwareController(TaskSpaceController):
     def __init__(
         self,
         system: ControlAffineSystem,
-        reference: Any,
+        reference: WaypointReference,
         kp: Any,
         kinematics: ControlAffineSystem,
         joints: list[np.ndarray | None],
@@ -137,6 +137,7 @@ class JointSpaceAwareController(TaskSpaceController):
         tolerance: float = 5e-3,
     ) -> None:
         super().__init__(system, reference, kp)
+        self.waypoints: WaypointReference = reference
         self.kinematics = kinematics
         self.joints = list(joints)
         self.posture = posture
@@ -153,7 +154,7 @@ class JointSpaceAwareController(TaskSpaceController):
         self.stall.reset()
         q = self.joints[k] if k < len(self.joints) else None
         if self.interpolate and q is not None:
-            ends = self.reference.waypoints
+            ends = self.waypoints.waypoints
             latest = t + PATH_TIME_FRACTION * max(ends[k].until - t, 0.0)
             self._path = JointPath.timed(x, q, t, self.speed_limit, latest)
 
@@ -167,10 +168,11 @@ class JointSpaceAwareController(TaskSpaceController):
         Returns:
             (u_ref (m,), z_ref (d,)).
         """
-        k = self.reference.segment(t)
+        k = self.waypoints.segment(t)
         if k != self._segment:
             self._start_segment(k, t, x)
         sys = self.system
+        posture_q: np.ndarray | None
         if self._path is not None:
             q_d, qdot_d = self._path(t)
             z_ref = self.kinematics.task(q_d)
@@ -185,9 +187,10 @@ class JointSpaceAwareController(TaskSpaceController):
             gain = self.posture.gain if self.posture is not None else 1.0
             _, s, vt = sys.phi_svd(x)
             u = u + null_space_term(vt, s, gain * (posture_q - x))
-        if self.escape and self._path is None and self.joints[k] is not None:
+        goal = self.joints[k]
+        if self.escape and self._path is None and goal is not None:
             target = self.reference(t)[0]
             if self.stall.stalled(float(np.linalg.norm(sys.task_error(target, sys.task(x))))):
-                self._path = JointPath.timed(x, self.joints[k], t, self.speed_limit)
+                self._path = JointPath.timed(x, goal, t, self.speed_limit)
                 self.escapes.append((t, k))
         return u, z_ref

@@ -39,12 +39,15 @@ class Setup:
     plant: ControlAffineSystem | None = None
 
 
-def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None) -> Setup:
+def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None, check: bool = True) -> Setup:
     """Fresh objects for one run of ``scn``; ``cbf=False`` builds no filter (the barriers are
-    still built, to be monitored). ``log`` receives progress (default stderr)."""
+    still built, to be monitored). ``log`` receives progress (default stderr). ``check=False``
+    skips the barrier type's check of the scenario (e.g. eps against 2000 sampled states),
+    for a caller that runs many variants of one scenario already checked."""
     system = scn.case.build_system(scn)
     x0 = system.state()
-    scn.barrier_type.check(scn, system)
+    if check:
+        scn.barrier_type.check(scn, system)
     barriers = scn.barrier_type.build(scn, system, log=log or sys.stderr)
     flt = build_filter(scn, system, barriers) if cbf else None
     warnings = setup_warnings(scn, system, barriers)

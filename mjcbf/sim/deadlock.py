@@ -67,7 +67,7 @@ def deadlock_metrics(
     if stuck[-1]:
         start = np.flatnonzero(~stuck)
         since = float(r.t[start[-1] + 1]) if start.size else float(r.t[0])
-    rows = Counter()
+    rows: Counter[int] = Counter()
     for i in np.flatnonzero(stuck):
         rows.update(np.flatnonzero(r.active[i]).tolist())
     labels = [r.barrier_labels[k] for k, _ in rows.most_common(4)]

@@ -87,7 +87,8 @@ class MinkStepper:
             self.limits.append(mink.VelocityLimit(model, rates))
         if with_barrier:
             gamma = float(getattr(scn.barrier, "gamma", 1.0))
-            self.limits.append(SingularityLimit(model, frame, eps=scn.barrier.eps, gamma=gamma))
+            eps = float(scn.barrier.eps or 0.0)  # (an eigenvalue barrier: eps is given)
+            self.limits.append(SingularityLimit(model, frame, eps=eps, gamma=gamma))
         self.q0 = model.qpos0.copy()
         self.q0[self.probe.qpos_adr] = cfg.initial_state
         self.min_sigma = np.inf
