@@ -56,19 +56,20 @@ def test_a_bare_name_is_the_shipped_sweep_from_any_folder(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    path = shipped_sweeps()["two_link_random"]
-    assert shipped_sweep("two_link_random") == resolve_sweep("two_link_random") == path
-    sweep = load_sweep("two_link_random")
-    assert sweep.name == "two_link_random" and sweep.runs
-    assert main(["sweep", "two_link_random", "--dry-run", "--out", str(tmp_path)]) == EXIT_OK
+    name = "robustness_two_link"  # 15 runs to plan (two_link_random's 200 cost 1 s)
+    path = shipped_sweeps()[name]
+    assert shipped_sweep(name) == resolve_sweep(name) == path
+    sweep = load_sweep(name)
+    assert sweep.name == name and len(sweep.runs) == 15
+    assert main(["sweep", name, "--dry-run", "--out", str(tmp_path)]) == EXIT_OK
     assert f"{len(sweep.runs)} runs of " in capsys.readouterr().out
     with pytest.raises(ScenarioError) as info:
         load_sweep("no_such_sweep")
     message = str(info.value)
     assert "\n" not in message and message.startswith("no_such_sweep: no such file")
     assert all(name in message for name in shipped_sweeps())
-    (tmp_path / "two_link_random").write_text("name: mine\n")  # an existing path wins
-    assert resolve_sweep("two_link_random") == Path("two_link_random")
+    (tmp_path / name).write_text("name: mine\n")  # an existing path wins
+    assert resolve_sweep(name) == Path(name)
 
 
 @pytest.mark.parametrize("name", sorted(shipped_scenarios()))
