@@ -34,6 +34,8 @@ def bench_peers(scn: Scenario) -> list[Any] | dict[str, str]:
         return {"skipped": "mink is not installed (pip install 'mjcbf[mink]')"}
     if sorted(scn.system.components) != sorted(POSE):
         return []
+    if scn.barrier.eps is None:
+        return {"skipped": "the barrier has no eps for SingularityLimit to keep"}
     model, frame = _model_with_frame(scn)
     return [
         MinkStepper(scn, model, frame, with_barrier=False),
@@ -86,8 +88,11 @@ class MinkStepper:
             rates = dict(zip(cfg.chosen_joints, per_joint.tolist(), strict=True))
             self.limits.append(mink.VelocityLimit(model, rates))
         if with_barrier:
+            eps = scn.barrier.eps
+            if eps is None:  # bench_peers skips such scenarios
+                raise ValueError("MinkStepper with_barrier needs a barrier with eps")
             gamma = float(getattr(scn.barrier, "gamma", 1.0))
-            self.limits.append(SingularityLimit(model, frame, eps=scn.barrier.eps, gamma=gamma))
+            self.limits.append(SingularityLimit(model, frame, eps=eps, gamma=gamma))
         self.q0 = model.qpos0.copy()
         self.q0[self.probe.qpos_adr] = cfg.initial_state
         self.min_sigma = np.inf
