@@ -24,6 +24,17 @@ class ScenarioError(MjcbfError, ValueError):
     """
 
 
+class OutputError(MjcbfError, OSError):
+    """An output mjcbf cannot write: its path is something other than a regular file (a link,
+    a device, a FIFO, a folder), its folder cannot be made, the disk is full or read-only, or
+    another run holds its folder. The message is one line naming the path; the command line
+    exits 2. ``strerror`` is the short reason alone ('Is a directory')."""
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.strerror = reason
+
+
 class ModelError(MjcbfError, ValueError):
     """A model lacks what was asked for (site, body, joint, keyframe, task component), or an
     argument does not fit the model (its shape or its units)."""
@@ -73,6 +84,7 @@ __all__ = [
     "MjcbfError",
     "ModelError",
     "NoSolutionFound",
+    "OutputError",
     "QpError",
     "RegistryError",
     "ScenarioError",

@@ -19,7 +19,7 @@ import numpy as np
 
 from mjcbf.app.arguments import add_set_argument
 from mjcbf.app.presenters.base import presenter_for
-from mjcbf.exceptions import ScenarioError, VideoUnavailable
+from mjcbf.exceptions import OutputError, ScenarioError, VideoUnavailable
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 ERROR_CHARS = 900  # of an error line: with 'mjcbf: error: ', within 1 kB whatever the input
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         if held:
             raise KeyboardInterrupt
         return commands[args.command](args)
-    except ScenarioError as exc:
+    except (ScenarioError, OutputError) as exc:
         if args.debug:
             raise
         print(f"mjcbf: error: {_bounded(exc)}", file=sys.stderr)

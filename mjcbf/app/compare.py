@@ -62,6 +62,7 @@ def run_compare(args: argparse.Namespace) -> int:
     from mjcbf.control.baselines import METHODS
     from mjcbf.exceptions import ScenarioError
     from mjcbf.scenario import load_scenario
+    from mjcbf.storage.io import check_target
 
     scn = load_scenario(args.scenario, args.overrides)
     methods = list(METHODS)
@@ -72,8 +73,10 @@ def run_compare(args: argparse.Namespace) -> int:
             raise ScenarioError(
                 f"--methods: unknown method(s) {unknown}; choose from {list(METHODS)}"
             )
-    result = compare_scenario(scn, methods, log=sys.stderr)
     out_dir = Path(args.out) / f"{scn.name}-compare"
+    for name in ("comparison.md", "comparison.json", "comparison.png"):  # before simulating
+        check_target(out_dir / name)
+    result = compare_scenario(scn, methods, log=sys.stderr)
     write_comparison(result, out_dir)
     print(result["markdown"])
     print(f"wrote {out_dir}/ (comparison.md, comparison.json, comparison.png)")

@@ -1,5 +1,12 @@
 """Output helpers: every file appears under its final name only once it is complete, with the
-mode a plain ``open()`` gives (0666 less the umask), and JSON is strict (no NaN or Infinity)."""
+mode a plain ``open()`` gives (0666 less the umask), and JSON is strict (no NaN or Infinity).
+
+A file is written under a random name in its own folder (created ``O_EXCL`` by
+:func:`tempfile.mkstemp`, so nothing planted at a guessable name is followed), its mode is set on
+an open descriptor, and it is renamed over its final name only when that is a regular file or
+nothing: a link, a device, a FIFO or a folder there is refused (:class:`OutputError`), never
+replaced. Every OS error on an output is an :class:`OutputError` naming the path.
+"""
 
 from __future__ import annotations
 
@@ -7,37 +14,165 @@ import json
 import math
 import os
 import signal
+import stat
+import tempfile
 import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
+
+from mjcbf.exceptions import OutputError
+from mjcbf.storage.files import describe_kind
+
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def check_target(path: str | Path) -> None:
+    """Refuse (:class:`OutputError`) an output path that exists and is not a regular file, or
+    whose folder is a file. Follows no link at ``path`` itself: a link is refused."""
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except NotADirectoryError:
+        blocker = next(
+            (p for p in path.parents if os.path.lexists(p) and not os.path.isdir(p)), None
+        )
+        raise OutputError(
+            f"{path}: cannot write ({blocker or 'a folder on its path'} is not a folder)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise OutputError(
+            f"{path}: cannot write ({_why(exc) if isinstance(exc, OSError) else exc})"
+        ) from None
+    if mode is None:
+        parent = _existing_ancestor(path.parent)
+        if parent is not None and not os.path.isdir(parent):
+            raise OutputError(f"{path}: cannot write ({parent} is not a folder)")
+        return
+    if stat.S_ISLNK(mode):
+        kind = "a symbolic link"
+    elif not stat.S_ISREG(mode):
+        kind = describe_kind(mode)
+    else:
+        return
+    reason = "Is a directory" if stat.S_ISDIR(mode) else f"Is {kind}"
+    raise OutputError(
+        f"{path}: is {kind}; mjcbf writes only over a regular file or nothing", reason
+    )
+
+
+def _existing_ancestor(folder: Path) -> Path | None:
+    """The nearest of ``folder`` and its parents that exists (as anything), or None."""
+    for p in (folder, *folder.parents):
+        if os.path.lexists(p):
+            return p
+    return None
+
+
+def make_folder(folder: str | Path) -> Path:
+    """``mkdir -p folder``; an OS error (a file in the way, a read-only disk) is an
+    :class:`OutputError` naming it."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"{folder}: cannot write into it (it is not a folder)") from None
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot make the folder ({_why(exc)})") from None
+    return folder
+
+
+def temp_beside(path: Path) -> Path:
+    """A new empty file ``.<stem>.partial-<random><suffix>`` in the folder of ``path`` (created
+    ``O_EXCL``, mode :func:`output_mode` set on its descriptor); the suffix is kept because
+    matplotlib and imageio pick formats by it."""
+    make_folder(path.parent)
+    try:
+        fd, name = tempfile.mkstemp(
+            prefix=f".{path.stem}.partial-", suffix=path.suffix, dir=path.parent
+        )
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({_why(exc)})") from None
+    try:
+        os.fchmod(fd, output_mode())
+    finally:
+        os.close(fd)
+    return Path(name)
 
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it over ``path`` only on success.
+    """Yield a fresh temporary path beside ``path``; rename it over ``path`` only on success.
 
-    The temporary name keeps the suffix (matplotlib and imageio pick formats by it). Whoever
-    created the temporary file (a library may make it 0600), ``path`` gets :func:`output_mode`.
+    ``path`` is checked first (:func:`check_target`); an OSError raised by the block (a full
+    disk) becomes an :class:`OutputError` naming ``path``. The temporary file is removed
+    whatever happens.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
+    check_target(path)
+    tmp = temp_beside(path)
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OutputError:
+            raise
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write ({_why(exc)})") from None
         publish(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with suppress(OSError):
+            os.unlink(tmp)
 
 
 def publish(tmp: str | Path, path: str | Path) -> None:
-    """Give the finished temporary file ``tmp`` the output mode and rename it over ``path``."""
-    os.chmod(tmp, output_mode())
-    os.replace(tmp, path)
+    """Give the finished temporary file ``tmp`` the output mode (on its descriptor, opened
+    without following a link) and rename it over ``path``, which must be a regular file or
+    nothing (:class:`OutputError` otherwise)."""
+    try:
+        fd = os.open(tmp, os.O_RDONLY | os.O_NONBLOCK | _NOFOLLOW)
+    except OSError as exc:
+        raise OutputError(
+            f"{path}: its temporary file {tmp} is gone or a link ({_why(exc)})"
+        ) from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise OutputError(f"{path}: its temporary file {tmp} is {describe_kind(mode)}")
+        os.fchmod(fd, output_mode())
+    finally:
+        os.close(fd)
+    check_target(path)
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({_why(exc)})") from None
+
+
+def open_append(path: str | Path) -> IO[str]:
+    """``path`` opened for appending text (a log), created with :func:`output_mode`; a link or
+    anything but a regular file there is refused (:class:`OutputError`), never followed."""
+    path = Path(path)
+    check_target(path)
+    try:
+        fd = os.open(
+            path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NONBLOCK | _NOFOLLOW, output_mode()
+        )
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({_why(exc)})") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise OutputError(f"{path}: is {describe_kind(mode)}; mjcbf writes only to a regular file")
+    return os.fdopen(fd, "a")
 
 
 def output_mode() -> int:

@@ -22,7 +22,7 @@ from mjcbf.app.bench.report import evaluate_targets, to_markdown, write_markdown
 from mjcbf.app.bench.runs import bench_render, bench_scenario
 from mjcbf.app.bench.timing import machine_info
 from mjcbf.app.presenters.base import presenter_for
-from mjcbf.storage.io import write_json
+from mjcbf.storage.io import check_target, write_json
 
 #: shipped scenarios by name (mjcbf.scenario.shipped)
 SHIPPED = ("two_link_singularity", "needle_suture")
@@ -107,6 +107,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run_bench(args: argparse.Namespace) -> int:
     """``mjcbf bench``: measure, print the Markdown, write the files; returns the exit code."""
+    for target in (args.json, args.markdown):  # before minutes of measuring, not after
+        if target is not None:
+            check_target(target)
     scenarios = args.scenarios or default_scenarios()
     results = benchmark(scenarios, quick=args.quick)
     cmd = "mjcbf bench" + (" --quick" if args.quick else "")

@@ -11,6 +11,7 @@ from mjcbf.app.bench.pieces import piece_labels
 from mjcbf.app.bench.qp_replay import EXACT_TOL
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.scenario.registry import get_case
+from mjcbf.storage.io import atomic_path, check_target
 
 BEGIN, END = "<!-- BEGIN mjcbf bench -->", "<!-- END mjcbf bench -->"
 #: targets that are not a case's: the default solver path against the fastest exact solver,
@@ -473,6 +474,7 @@ def write_markdown(path: Path, body: str) -> None:
     """Write the generated block; text of an existing file outside its markers is kept."""
     block = f"{BEGIN}\n{body}{END}\n"
     text = block
+    check_target(path)
     if path.is_file():
         old = path.read_text()
         if BEGIN in old and END in old:
@@ -483,5 +485,5 @@ def write_markdown(path: Path, body: str) -> None:
             text = "# Benchmarks\n\n" + block
     else:
         text = "# Benchmarks\n\n" + block
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
+    with atomic_path(path) as tmp:  # never through a link, never half-written
+        tmp.write_text(text)

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import fcntl
 import os
 import shlex
 import sys
 import time
 from pathlib import Path
-from typing import IO, Any, TextIO
+from typing import Any, TextIO
 
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
@@ -25,9 +24,10 @@ from mjcbf.app.sweep.plan import RunSpec, Sweep, load_sweep
 from mjcbf.app.sweep.plots import scenario_units, write_plots
 from mjcbf.app.sweep.progress import Progress
 from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
-from mjcbf.exceptions import ScenarioError
+from mjcbf.exceptions import OutputError, ScenarioError
 from mjcbf.scenario.model import Scenario
-from mjcbf.storage.io import write_json
+from mjcbf.storage.io import open_append, write_json
+from mjcbf.storage.lock import FolderLock
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -108,28 +108,9 @@ def check_runs(sweep: Sweep) -> list[Scenario]:
     return scenarios
 
 
-class _Lock:
+def _lock(out_dir: Path) -> FolderLock:
     """One sweep at a time writes a sweep directory."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.fh: IO[str] | None = None
-
-    def __enter__(self) -> _Lock:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fh = self.fh = open(self.path, "w")  # noqa: SIM115 - held for the sweep's lifetime
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            raise ScenarioError(
-                f"{self.path.parent}: another sweep is writing this directory"
-            ) from None
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.fh is not None:
-            self.fh.close()
+    return FolderLock(out_dir / ".lock", f"{out_dir}: another sweep is writing this directory")
 
 
 def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
@@ -157,7 +138,7 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
     )
     out_dir = sweep_dir(args.out, sweep)
     runs_dir = out_dir / "runs"
-    with _Lock(out_dir / ".lock"):
+    with _lock(out_dir):
         records, todo = _stored_runs(sweep, runs_dir, args.retry_failed)
         _write_plan(sweep, out_dir / "sweep.json", len(planned), limit)
         extra = [p for p in runs_dir.glob("*.json") if p.stem not in set(planned)]
@@ -278,7 +259,7 @@ def _run_missing(
     progress = Progress(sweep.name, len(sweep.runs), len(records), log)
     progress.update(len(records), force=True)
     try:
-        with open(out_dir / "sweep.log", "a") as slog:
+        with open_append(out_dir / "sweep.log") as slog:
             slog.write(
                 f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start backend={backend.name} "
                 f"workers={workers} done={len(records)} todo={len(todo)}\n"
@@ -298,6 +279,8 @@ def _run_missing(
                 progress.update(len(records))
     except KeyboardInterrupt:
         return "interrupted"
+    except OutputError:  # a record or the log cannot be written: the user's to fix (exit 2)
+        raise
     except Exception as exc:  # a worker died (killed, out of memory) or Ray failed
         return f"stopped: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
     finally:

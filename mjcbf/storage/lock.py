@@ -1,0 +1,63 @@
+"""Folder locks: one writer at a time for a run or sweep folder (``<folder>/.lock``).
+
+The lock file is opened without following a link, without truncating and without blocking
+(``O_NOFOLLOW | O_NONBLOCK``, no ``O_TRUNC``); anything but a regular file at its name is
+refused, so a planted link or device is never written through. The lock is ``flock``'s: it
+goes with the process, a killed holder leaves no stale lock.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import stat
+from pathlib import Path
+
+from mjcbf.exceptions import OutputError, ScenarioError
+from mjcbf.storage.files import describe_kind
+from mjcbf.storage.io import check_target, make_folder
+
+__all__ = ["FolderLock"]
+
+_FLAGS = os.O_RDWR | os.O_CREAT | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0)
+_FLAGS |= getattr(os, "O_CLOEXEC", 0)
+
+
+class FolderLock:
+    """Hold ``path`` (a lock file) exclusively for a ``with`` block.
+
+    Args:
+        path: The lock file, e.g. ``runs/two_link_singularity/.lock``; its folder is made.
+        busy: The one-line message of the :class:`~mjcbf.exceptions.ScenarioError` raised at
+            once when another process holds the lock.
+    """
+
+    def __init__(self, path: str | Path, busy: str) -> None:
+        self.path, self.busy = Path(path), busy
+        self.fd: int | None = None
+
+    def __enter__(self) -> FolderLock:
+        make_folder(self.path.parent)
+        check_target(self.path)  # a device or FIFO is not even opened
+        try:
+            fd = os.open(self.path, _FLAGS, 0o600)
+        except OSError as exc:
+            raise OutputError(
+                f"{self.path}: cannot open the lock file ({exc.strerror or exc})"
+            ) from None
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):  # swapped since the check
+            os.close(fd)
+            raise OutputError(f"{self.path}: is {describe_kind(mode)}, not a lock file")
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise ScenarioError(self.busy) from None
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
