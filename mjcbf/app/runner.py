@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -12,14 +15,21 @@ import numpy as np
 
 from mjcbf import __version__
 from mjcbf.app.presenters.base import presenter_for
-from mjcbf.exceptions import VideoUnavailable
+from mjcbf.exceptions import OutputError, ScenarioError, VideoUnavailable
 from mjcbf.scenario.build import Setup, build
 from mjcbf.scenario.model import Scenario
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.loop import simulate
 from mjcbf.sim.metrics import compute_metrics, spike_ratio
 from mjcbf.sim.rollout import Rollout
-from mjcbf.storage.io import checkpoint, interrupt_handled, interrupts_held, write_json
+from mjcbf.storage.io import (
+    check_target,
+    checkpoint,
+    interrupt_handled,
+    interrupts_held,
+    write_json,
+)
+from mjcbf.storage.lock import FolderLock
 
 
 @dataclass
@@ -42,7 +52,11 @@ def run_name(scn: Scenario, cbf: bool) -> str:
 
 def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, Setup]:
     """Build fresh objects and simulate; returns (rollout, metrics, setup)."""
-    setup = build(scn, cbf=cbf)
+    return simulate_setup(scn, build(scn, cbf=cbf), cbf)
+
+
+def simulate_setup(scn: Scenario, setup: Setup, cbf: bool) -> tuple[Rollout, dict, Setup]:
+    """Simulate the built ``setup`` of ``scn``; returns (rollout, metrics, setup)."""
     t0 = time.perf_counter()
     rollout = simulate(
         setup.system,
@@ -80,6 +94,7 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
     metrics["eps"] = scn.barrier.eps
     metrics["interrupted"] = bool(rollout.interrupted)
     metrics["warnings"] = list(setup.warnings)
+    metrics["warnings"] += scn.case.run_warnings(scn, setup, metrics)
     metrics.update(recovery_metrics(rollout))
     if scn.faults is not None:
         metrics["faults"] = scn.faults.describe()
@@ -109,13 +124,22 @@ class _Run:
         self.metrics["interrupted"] = True
         self.metrics.setdefault("interrupted_during", during)
 
-    def simulate(self) -> None:
+    def folders(self) -> list[Path]:
+        """The run folders this run writes: its own, and with the barrier the nominal's."""
+        names = [run_name(self.scn, self.cbf)] + ([run_name(self.scn, False)] if self.cbf else [])
+        return [self.out_root / name for name in names]
+
+    def simulate(self, claim: Callable[[], None]) -> None:
+        """Build, ``claim`` the folders (after the build: a refused scenario writes nothing),
+        then simulate."""
         t0 = time.perf_counter()
-        self.rollout, self.metrics, self.setup = simulate_scenario(self.scn, self.cbf)
+        setup = build(self.scn, cbf=self.cbf)
+        claim()
+        self.rollout, self.metrics, self.setup = simulate_setup(self.scn, setup, self.cbf)
         self.phase_s["simulate_s"] += time.perf_counter() - t0
         for note in self.setup.notes:
             print(f"mjcbf: {note}", file=self.log)
-        for warning in self.setup.warnings:
+        for warning in self.metrics["warnings"]:  # the setup's, then the run's cross-checks
             print(f"mjcbf: warning: {warning}", file=self.log)
 
     def simulate_nominal(self) -> Rollout | None:
@@ -247,9 +271,60 @@ def run_scenario(
     elsewhere skips the remaining plots and the video.
     """
     run = _Run(scn, Path(out_root), cbf, log or sys.stderr)  # stderr looked up now: redirectable
-    run.simulate()
+    default = Path("videos") / f"{run_name(scn, cbf)}.mp4"
+    check_outputs(run.folders(), (Path(video) if video else default) if make_video else None)
+    with ExitStack() as held:
+
+        def claim() -> None:
+            for folder in run.folders():
+                held.enter_context(
+                    FolderLock(folder / ".lock", f"{folder}: another mjcbf run is writing it")
+                )
+            for folder in run.folders():  # from here on, no metrics.json until this run's
+                retract(folder / "metrics.json")
+
+        return _run_in_folders(run, scn, video, make_video, claim)
+
+
+def check_outputs(folders: list[Path], video: Path | None) -> None:
+    """Refuse, before anything is simulated, outputs that cannot be written: a run folder that
+    is a file, a file in it that is a link, device or folder, a video path without a suffix
+    (ffmpeg picks the container by it) (:class:`~mjcbf.exceptions.OutputError`, or
+    ScenarioError for the suffix)."""
+    for folder in folders:
+        check_target(folder / "metrics.json")
+        check_target(folder / "rollout.npz")
+        check_target(folder / ".lock")
+    if video is not None:
+        if not video.suffix:
+            raise ScenarioError(
+                f"--video: {video}: needs a file suffix such as .mp4 (ffmpeg picks the "
+                "container by it)"
+            )
+        check_target(video)
+
+
+def retract(path: Path) -> None:
+    """Remove the old ``metrics.json`` (a file or a link; never followed) before a run
+    writes anything beside it: present, it vouches for every file in its folder."""
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot remove the old file ({exc.strerror or exc})") from None
+
+
+def _run_in_folders(
+    run: _Run,
+    scn: Scenario,
+    video: str | Path | None,
+    make_video: bool,
+    claim: Callable[[], None],
+) -> RunOutput:
+    run.simulate(claim)
     nominal = run.simulate_nominal()
-    out = RunOutput(run.out_root / run_name(scn, cbf), run.rollout, run.metrics, nominal)
+    out = RunOutput(run.out_root / run_name(scn, run.cbf), run.rollout, run.metrics, nominal)
     out.phase_s = run.phase_s
     run.save_rollout(out)
     run.write_plots(out, nominal)
