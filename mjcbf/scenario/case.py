@@ -90,6 +90,11 @@ class Case:
         """Metrics of the case's own, added to metrics.json (keys in ``metric_keys``)."""
         return {}
 
+    def run_warnings(self, scn: Scenario, setup: Setup, metrics: dict) -> list[str]:
+        """Warnings about a finished run, from its ``metrics`` (e.g. a cross-check that the
+        barrier's data agreed with what the run met); added to metrics.json's ``warnings``."""
+        return []
+
     def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:
         """The case's metrics that a sweep of ``scn`` keeps (one column each)."""
         return self.metric_keys

@@ -159,6 +159,25 @@ class NeedleCase(Case):
             out["min_distance_barrier"] = float(0.5 * (d.min() ** 2 - barrier.delta**2))
         return out
 
+    def run_warnings(self, scn: Scenario, setup: Setup, metrics: dict) -> list[str]:
+        """The map cross-check: sigma_min below the map's threshold while every distance
+        barrier stayed >= 0 means the run met singular poses the map does not hold (a wrong
+        map, or a forged cache entry)."""
+        from mjcbf.cases.needle.maps import map_threshold
+
+        if setup.safety_filter is None or not setup.barriers:
+            return []
+        sigma, h = metrics.get("min_sigma"), metrics.get("min_barrier")
+        threshold = map_threshold(scn)
+        if sigma is None or h is None or not sigma < threshold or not h >= 0:
+            return []
+        return [
+            f"{scn.file}: barrier.map: the run's sigma_min fell to {sigma:.3g} m/s per A, below "
+            f"barrier.map.threshold {threshold:g}, while every distance barrier stayed >= 0 "
+            f"(min {h:.3g}): the singular map misses poses the run went through (a wrong map or "
+            "a tampered cache entry; delete the cache entry to rebuild it)"
+        ]
+
     def prewarm(self, scenarios: list[Scenario], log: TextIO) -> None:
         """Runs sharing one singular map: build it once here (the workers read the cache), and
         every solenoid field map the runs need."""

@@ -4,7 +4,9 @@ One entry is a plain ``np.savez`` file whose arrays carry a SHA-256 ``checksum``
 Writers write a temp file of their own beside the entry and rename it over the entry, so
 processes filling the same entry at once all succeed and a reader never sees a partial file.
 Readers refuse anything that is not such a file (a FIFO, a device, a truncated or compressed
-archive, a failed checksum) with :class:`BadMapFile`, whose message says why; the callers then
+archive, a failed checksum, a file owned by another user or writable by others: the checksum
+covers only the file's own arrays, so only the file's owner can vouch for it) with
+:class:`BadMapFile`, whose message says why; the callers then
 rebuild the entry with one warning line, so a bad entry heals itself.
 """
 
@@ -21,6 +23,7 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
+from mjcbf.storage.cache import private_folder
 from mjcbf.storage.files import describe_kind
 from mjcbf.storage.io import publish
 
@@ -67,7 +70,7 @@ def checksum(arrays: Mapping[str, np.ndarray]) -> str:
 
 def atomic_temp(path: Path, suffix: str) -> tuple[int, str]:
     """A temp file beside ``path`` (same filesystem, so os.replace is atomic)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    private_folder(path.parent)  # created 0700: only this user adds entries
     return tempfile.mkstemp(prefix=f".{path.stem}-", suffix=suffix, dir=path.parent)
 
 
@@ -87,15 +90,30 @@ def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) ->
     return target
 
 
+def untrusted_entry(st: os.stat_result) -> str | None:
+    """Why a cache file of this ``stat`` is not believed, or None: an entry must be owned by
+    this user and writable by nobody else (a checksum covers only the file's own arrays, so
+    whoever can write the file could forge it)."""
+    if st.st_uid != os.geteuid():
+        return f"is owned by uid {st.st_uid}, not by this user (uid {os.geteuid()}); not trusted"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by others (mode {stat.S_IMODE(st.st_mode):04o}); not trusted"
+    return None
+
+
 def read_npz(path: Path) -> dict[str, np.ndarray]:
     """The arrays of an .npz written by np.savez: a regular file (a FIFO would block the
     reader), stored members only (np.savez compresses none, so a compressed one is foreign
     and could be a decompression bomb), of bounded total size."""
     fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # returns at once even for a FIFO
-    mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
         os.close(fd)
-        raise BadMapFile(f"is {describe_kind(mode)}, not a regular file")
+        raise BadMapFile(f"is {describe_kind(st.st_mode)}, not a regular file")
+    untrusted = untrusted_entry(st)
+    if untrusted is not None:
+        os.close(fd)
+        raise BadMapFile(untrusted)
     with os.fdopen(fd, "rb") as fh:
         with zipfile.ZipFile(fh) as zf:
             infos = zf.infolist()
@@ -140,6 +158,16 @@ def load_entry(path: str | os.PathLike[str], parse: Callable[[dict[str, np.ndarr
         raise BadMapFile(f"not a complete .npz file ({exc})") from None
 
 
+def _unlink_unless_regular(path: Path) -> None:
+    """Remove a link, FIFO or device at a cache entry's name (never followed): writes replace
+    only regular files, and this name is the cache's own."""
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            os.unlink(path)
+    except OSError:
+        pass  # a folder, or gone: the write that follows says what it can
+
+
 def cached(
     cache_file: Path | None,
     key: str,
@@ -159,6 +187,7 @@ def cached(
         except BadMapFile as exc:
             if warn is not None:
                 warn(f"{cache_file}: {exc}; rebuilt")
+            _unlink_unless_regular(cache_file)
         else:
             return entry, True
     entry = build()

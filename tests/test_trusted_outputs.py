@@ -1,0 +1,250 @@
+"""Outputs you can trust (issue 27): safe writes, consistent run folders, caches that cannot lie,
+bounded work, sweep ids that cover the model, one set of checks for the CLI and the API.
+
+Every planted link, FIFO and device lives in ``tmp_path`` (never the real /dev).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import stat
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mjcbf.app.cli import EXIT_USAGE, main
+from mjcbf.cases.needle.magnetics import CoilArray
+from mjcbf.cases.needle.singular_map import MapGrid, SingularMap, build_singular_map
+from mjcbf.exceptions import OutputError
+from mjcbf.storage.io import atomic_path, output_mode, write_json
+from mjcbf.storage.lock import FolderLock
+
+ROOT = Path(__file__).resolve().parents[1]
+ARM = ROOT / "scenarios" / "two_link_singularity.yaml"
+NAME = "two_link_singularity"
+SHORT = ["--set", "simulation.duration=0.2", "--no-video"]
+
+
+def _call(argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _one_error_line(err: str) -> str:
+    assert "Traceback" not in err and "internal error" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("mjcbf: error: ")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def _victim(tmp_path: Path) -> Path:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    victim.chmod(0o600)
+    return victim
+
+
+def _untouched(victim: Path) -> None:
+    assert victim.read_text() == "keep me\n"
+    assert stat.S_IMODE(victim.stat().st_mode) == 0o600
+
+
+# --- 1. writes follow nothing, replace only regular files ---------------------------------
+
+
+def _device(path: Path) -> bool:
+    """A character device like /dev/null at ``path`` (root only); False where not allowed."""
+    try:
+        os.mknod(path, 0o600 | stat.S_IFCHR, os.makedev(1, 3))
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
+def test_writes_refuse_a_link_fifo_folder_or_device_at_the_target(tmp_path: Path) -> None:
+    victim = _victim(tmp_path)
+    (tmp_path / "link.json").symlink_to(victim)
+    os.mkfifo(tmp_path / "fifo.json")
+    (tmp_path / "folder.json").mkdir()
+    targets = {"link.json": "a symbolic link", "fifo.json": "a FIFO", "folder.json": "a directory"}
+    if _device(tmp_path / "null.json"):
+        targets["null.json"] = "a character device"
+    for name, kind in targets.items():
+        with pytest.raises(OutputError, match=f"{name}: is {kind}"):
+            write_json(tmp_path / name, {"a": 1})
+    _untouched(victim)
+    assert (tmp_path / "link.json").is_symlink()
+    assert stat.S_ISFIFO(os.lstat(tmp_path / "fifo.json").st_mode)
+    if "null.json" in targets:
+        assert stat.S_ISCHR(os.lstat(tmp_path / "null.json").st_mode)
+    assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
+
+
+def test_a_link_planted_at_the_old_temporary_name_is_not_followed(tmp_path: Path) -> None:
+    """Temporary names were '.<stem>.partial-<pid><suffix>': guessable, opened with open()."""
+    victim = _victim(tmp_path)
+    (tmp_path / f".metrics.partial-{os.getpid()}.json").symlink_to(victim)
+    write_json(tmp_path / "metrics.json", {"a": 1})
+    _untouched(victim)
+    assert json.loads((tmp_path / "metrics.json").read_text()) == {"a": 1}
+    assert stat.S_IMODE((tmp_path / "metrics.json").stat().st_mode) == output_mode()
+
+
+def test_temporary_names_are_random_and_made_exclusively(tmp_path: Path) -> None:
+    names = set()
+    for _ in range(2):
+        with atomic_path(tmp_path / "a.bin") as tmp:
+            names.add(tmp.name)
+            assert tmp.exists() and tmp.parent == tmp_path  # made O_EXCL, in the target folder
+            tmp.write_bytes(b"x")
+    assert len(names) == 2 and all(n.startswith(".a.partial-") for n in names)
+
+
+def test_run_into_a_planted_metrics_link_exits_2_before_simulating(tmp_path: Path) -> None:
+    victim = _victim(tmp_path)
+    run_dir = tmp_path / "out" / NAME
+    run_dir.mkdir(parents=True)
+    (run_dir / "metrics.json").symlink_to(victim)
+    rc, _, err = _call(["run", ARM, "--out", tmp_path / "out", *SHORT])
+    assert rc == EXIT_USAGE
+    assert "metrics.json: is a symbolic link" in _one_error_line(err)
+    _untouched(victim)
+    assert not (run_dir / "rollout.npz").exists()  # refused before anything ran
+
+
+def test_a_planted_lock_link_is_not_truncated(tmp_path: Path) -> None:
+    victim = _victim(tmp_path)
+    (tmp_path / "sweep").mkdir()
+    (tmp_path / "sweep" / ".lock").symlink_to(victim)
+    with pytest.raises(OutputError, match="is a symbolic link"):
+        with FolderLock(tmp_path / "sweep" / ".lock", "busy"):
+            pass
+    _untouched(victim)
+
+
+def test_sweep_log_link_is_not_followed(tmp_path: Path) -> None:
+    victim = _victim(tmp_path)
+    sweep = tmp_path / "s.yaml"
+    data = {"name": "tiny", "base": str(ARM), "set": {"simulation.duration": 0.1}}
+    data["grid"] = {"barrier.eps": [0.05]}
+    sweep.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    (out / "tiny").mkdir(parents=True)
+    (out / "tiny" / "sweep.log").symlink_to(victim)
+    rc, _, err = _call(["sweep", sweep, "--out", out, "--workers", "1"])
+    assert rc == EXIT_USAGE and "sweep.log: is a symbolic link" in _one_error_line(err)
+    _untouched(victim)
+
+
+def test_outputs_that_cannot_be_written_exit_2_before_simulating(tmp_path: Path) -> None:
+    (tmp_path / "afile").write_text("")
+    rc, out, err = _call(["run", ARM, "--out", tmp_path / "afile", *SHORT])
+    assert rc == EXIT_USAGE and "afile is not a folder" in _one_error_line(err)
+    rc, out, err = _call(["run", ARM, "--out", tmp_path / "o", "--video", tmp_path / "v"])
+    assert rc == EXIT_USAGE and "needs a file suffix" in _one_error_line(err)
+    assert not (tmp_path / "o").exists()  # nothing simulated, nothing written
+    os.mkfifo(tmp_path / "b.json")
+    rc, out, err = _call(["bench", "--quick", "--json", tmp_path / "b.json"])
+    assert rc == EXIT_USAGE and "b.json: is a FIFO" in _one_error_line(err)
+
+
+def test_a_full_disk_is_a_user_error_naming_the_file(tmp_path: Path, monkeypatch) -> None:
+    def full(self, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(OutputError, match=r"m\.json: cannot write \(No space left on device\)"):
+        write_json(tmp_path / "m.json", {"a": 1})
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- 2. a run folder is consistent or visibly unfinished ---------------------------------
+
+
+def test_a_rerun_that_dies_leaves_no_old_metrics_beside_new_files(tmp_path: Path, monkeypatch):
+    rc, _, _ = _call(["run", ARM, "--out", tmp_path, *SHORT, "--set", "barrier.eps=0.02"])
+    assert rc == 0 and (tmp_path / NAME / "metrics.json").exists()
+    import mjcbf.app.runner as runner
+
+    def killed(*args, **kwargs):
+        raise SystemExit(137)  # as a kill during the plots: nothing after this runs
+
+    monkeypatch.setattr(runner._Run, "write_plots", killed)
+    with pytest.raises(SystemExit):
+        _call(["run", ARM, "--out", tmp_path, *SHORT, "--set", "barrier.eps=0.09"])
+    run_dir = tmp_path / NAME
+    assert not (run_dir / "metrics.json").exists()  # visibly unfinished
+    assert not (tmp_path / f"{NAME}-nocbf" / "metrics.json").exists() or json.loads(
+        (tmp_path / f"{NAME}-nocbf" / "metrics.json").read_text()
+    )["eps"] == pytest.approx(0.09)
+    with np.load(run_dir / "rollout.npz") as r:  # the new run's rollout
+        assert r["t"].size > 0
+
+
+def test_a_second_run_into_a_held_folder_exits_2_at_once(tmp_path: Path) -> None:
+    with FolderLock(tmp_path / NAME / ".lock", "busy"):  # as a first `mjcbf run` holds it
+        rc, _, err = _call(["run", ARM, "--out", tmp_path, *SHORT])
+    assert rc == EXIT_USAGE
+    assert "another mjcbf run is writing it" in _one_error_line(err)
+    assert not (tmp_path / NAME / "rollout.npz").exists()
+
+
+# --- 3. caches that cannot lie ------------------------------------------------------------
+
+GRID = MapGrid(workspace_radius=0.0175, nx=9, ny=9, ntheta=6)
+MAP_ARGS = dict(needle_moment=0.0383, c_t=0.151, c_r=7.0e-7, grid=GRID, threshold=1e-3)
+
+
+def _map(cache: Path, warnings: list[str]) -> SingularMap:
+    return build_singular_map(
+        CoilArray.planar_ring(), **MAP_ARGS, cache_dir=cache, warn=warnings.append
+    )
+
+
+@pytest.mark.parametrize("how", ["other_owner", "group_writable"])
+def test_a_cache_entry_others_could_write_is_not_believed(tmp_path: Path, how: str) -> None:
+    cache = tmp_path / "new" / "cache"
+    warnings: list[str] = []
+    good = _map(cache, warnings)
+    assert stat.S_IMODE(cache.stat().st_mode) == 0o700  # made private
+    (entry,) = cache.glob("singular_map-*.npz")
+    forged = SingularMap(**{**good.__dict__, "points": good.points[:1], "sigma": good.sigma[:1]})
+    forged.save(entry)  # a valid checksum: it covers only the file's own arrays
+    if how == "other_owner":
+        if os.geteuid() != 0:
+            pytest.skip("chown to another user needs root")
+        os.chown(entry, 4242, 4242)
+        why = "is owned by uid 4242"
+    else:
+        entry.chmod(0o664)
+        why = "is writable by others (mode 0664)"
+    again = _map(cache, warnings)
+    assert len(warnings) == 1 and why in warnings[0] and warnings[0].endswith("; rebuilt")
+    assert len(again.points) == len(good.points)  # the honest map, rebuilt
+    assert os.stat(entry).st_uid == os.geteuid()
+
+
+def test_needle_cross_check_warns_when_sigma_fell_below_the_map_while_barriers_held() -> None:
+    from types import SimpleNamespace
+
+    from mjcbf.scenario import load_scenario
+
+    scn = load_scenario(ROOT / "scenarios" / "needle_suture.yaml")
+    setup = SimpleNamespace(safety_filter=object(), barriers=[object()])
+    honest = {"min_sigma": 1.7e-3, "min_barrier": 2.3e-4}
+    forged = {"min_sigma": 8.5e-7, "min_barrier": float("inf")}
+    inside = {"min_sigma": 8.5e-7, "min_barrier": -2e-4}  # the barrier saw it: no lie
+    assert scn.case.run_warnings(scn, setup, honest) == []
+    assert scn.case.run_warnings(scn, setup, inside) == []
+    (w,) = scn.case.run_warnings(scn, setup, forged)
+    assert "sigma_min fell to 8.5e-07" in w and "barrier.map.threshold 0.001" in w
+    nominal = SimpleNamespace(safety_filter=None, barriers=[])
+    assert scn.case.run_warnings(scn, nominal, forged) == []
+
