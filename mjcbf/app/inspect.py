@@ -12,6 +12,7 @@ from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import ScenarioError
 from mjcbf.scenario.model import Scenario
 from mjcbf.scenario.roundoff import ROUNDOFF_FLOOR, stated
+from mjcbf.scenario.schema import short_repr
 from mjcbf.storage.io import strict_json
 
 EXIT_OK = 0
@@ -26,8 +27,14 @@ def inspect_state(scn: Scenario, state: np.ndarray) -> dict:
         raise ScenarioError(
             f"{scn.file}: --state: expected {system.n_state} values (the state x), got {len(state)}"
         )
+    if not np.isfinite(state).all():
+        raise ScenarioError(
+            f"{scn.file}: --state: must be finite numbers, got {short_repr(state.tolist())}"
+        )
     barriers = scn.barrier_type.build(scn, system, log=sys.stderr)
     phi = system.compute_phi(state)
+    if not np.isfinite(phi).all():
+        raise ScenarioError(f"{scn.file}: --state: phi is not finite at this state")
     threshold = scn.barrier_type.singular_threshold(scn)
     rep = analyze(phi, None if threshold is None else threshold[0])
     values = {}

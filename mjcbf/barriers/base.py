@@ -71,6 +71,15 @@ class Barrier(ABC):
             h (k,) and dh/dx (k, n).
         """
 
+    def check_system(self, system: ControlAffineSystem) -> None:
+        """Raise :class:`~mjcbf.exceptions.ModelError` when the barrier was made for another
+        system's sizes (the filter calls this once, when it is built). Default: no sizes.
+
+        Args:
+            system: The system the barrier will read.
+        """
+        return None
+
     def values(self, system: ControlAffineSystem, x: np.ndarray) -> np.ndarray:
         """The rows' values alone (the checks between control samples need no gradient);
         barriers whose values come cheaper than their gradients override this.

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from mjcbf.exceptions import ModelError
+from mjcbf.systems.arguments import checked_number
+
 
 @dataclass(frozen=True)
 class LinearClassK:
@@ -15,6 +18,11 @@ class LinearClassK:
     """
 
     gamma: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "gamma", checked_number("gamma", self.gamma, min=0, strict_min=True, unit="1/s")
+        )
 
     def __call__(self, h: Any) -> Any:
         """alpha(h).
@@ -59,6 +67,15 @@ class OddQuadraticClassK:
     """
 
     gamma: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self,
+            "gamma",
+            checked_number(
+                "gamma", self.gamma, min=0, strict_min=True, unit="1/(s times h's unit)"
+            ),
+        )
 
     def __call__(self, h: Any) -> Any:
         """alpha(h).
@@ -111,9 +128,10 @@ def make_class_k(name: str, gamma: float) -> ClassK:
         The class-K function.
 
     Raises:
-        ValueError: ``name`` is not one of the two.
+        ModelError: ``name`` is not one of the two, or ``gamma`` is not a finite number > 0
+            (a ValueError).
     """
-    try:
-        return CLASS_K_TYPES[name](gamma)
-    except KeyError:
-        raise ValueError(f"unknown class_k '{name}'; allowed: {list(CLASS_K_TYPES)}") from None
+    kind = CLASS_K_TYPES.get(name) if isinstance(name, str) else None
+    if kind is None:
+        raise ModelError(f"unknown class_k '{name}'; allowed: {list(CLASS_K_TYPES)}")
+    return kind(gamma)

@@ -8,6 +8,8 @@ import numpy as np
 
 from mjcbf import accel
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
+from mjcbf.exceptions import ModelError
+from mjcbf.systems.arguments import checked_number
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.linalg import singular_values
 from mjcbf.systems.singularity import gram_side
@@ -48,10 +50,12 @@ class EigenvalueBarrier(Barrier):
 
     Raises:
         TypeError: ``eps`` is missing, or neither a system nor both sizes are given.
-        ValueError: ``eps`` is not > 0.
+        ModelError: ``eps`` is not a finite number > 0 (a ValueError).
 
     Attributes:
         eps (float): The threshold on the eigenvalues [the square of phi's unit].
+        n_task (int): d, the rows of the phi it reads.
+        n_input (int): m, the columns of the phi it reads.
         side (str): ``"left"`` (M = phi phi^T, d < m) or ``"right"`` (M = phi^T phi).
         n_rows (int): The number of rows, min(d, m).
         labels (list[str]): ``lambda_1`` ... ``lambda_k``, ascending.
@@ -89,13 +93,22 @@ class EigenvalueBarrier(Barrier):
                 "square of phi's unit), e.g. EigenvalueBarrier(arm, eps=0.01) for "
                 "sigma_min >= 0.1"
             )
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
-        self.eps = float(eps)
+        self.eps = checked_number("eps", eps, min=0, strict_min=True)
+        self.n_task, self.n_input = int(d), int(m)
+        if self.n_task < 1 or self.n_input < 1:
+            raise ModelError(f"n_task and n_input must be >= 1, got {d} and {m}")
         self.side = gram_side(d, m)
         self.n_rows = min(d, m)
         self.labels = [f"lambda_{i + 1}" for i in range(self.n_rows)]
         self._kernel = accel.compiled().eigenvalue_rows if accel.wanted(d, m) else None
+
+    def check_system(self, system: ControlAffineSystem) -> None:
+        """phi of ``system`` must be (n_task, n_input), the sizes the barrier was made for."""
+        if (system.n_task, system.n_input) != (self.n_task, self.n_input):
+            raise ModelError(
+                f"EigenvalueBarrier was made for phi of shape ({self.n_task}, {self.n_input}); "
+                f"this system's phi is ({system.n_task}, {system.n_input})"
+            )
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         """How figures show the rows: lambda_i = h_i + eps on a log axis.

@@ -13,6 +13,7 @@ import numpy as np
 
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.exceptions import ModelError
+from mjcbf.systems.arguments import checked_number
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.units import SignalUnits, joined
 
@@ -51,8 +52,13 @@ class StateLimitBarrier(Barrier):
             raise ModelError(
                 f"lower and upper must be vectors of one length, got {lo.shape}, {hi.shape}"
             )
-        if not margin >= 0:
-            raise ModelError(f"margin must be >= 0, got {margin}")
+        margin = checked_number("margin", margin, min=0)
+        if np.isnan(lo).any() or np.isnan(hi).any():
+            i = int(np.argmax(np.isnan(lo) | np.isnan(hi)))
+            raise ModelError(
+                f"the range of state entry {i} [{lo[i]:g}, {hi[i]:g}] has a NaN end; use "
+                "-inf / inf for no bound"
+            )
         width = hi - lo
         tight = np.isfinite(width) & (width <= 2 * margin)
         if tight.any() or (width < 0).any():
@@ -77,6 +83,7 @@ class StateLimitBarrier(Barrier):
         grad.flags.writeable = False
         self._grad = grad
         self.margin = float(margin)
+        self.n_state = n
 
     @classmethod
     def for_system(
@@ -98,6 +105,14 @@ class StateLimitBarrier(Barrier):
         if limits is None:
             return None
         return cls(limits[0], limits[1], margin, system.state_names())
+
+    def check_system(self, system: ControlAffineSystem) -> None:
+        """The ranges must be one per entry of ``system``'s state."""
+        if system.n_state != self.n_state:
+            raise ModelError(
+                f"StateLimitBarrier has ranges for {self.n_state} state entries; this system's "
+                f"state has {system.n_state}"
+            )
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         """How figures show the rows: titled with the margin, in the state's units.

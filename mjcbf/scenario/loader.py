@@ -30,13 +30,13 @@ from mjcbf.scenario.model import (
 from mjcbf.scenario.schema import Section, short_number, short_repr, short_text
 from mjcbf.scenario.shipped import resolve_scenario
 from mjcbf.scenario.yaml_reader import parse_yaml_value, read_yaml, yaml_problem
+from mjcbf.systems.arguments import MAX_REGULARIZATION
 
 if TYPE_CHECKING:
     from mjcbf.scenario.case import Case
 
 QUALITY_PRESETS = ("fast", "high")
 MAX_STEPS = 10_000_000  # control steps of one run (duration / control_dt)
-MAX_REGULARIZATION = 1e6  # filter.regularization, relative to the normalized cost
 CLASS_K_NAMES = tuple(CLASS_K_TYPES)
 
 

@@ -26,6 +26,37 @@ def _checked_data(model: mujoco.MjModel, data: mujoco.MjData | None) -> mujoco.M
     return data
 
 
+#: (model array, object type, what the MJCF calls it) whose entries must be finite
+_GEOMETRY = (
+    ("body_pos", "body", "pos"),
+    ("body_quat", "body", "quat (or euler / axisangle)"),
+    ("jnt_pos", "joint", "pos"),
+    ("jnt_axis", "joint", "axis"),
+    ("site_pos", "site", "pos"),
+    ("site_quat", "site", "quat"),
+)
+
+
+def _check_finite_model(model: mujoco.MjModel, joint_ids: Sequence[int]) -> None:
+    """Refuse non-finite kinematics before any Jacobian is taken (a NaN pos gives NaN phi, and an
+    SVD that does not converge), and a limited joint whose range has a NaN end (it would be
+    silently unlimited on that side). ModelError names the body, site or joint."""
+    for attr, kind, what in _GEOMETRY:
+        values = np.asarray(getattr(model, attr))
+        if values.size and not np.isfinite(values).all():
+            i = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+            name = getattr(model, kind)(i).name or f"#{i}"
+            raise ModelError(
+                f"the model's {kind} '{name}' has a non-finite {what}: {values[i].tolist()}"
+            )
+    for j in joint_ids:
+        if model.jnt_limited[j] and not np.isfinite(model.jnt_range[j]).all():
+            raise ModelError(
+                f"joint '{model.joint(j).name}' is limited but its range "
+                f"{model.jnt_range[j].tolist()} is not finite"
+            )
+
+
 def _task_point(
     model: mujoco.MjModel,
     site: str | None,

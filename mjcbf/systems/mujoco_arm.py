@@ -22,7 +22,13 @@ import numpy as np
 
 from mjcbf import accel
 from mjcbf.exceptions import ModelError
-from mjcbf.systems.arm_model import _checked_data, _joint_ids, _task_point, chain_joints
+from mjcbf.systems.arm_model import (
+    _check_finite_model,
+    _checked_data,
+    _joint_ids,
+    _task_point,
+    chain_joints,
+)
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.jacobian_derivatives import JacobianDerivatives
 from mjcbf.systems.linalg import svd_thin
@@ -123,6 +129,7 @@ class MujocoArm(ControlAffineSystem):
         self.site_body = self.point_body
         self.joint_ids = _joint_ids(model, joints, self.point_body)
         self.joint_names = [model.joint(j).name for j in self.joint_ids]
+        _check_finite_model(model, self.joint_ids)
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in self.joint_ids], dtype=int)
         self.dof_adr = np.array([model.jnt_dofadr[j] for j in self.joint_ids], dtype=int)
 

@@ -167,10 +167,15 @@ def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
     except ModelError as exc:
         text = str(exc)
         key = next(
-            (k for k in ("site", "body", "offset", "task component") if text.startswith(k)),
+            (
+                k
+                for k in ("site", "body", "offset", "task component", "the model's")
+                if text.startswith(k)
+            ),
             "joints",
         )
-        sec.fail("task_components" if key == "task component" else key, text)
+        key = {"task component": "task_components", "the model's": "model"}.get(key, key)
+        sec.fail(key, text)
 
 
 def waypoint_target(

@@ -10,8 +10,9 @@ import numpy as np
 
 from mjcbf.barriers.base import Barrier, BarrierDisplay, BarrierValues
 from mjcbf.barriers.eigenvalue import eigenvalue_display
-from mjcbf.exceptions import ScenarioError
+from mjcbf.exceptions import ModelError, ScenarioError
 from mjcbf.scenario.barrier_types import EigenvalueType, refuse_unsatisfiable_eps
+from mjcbf.systems.arguments import checked_number
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.units import SignalUnits
 
@@ -58,7 +59,8 @@ class TwoLinkAnalyticBarrier(Barrier):
         elbow_index: The state entry of the elbow angle q2; default 1.
 
     Raises:
-        ValueError: ``eps`` is not > 0.
+        ModelError: ``eps``, ``l1`` or ``l2`` is not a finite number > 0, or ``elbow_index`` is
+            not an int >= 0 (a ValueError).
 
     Attributes:
         eps (float): The threshold [m^2/rad^2].
@@ -73,9 +75,20 @@ class TwoLinkAnalyticBarrier(Barrier):
     labels = ["lambda_1"]
 
     def __init__(self, eps: float, l1: float = 1.0, l2: float = 1.0, elbow_index: int = 1):
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
-        self.eps, self.l1, self.l2, self.elbow_index = float(eps), l1, l2, elbow_index
+        self.eps = checked_number("eps", eps, min=0, strict_min=True)
+        self.l1 = checked_number("l1", l1, min=0, strict_min=True, unit="m")
+        self.l2 = checked_number("l2", l2, min=0, strict_min=True, unit="m")
+        if isinstance(elbow_index, bool) or not isinstance(elbow_index, int) or elbow_index < 0:
+            raise ModelError(f"elbow_index must be an int >= 0, got {elbow_index!r}")
+        self.elbow_index = elbow_index
+
+    def check_system(self, system: ControlAffineSystem) -> None:
+        """The elbow must be an entry of ``system``'s state."""
+        if self.elbow_index >= system.n_state:
+            raise ModelError(
+                f"TwoLinkAnalyticBarrier reads state entry {self.elbow_index} (the elbow); this "
+                f"system's state has {system.n_state} entries"
+            )
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         """How figures show the row: lambda_1 = h + eps on a log axis.
