@@ -50,6 +50,11 @@ class QpError(MjcbfError, RuntimeError):
     failed while solving."""
 
 
+class ConcurrentUseError(MjcbfError, RuntimeError):
+    """An object that serves one thread at a time (a :class:`~mjcbf.SafetyFilter` and its
+    system) was called from a second thread while a call ran."""
+
+
 class VideoUnavailable(MjcbfError, RuntimeError):
     """Offscreen OpenGL could not be set up; a run's data is still written."""
 
@@ -81,6 +86,7 @@ class NoSolutionFound(MjcbfError, RuntimeError):
 
 
 __all__ = [
+    "ConcurrentUseError",
     "MjcbfError",
     "ModelError",
     "NoSolutionFound",

@@ -10,6 +10,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -248,3 +249,141 @@ def test_needle_cross_check_warns_when_sigma_fell_below_the_map_while_barriers_h
     nominal = SimpleNamespace(safety_filter=None, barriers=[])
     assert scn.case.run_warnings(scn, nominal, forged) == []
 
+
+# --- 6. the API runs the loader's checks ---------------------------------------------------
+
+
+def _built(name: str):
+    from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.build import build
+
+    return build(load_scenario(name), cbf=True)
+
+
+def test_constructors_refuse_what_the_loader_refuses() -> None:
+    import mjcbf
+    from mjcbf.exceptions import ModelError
+
+    two, three = _built("two_link_singularity"), _built("three_link_singularity")
+    arm, barriers = two.system, two.barriers
+    bad = {
+        "slack_penalty must be > 0": dict(slack_penalty=0.0),
+        "slack_penalty must be > 0, got -1": dict(slack_penalty=-1.0),
+        "regularization must be >= 0, got -1": dict(regularization=-1.0),
+        "regularization must be finite": dict(regularization=float("nan")),
+        "regularization must be <= 1e+06": dict(regularization=1e7),
+        "active_tolerance must be >= 0": dict(active_tolerance=-1e-3),
+        "class_k must be a class-K function": dict(class_k=3.0),
+    }
+    for message, kwargs in bad.items():
+        with pytest.raises(ModelError, match=re.escape(message)):
+            mjcbf.SafetyFilter(arm, barriers, **kwargs)
+    with pytest.raises(ModelError, match=r"made for phi of shape \(2, 3\); .* is \(2, 2\)"):
+        mjcbf.SafetyFilter(arm, three.barriers[:1])  # a barrier built on another system
+    limits = mjcbf.StateLimitBarrier([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0])
+    with pytest.raises(ModelError, match="ranges for 3 state entries; .* has 2"):
+        mjcbf.SafetyFilter(arm, [limits])
+    for make, message in [
+        (lambda: mjcbf.EigenvalueBarrier(arm, eps=-1), "eps must be > 0, got -1"),
+        (lambda: mjcbf.EigenvalueBarrier(arm, eps=float("inf")), "eps must be finite"),
+        (lambda: mjcbf.LinearClassK(-1.0), r"gamma must be > 0 \[1/s\], got -1"),
+        (lambda: mjcbf.OddQuadraticClassK(float("nan")), "gamma must be finite"),
+        (lambda: mjcbf.make_class_k("cubic", 1.0), "unknown class_k 'cubic'"),
+        (lambda: mjcbf.StateLimitBarrier([0.0, np.nan], [1.0, 1.0]), "has a NaN end"),
+        (lambda: mjcbf.TwoLinkAnalyticBarrier(0.05, l1=float("nan")), "l1 must be finite"),
+    ]:
+        with pytest.raises(ModelError, match=message):
+            make()
+
+
+def test_filter_checks_the_state_and_the_nominal() -> None:
+    from mjcbf.exceptions import ModelError, NoSolutionFound
+
+    for name in ("two_link_singularity", "three_link_singularity"):
+        setup = _built(name)
+        flt, n = setup.safety_filter, setup.system.n_state
+        x, v = setup.system.state().copy(), np.full(n, 0.3)
+        reference = flt.filter(x, v).u
+        np.testing.assert_array_equal(flt.filter(x.tolist(), v.tolist()).u, reference)
+        with pytest.raises(ModelError, match=rf"x \(the state\) must have shape \({n},\), got"):
+            flt.filter(x[:1], v)  # was broadcast to every joint
+        with pytest.raises(ModelError, match=r"v \(the nominal\) must have shape"):
+            flt.filter(x, np.zeros(n + 1))  # was numpy's matmul error
+        with pytest.raises(ModelError, match=r"x \(the state\) must be finite"):
+            flt.filter(np.r_[x[:-1], np.inf], v)
+        with pytest.raises(NoSolutionFound) as info:  # as before: the row data are not finite
+            flt.filter(x, np.r_[np.nan, v[1:]])
+        assert info.value.solution.status == "non_finite_input_or_barrier_row"
+
+
+def test_nan_joint_range_and_nan_geometry_are_refused_naming_the_joint(tmp_path: Path) -> None:
+    import mujoco
+
+    from mjcbf.exceptions import ModelError
+    from mjcbf.systems.mujoco_arm import MujocoArm
+
+    xml = (ROOT / "assets" / "two_link.xml").read_text()
+    elbow = '<joint name="elbow" type="hinge" axis="0 0 1"/>'
+    assert elbow in xml
+    limited = xml.replace(elbow, elbow[:-2] + ' limited="true" range="-1 nan"/>')
+    model = mujoco.MjModel.from_xml_string(limited)
+    with pytest.raises(ModelError, match=r"joint 'elbow' is limited but its range \[-1.0, nan\]"):
+        MujocoArm(model, site="end_effector")
+    nan_pos = xml.replace('<body name="link2" pos="1 0 0">', '<body name="link2" pos="nan 0 0">')
+    with pytest.raises(ModelError, match="body 'link2' has a non-finite pos"):
+        MujocoArm(mujoco.MjModel.from_xml_string(nan_pos), site="end_effector")
+    # from a scenario: exit 2 naming the key
+    (tmp_path / "arm.xml").write_text(nan_pos)
+    scenario = yaml.safe_load(ARM.read_text())
+    scenario["system"]["model"] = str(tmp_path / "arm.xml")
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(scenario))
+    rc, _, err = _call(["run", tmp_path / "s.yaml", "--out", tmp_path / "o", *SHORT])
+    assert rc == EXIT_USAGE and "system.model: the model's body 'link2'" in _one_error_line(err)
+
+
+def test_inspect_refuses_a_non_finite_state() -> None:
+    for value in ("nan", "1e400"):
+        rc, _, err = _call(["inspect", ARM, "--state", value, "1.0"])
+        assert rc == EXIT_USAGE and "--state: must be finite numbers" in _one_error_line(err)
+
+
+# --- 7. one filter, two threads ------------------------------------------------------------
+
+
+def test_a_filter_used_from_two_threads_at_once_raises_and_never_answers_wrong() -> None:
+    import sys
+    import threading
+
+    from mjcbf.exceptions import ConcurrentUseError
+
+    setup = _built("three_link_singularity")
+    flt, n = setup.safety_filter, setup.system.n_state
+    rng = np.random.default_rng(3)
+    cases = [(rng.uniform(-2, 2, n), rng.uniform(-1, 1, n)) for _ in range(40)]
+    expected = [flt.filter(x, v).u.copy() for x, v in cases]
+    wrong, refused = [], []
+
+    def work(seed: int) -> None:
+        for k in range(600):
+            i = (k * 7 + seed) % len(cases)
+            try:
+                u = flt.filter(*cases[i]).u
+            except ConcurrentUseError:
+                refused.append(i)
+                continue
+            if not np.allclose(u, expected[i], rtol=0, atol=1e-9):
+                wrong.append(i)
+
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads often, mid-step
+    try:
+        threads = [threading.Thread(target=work, args=(s,)) for s in (0, 1)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(previous)
+    assert wrong == []
+    assert refused  # the overlap happened and was caught
+    assert flt.filter(*cases[0]).u.tolist() == expected[0].tolist()  # usable afterwards

@@ -35,10 +35,13 @@ from mjcbf.barriers.class_k import ClassK, LinearClassK
 from mjcbf.exceptions import ModelError, NoSolutionFound
 from mjcbf.filter.active_set import GuessThenSolve, project_2_floats, project_onto_row
 from mjcbf.filter.arguments import (
+    _checked_numbers,
     _matrix_arg,
     _solver_source,
     _vector_arg,
+    checked_filter,
     default_gamma_reg,
+    one_caller,
 )
 from mjcbf.filter.fallback import (
     ACCURACY,
@@ -139,6 +142,12 @@ class SafetyFilter:
         for b in self.barriers:
             if not isinstance(b, Barrier):
                 raise ModelError(f"barriers must be mjcbf.Barrier objects, got {type(b).__name__}")
+            b.check_system(system)  # made for this system's sizes
+        regularization, slack_penalty, active_tolerance = _checked_numbers(
+            class_k, regularization, slack_penalty, active_tolerance
+        )
+        self._x_shape, self._v_shape = (system.n_state,), (m,)
+        self._acquire, self._release = one_caller()  # see filter()
         self.class_k = class_k or LinearClassK(1.0)
         negated = getattr(self.class_k, "negated", None)  # -alpha(h) in one product, if offered
         self._negated_alpha = negated if negated is not None else (lambda h: -self.class_k(h))
@@ -250,17 +259,17 @@ class SafetyFilter:
 
     # ----------------------------------------------------------------------------------------
     # The step
-    def filter(
+    def _step(
         self, x: np.ndarray, v: np.ndarray | None = None, *, task_velocity: np.ndarray | None = None
     ) -> FilterResult:
         """The safe input at state x closest to the nominal one, in the task-space metric Q(x).
 
         Give the nominal either as an input ``v`` or as a desired task velocity: then the cost
         is the paper's ``|phi u + J f - zdot|_W^2 + u^T Gamma u`` itself, no pseudo-inverse
-        needed.
+        needed. A filter and its system serve one thread at a time (see ConcurrentUseError).
 
         Args:
-            x: The state (n,).
+            x: The state (n,), finite.
             v: The nominal input (m,) [input units, e.g. rad/s]. Default None: give
                 ``task_velocity``.
             task_velocity: The desired task velocity zdot (d,) [task units/s]. Default None.
@@ -269,11 +278,11 @@ class SafetyFilter:
             The filtered input and how it was found.
 
         Raises:
-            ModelError: Both or neither of ``v`` and ``task_velocity`` given, or
-                ``task_velocity`` of the wrong shape.
+            ModelError: x or v of the wrong shape or not finite, both or neither of ``v`` and
+                ``task_velocity`` given, or ``task_velocity`` of the wrong shape.
+            ConcurrentUseError: Another thread's call of this filter is running.
             NoSolutionFound: No input meets the rows (without ``slack_penalty``), the data are
-                not finite, or no solver (nor the fallback) found an answer; no input is
-                applied.
+                not finite, or no solver (nor the fallback) found an answer; no input is applied.
         """
         t0 = time.perf_counter()
         if task_velocity is not None or v is None:
@@ -299,6 +308,8 @@ class SafetyFilter:
             sol.iterations,
             time.perf_counter() - t0,
         )
+
+    filter = checked_filter(_step)  # the step, its arguments and its caller checked first
 
     def _nominal(
         self, x: np.ndarray, v: np.ndarray | None, task_velocity: np.ndarray | None
