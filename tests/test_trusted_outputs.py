@@ -316,7 +316,10 @@ def test_filter_checks_the_state_and_the_nominal() -> None:
         assert info.value.solution.status == "non_finite_input_or_barrier_row"
 
 
-def test_nan_joint_range_and_nan_geometry_are_refused_naming_the_joint(tmp_path: Path) -> None:
+def test_nan_joint_range_and_nan_geometry_are_refused_naming_the_joint(
+    tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs 'XML contains a NaN' to ./MUJOCO_LOG.TXT
     import mujoco
 
     from mjcbf.exceptions import ModelError
