@@ -21,7 +21,7 @@ import yaml
 from mjcbf.app.cli import EXIT_USAGE, main
 from mjcbf.cases.needle.magnetics import CoilArray
 from mjcbf.cases.needle.singular_map import MapGrid, SingularMap, build_singular_map
-from mjcbf.exceptions import OutputError
+from mjcbf.exceptions import OutputError, ScenarioError
 from mjcbf.storage.io import atomic_path, output_mode, write_json
 from mjcbf.storage.lock import FolderLock
 
@@ -390,3 +390,56 @@ def test_a_filter_used_from_two_threads_at_once_raises_and_never_answers_wrong()
     assert wrong == []
     assert refused  # the overlap happened and was caught
     assert flt.filter(*cases[0]).u.tolist() == expected[0].tolist()  # usable afterwards
+
+
+# --- 8. smaller: gamma beyond one step, library warnings, numba's cache --------------------
+
+
+def test_gamma_beyond_one_control_step_is_refused_naming_the_number() -> None:
+    from mjcbf.scenario import load_scenario
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(ARM, ["barrier.gamma=1e12"])
+    message = str(info.value)
+    assert "barrier.gamma: gamma * simulation.control_dt = 1e+10 exceeds 1" in message
+    assert "gamma <= 1 / control_dt = 100 1/s" in message
+    load_scenario(ARM, ["barrier.gamma=100"])  # exactly one step: allowed
+    load_scenario(ARM, ["barrier.gamma=1e12", "barrier.class_k=odd_quadratic"])  # not linear
+
+
+def test_library_warnings_stay_off_stderr_unless_debug(tmp_path: Path, monkeypatch) -> None:
+    import warnings
+
+    import mjcbf.app.runner as runner
+
+    original = runner._Run.write_plots
+
+    def noisy(self, out, nominal):
+        warnings.warn("Tight layout not applied", UserWarning, stacklevel=1)  # as matplotlib's
+        return original(self, out, nominal)
+
+    monkeypatch.setattr(runner._Run, "write_plots", noisy)
+    rc, _, err = _call(["run", ARM, "--out", tmp_path, *SHORT])
+    assert rc == 0 and "Tight layout" not in err
+    with pytest.warns(UserWarning, match="Tight layout"):
+        rc, _, err = _call(["--debug", "run", ARM, "--out", tmp_path / "d", *SHORT])
+
+
+def test_numba_cache_lives_in_the_users_cache_folder(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    pytest.importorskip("numba")
+    code = "import mjcbf.accel as a; a.compiled(); import numba; print(numba.config.CACHE_DIR)"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["MJCBF_CACHE_DIR"] = str(tmp_path / "cache")
+    p = subprocess.run(
+        [sys.executable, "-c", code],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == str(tmp_path / "cache" / "numba")
+    assert stat.S_IMODE((tmp_path / "cache" / "numba").stat().st_mode) == 0o700

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -86,9 +88,27 @@ def wanted(*sizes: int) -> bool:
 
 def compiled() -> Any:
     """The numba backend's module of compiled functions (imported on first call)."""
+    if "numba" not in sys.modules:  # numba reads its cache folder when it is imported
+        os.environ.setdefault("NUMBA_CACHE_DIR", str(_numba_cache_dir()))
     from mjcbf.accel import numba_kernels
 
     return numba_kernels
+
+
+def _numba_cache_dir() -> Path:
+    """numba's compiled-function cache under the user's cache folder (as
+    :func:`mjcbf.storage.cache.default_cache_dir`: $MJCBF_CACHE_DIR, $XDG_CACHE_HOME/mjcbf or
+    ~/.cache/mjcbf), in a folder of its own made 0700: its pickles are code, never the
+    package folder (read-only, or shared by every user of an installation)."""
+    root = os.environ.get("MJCBF_CACHE_DIR") or str(
+        Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mjcbf"
+    )
+    folder = Path(root) / "numba"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        pass  # numba then reports what it cannot write, and compiles without a cache
+    return folder
 
 
 def describe() -> str:

@@ -11,6 +11,7 @@ import argparse
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
@@ -249,7 +250,10 @@ def main(argv: list[str] | None = None) -> int:
                 import mjcbf.app.runner  # noqa: F401
         if held:
             raise KeyboardInterrupt
-        return commands[args.command](args)
+        with warnings.catch_warnings():
+            if not args.debug and not sys.warnoptions:
+                quiet_library_warnings()
+            return commands[args.command](args)
     except (ScenarioError, OutputError) as exc:
         if args.debug:
             raise
@@ -272,6 +276,18 @@ def main(argv: list[str] | None = None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         sys.unraisablehook = previous_hook
+
+
+#: what dependencies warn about (matplotlib's layout notes, deprecations inside libraries) is
+#: not the user's to act on: off stderr unless --debug or a -W option. RuntimeWarning stays:
+#: mjcbf handles numpy's floating-point cases itself, and a test turns any left into errors.
+QUIET_CATEGORIES = (UserWarning, DeprecationWarning, PendingDeprecationWarning, FutureWarning)
+
+
+def quiet_library_warnings() -> None:
+    """Ignore :data:`QUIET_CATEGORIES` (inside a ``warnings.catch_warnings()`` block)."""
+    for category in QUIET_CATEGORIES:
+        warnings.filterwarnings("ignore", category=category)
 
 
 def _bounded(exc: BaseException) -> str:

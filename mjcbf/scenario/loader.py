@@ -92,7 +92,7 @@ def parse_scenario(data: dict, file: Path) -> Scenario:
     d, m = len(system.components), case.input_count(system)
     duration, control_dt = _simulation(top, case, sys_sec, system)
     controller = _controller(top, case, system, d)
-    barrier = _barrier(top, case)
+    barrier = _barrier(top, case, control_dt)
     flt = _filter(top, d, m)
     video = _video(top)
     baselines = parse_baseline_settings(top.section("baselines", None))
@@ -191,7 +191,7 @@ def parse_waypoints(ctl: Section, target: Callable[[Section], np.ndarray]) -> Wa
     return WaypointsConfig(waypoints)
 
 
-def _barrier(top: Section, case: Case) -> BarrierConfig:
+def _barrier(top: Section, case: Case, control_dt: float) -> BarrierConfig:
     from mjcbf.scenario import registry
 
     bar = top.section("barrier")
@@ -201,7 +201,24 @@ def _barrier(top: Section, case: Case) -> BarrierConfig:
         bar.fail("type", f"must be one of {allowed} for system type '{case.name}'")
     cfg = registry.get_barrier_type(name).parse(bar)
     bar.finish()
+    _check_one_step(bar, cfg, control_dt)
     return cfg
+
+
+def _check_one_step(bar: Section, cfg: BarrierConfig, control_dt: float) -> None:
+    """The linear class-K function holds h >= 0 across one control step (h_next >= (1 - gamma
+    dt) h, held at the samples) only while gamma * control_dt <= 1; beyond, the rows let h
+    change sign within one step (gamma 1e12: min h -0.022 at 6.8e10 rad/s)."""
+    gamma = getattr(cfg, "gamma", None)
+    if gamma is None or getattr(cfg, "class_k", "linear") != "linear":
+        return
+    if gamma * control_dt > 1.0:
+        bar.fail(
+            "gamma",
+            f"gamma * simulation.control_dt = {gamma * control_dt:.3g} exceeds 1: the "
+            "linear class-K function then lets h cross zero within one control step; use "
+            f"gamma <= 1 / control_dt = {1.0 / control_dt:.4g} 1/s",
+        )
 
 
 def _filter(top: Section, d: int, m: int) -> FilterConfig:

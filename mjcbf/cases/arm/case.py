@@ -10,6 +10,7 @@ import numpy as np
 from mjcbf.cases.arm.two_link import TwoLinkAnalyticType
 from mjcbf.scenario.barrier_types import BarrierType
 from mjcbf.scenario.case import Case
+from mjcbf.scenario.schema import short_repr
 
 if TYPE_CHECKING:
     from mjcbf.barriers.base import Barrier
@@ -122,7 +123,8 @@ class ArmCase(Case):
         notes = []
         if scn.system.joints is None:
             notes.append(
-                f"system.joints: {system.joint_names} (not given: the hinge and slide joints on "
+                f"system.joints: {short_repr(system.joint_names)} (not given: the hinge and slide "
+                "joints on "
                 f"the chain from the world to {system.task_point})"
             )
         if not scn.system.components_given:
