@@ -443,3 +443,88 @@ def test_numba_cache_lives_in_the_users_cache_folder(tmp_path: Path) -> None:
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == str(tmp_path / "cache" / "numba")
     assert stat.S_IMODE((tmp_path / "cache" / "numba").stat().st_mode) == 0o700
+
+
+# --- 4. work and memory bounded before work starts -----------------------------------------
+
+
+def test_a_panda_run_of_ten_million_steps_is_refused_before_simulating(monkeypatch) -> None:
+    pytest.importorskip("mujoco_menagerie")
+    import mjcbf.app.runner as runner
+
+    def never(*args, **kwargs):
+        raise AssertionError("simulated")
+
+    monkeypatch.setattr(runner, "simulate_setup", never)
+    argv = ["run", "panda_singularities", "--no-video", "--set", "simulation.duration=20000"]
+    rc, _, err = _call(argv)  # 20000 s / 0.002 s: 10^7 steps, ~36 GiB
+    assert rc == EXIT_USAGE
+    line = _one_error_line(err)
+    assert "simulation.duration: 10,000,000 control steps need about" in line
+    assert "the memory budget is" in line and "at most about" in line
+
+
+def test_the_memory_estimate_follows_the_steps_and_the_budget(monkeypatch) -> None:
+    import mjcbf.scenario.budgets as budgets
+    from mjcbf.scenario import load_scenario
+
+    setup = _built("two_link_singularity")
+    short = load_scenario(ARM, ["simulation.duration=10"])
+    long = load_scenario(ARM, ["simulation.duration=1000"])
+    one = budgets.run_bytes(short, setup.system, 1, True)
+    assert budgets.run_bytes(long, setup.system, 1, True) == pytest.approx(100 * one, rel=1e-3)
+    assert 500 < one / 1000 < 1000  # bytes per step of the 2-link arm (measured ~750)
+    monkeypatch.setattr(budgets, "memory_budget", lambda: 10 * one)
+    budgets.check_run_memory(short, setup.system, 1, True)
+    with pytest.raises(ScenarioError, match="simulation.duration: 100,000 control steps"):
+        budgets.check_run_memory(long, setup.system, 1, True)
+
+
+def test_a_video_beyond_the_pixel_budget_is_refused_before_simulating(tmp_path: Path) -> None:
+    argv = ["run", ARM, "--out", tmp_path, "--set", "simulation.duration=100000"]
+    rc, _, err = _call(argv)
+    assert rc == EXIT_USAGE
+    assert "video: 3,000,000 frames of 2 x 640 x 480 pixels" in _one_error_line(err)
+    assert not any(tmp_path.iterdir())
+
+
+def test_sweep_workers_are_clamped_to_the_usable_cores(tmp_path: Path) -> None:
+    from mjcbf.app.sweep.command import _usable_cores
+
+    sweep = tmp_path / "s.yaml"
+    data = {"name": "tiny", "base": str(ARM), "set": {"simulation.duration": 0.1}}
+    data["grid"] = {"barrier.eps": [0.05]}
+    sweep.write_text(yaml.safe_dump(data))
+    rc, _, err = _call(["sweep", sweep, "--out", tmp_path / "out", "--workers", "10000"])
+    assert rc == 0
+    assert f"--workers 10000: clamped to the {_usable_cores()} usable cores" in err
+
+
+def test_a_sweep_checks_a_bounded_number_of_runs_per_call(tmp_path: Path) -> None:
+    from mjcbf.scenario.budgets import MAX_CHECKED_RUNS
+
+    sweep = tmp_path / "s.yaml"
+    side = int(MAX_CHECKED_RUNS**0.5) + 1  # side**2 > MAX_CHECKED_RUNS runs
+    grid = {"barrier.eps": [0.02 + 1e-6 * i for i in range(side)]}
+    grid["barrier.gamma"] = [1.0 + 1e-3 * i for i in range(side)]
+    sweep.write_text(yaml.safe_dump({"name": "big", "base": str(ARM), "grid": grid}))
+    rc, _, err = _call(["sweep", sweep, "--out", tmp_path / "out", "--dry-run"])
+    assert rc == EXIT_USAGE
+    assert f"at most {MAX_CHECKED_RUNS:,} per call: pass --limit" in _one_error_line(err)
+
+
+def test_files_a_model_names_are_capped_in_size(tmp_path: Path) -> None:
+    from mjcbf.scenario.models import MAX_MODEL_FILE_BYTES
+
+    mesh = tmp_path / "huge.obj"
+    with open(mesh, "wb") as fh:  # sparse: no disk used
+        fh.truncate(MAX_MODEL_FILE_BYTES + 1)
+    xml = (ROOT / "assets" / "two_link.xml").read_text()
+    xml = xml.replace("<asset>", f'<asset>\n    <mesh name="huge" file="{mesh}"/>')
+    (tmp_path / "arm.xml").write_text(xml)
+    scenario = yaml.safe_load(ARM.read_text())
+    scenario["system"]["model"] = str(tmp_path / "arm.xml")
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(scenario))
+    rc, _, err = _call(["run", tmp_path / "s.yaml", "--out", tmp_path / "o", *SHORT])
+    assert rc == EXIT_USAGE
+    assert 'huge.obj">: file too large (67,108,865 bytes)' in _one_error_line(err)

@@ -16,6 +16,7 @@ import numpy as np
 from mjcbf import __version__
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import OutputError, ScenarioError, VideoUnavailable
+from mjcbf.scenario.budgets import check_video_work
 from mjcbf.scenario.build import Setup, build
 from mjcbf.scenario.model import Scenario
 from mjcbf.sim.faults import FaultInjector
@@ -273,6 +274,8 @@ def run_scenario(
     run = _Run(scn, Path(out_root), cbf, log or sys.stderr)  # stderr looked up now: redirectable
     default = Path("videos") / f"{run_name(scn, cbf)}.mp4"
     check_outputs(run.folders(), (Path(video) if video else default) if make_video else None)
+    if make_video:
+        check_video_work(scn, 2 if cbf and scn.video.layout == "side_by_side" else 1)
     with ExitStack() as held:
 
         def claim() -> None:

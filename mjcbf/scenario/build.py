@@ -17,6 +17,7 @@ from mjcbf.barriers.class_k import make_class_k
 from mjcbf.control.controllers import TaskSpaceController
 from mjcbf.exceptions import ModelError, QpError, ScenarioError
 from mjcbf.filter.safety_filter import SafetyFilter
+from mjcbf.scenario.budgets import check_run_memory
 from mjcbf.scenario.model import Scenario
 from mjcbf.scenario.roundoff import stated
 from mjcbf.systems.base import ControlAffineSystem
@@ -46,6 +47,7 @@ def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None) -> Setup:
     x0 = system.state()
     scn.barrier_type.check(scn, system)
     barriers = scn.barrier_type.build(scn, system, log=log or sys.stderr)
+    check_run_memory(scn, system, sum(b.n_rows for b in barriers), cbf)  # before any step
     flt = build_filter(scn, system, barriers) if cbf else None
     warnings = setup_warnings(scn, system, barriers)
     system.set_state(x0)  # the checks must leave no trace

@@ -93,6 +93,13 @@ def probe_model(path: Path, file: Path | str, key: str = "system.model") -> mujo
 MAX_MJCF_FILES = 100
 """Most MJCF files (the model and its includes) scanned for the files they name."""
 
+MAX_MODEL_FILE_BYTES = 64 << 20
+"""Largest file a model names (the MJCF and its includes, meshes, textures, height fields):
+64 MiB (Menagerie's largest meshes are a few MiB; a 129 MB OBJ took MuJoCo 97 s and 2.9 GB)."""
+
+MAX_MODEL_BYTES = 256 << 20
+"""Largest total of the files a model names: 256 MiB."""
+
 # Elements whose file attributes MuJoCo resolves against a compiler directory.
 _DIR_OF_TAG = {"mesh": "meshdir", "hfield": "meshdir", "skin": "meshdir", "texture": "texturedir"}
 
@@ -141,6 +148,9 @@ def unreadable_model_file(path: Path) -> str | None:
     why = not_regular(path)
     if why is not None and why != "file not found":
         return why
+    sizes: dict[Path, int] = {}  # every existing file the model names, by its real path
+    if why is None and (too_large := _over_cap(path, sizes)) is not None:
+        return too_large
     compiler = _Compiler({"meshdir": [], "texturedir": [], "assetdir": []})
     refs: list[_Reference] = []
     todo, seen = [path], set[Path]()
@@ -149,6 +159,8 @@ def unreadable_model_file(path: Path) -> str | None:
         if xml.resolve() in seen:
             continue
         seen.add(xml.resolve())
+        if (too_large := _over_cap(xml, sizes)) is not None:  # before parsing it
+            return f"{xml}: {too_large}"
         found = _file_references(xml, compiler)
         refs += found
         for ref in found:  # includes are scanned too (each is checked below with the rest)
@@ -159,6 +171,32 @@ def unreadable_model_file(path: Path) -> str | None:
             why = not_regular(where)
             if why is not None and why != "file not found":
                 return f"{ref}: {why}: {where}"
+            if why is None and (too_large := _over_cap(where, sizes)) is not None:
+                return f"{ref}: {too_large}: {where}"
+    return None
+
+
+def _over_cap(path: Path, sizes: dict[Path, int]) -> str | None:
+    """Why the regular file ``path`` is too large, alone (:data:`MAX_MODEL_FILE_BYTES`) or
+    with the files already in ``sizes`` (:data:`MAX_MODEL_BYTES`); None, and it is added."""
+    try:
+        real, size = path.resolve(), path.stat().st_size
+    except (OSError, RuntimeError):
+        return None  # MuJoCo says what it cannot open
+    if real in sizes:
+        return None
+    if size > MAX_MODEL_FILE_BYTES:
+        return (
+            f"file too large ({size:,} bytes); mjcbf reads model files of at most "
+            f"{MAX_MODEL_FILE_BYTES >> 20} MiB each"
+        )
+    sizes[real] = size
+    total = sum(sizes.values())
+    if total > MAX_MODEL_BYTES:
+        return (
+            f"the model's files total {total:,} bytes with this one; at most "
+            f"{MAX_MODEL_BYTES >> 20} MiB in all"
+        )
     return None
 
 

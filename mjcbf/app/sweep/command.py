@@ -14,6 +14,7 @@ import os
 import shlex
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -25,6 +26,7 @@ from mjcbf.app.sweep.plots import scenario_units, write_plots
 from mjcbf.app.sweep.progress import Progress
 from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
 from mjcbf.exceptions import OutputError, ScenarioError
+from mjcbf.scenario.budgets import MAX_CHECKED_RUNS, memory_budget, run_bytes
 from mjcbf.scenario.model import Scenario
 from mjcbf.storage.io import open_append, write_json
 from mjcbf.storage.lock import FolderLock
@@ -126,18 +128,30 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
     if limit is not None:  # the first N of the plan: the same ids, so a later call resumes
         sweep = dataclasses.replace(sweep, runs=sweep.runs[:limit])
     count = _count(len(sweep.runs), len(planned), limit)
-    workers = args.workers or _usable_cores()
-    scenarios = check_runs(sweep)
+    out_dir = sweep_dir(args.out, sweep)
+    runs_dir = out_dir / "runs"
+    # every run not stored yet is checked before the first starts (and the first run, for the
+    # table's units): a bounded number per call
+    stored = {p.stem for p in runs_dir.glob("*.json")} if runs_dir.is_dir() else set()
+    unchecked = [r for r in sweep.runs if r.id not in stored] or sweep.runs[:1]
+    if len(unchecked) > MAX_CHECKED_RUNS:
+        raise ScenarioError(
+            f"{sweep.file}: {count}: {len(unchecked):,} runs to check before the first starts "
+            f"(~0.6 ms and ~7 kB each); at most {MAX_CHECKED_RUNS:,} per call: pass --limit "
+            f"{MAX_CHECKED_RUNS} (a later call with a larger --limit resumes)"
+        )
+    checked_list = check_runs(replace(sweep, runs=unchecked))
+    checked = dict(zip((r.id for r in unchecked), checked_list, strict=True))
+    scenarios = [checked[r.id] for r in sweep.runs if r.id in checked]
     if args.dry_run:
         _print_plan(sweep, count)
         return EXIT_OK
+    workers = _workers(args, sweep, scenarios, log)
     backend = (
         RayBackend(workers, args.ray_head, args.workers is not None)
         if args.backend == "ray"
         else ProcessBackend(workers)
     )
-    out_dir = sweep_dir(args.out, sweep)
-    runs_dir = out_dir / "runs"
     with _lock(out_dir):
         records, todo = _stored_runs(sweep, runs_dir, args.retry_failed)
         _write_plan(sweep, out_dir / "sweep.json", len(planned), limit)
@@ -155,8 +169,10 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         t0 = time.perf_counter()
         stopped = None
         if todo:
-            by_id = {r.id: s for r, s in zip(sweep.runs, scenarios, strict=True)}
-            todo_scenarios = [by_id[r.id] for r in todo]
+            for r in todo:  # stored but to rerun (failed, unreadable): checked now
+                if r.id not in checked:
+                    checked[r.id] = check_runs(replace(sweep, runs=[r]))[0]
+            todo_scenarios = [checked[r.id] for r in todo]
             todo_scenarios[0].case.prewarm(todo_scenarios, log)
             stopped = _run_missing(sweep, todo, records, backend, workers, out_dir, log)
         elapsed = time.perf_counter() - t0
@@ -184,6 +200,34 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         summary, [k for k, _ in presenter_for(scenarios[0].case).summary_keys] if scenarios else []
     )
     return EXIT_INTERNAL if summary["runs"]["failed"] else EXIT_OK
+
+
+def _workers(args: argparse.Namespace, sweep: Sweep, scenarios: list[Scenario], log: TextIO) -> int:
+    """--workers, or the usable cores; on the process pool at most the usable cores, and no more
+    than fit in the memory budget together (each with a note)."""
+    cores = _usable_cores()
+    workers = args.workers or cores
+    if args.backend != "process":
+        return workers
+    if workers > cores:
+        print(f"mjcbf: --workers {workers}: clamped to the {cores} usable cores", file=log)
+        workers = cores
+    if scenarios and workers > 1:
+        from mjcbf.scenario.build import build
+
+        longest = max(scenarios, key=lambda s: s.duration / s.control_dt)
+        setup = build(longest, cbf=sweep.cbf)  # refuses a run beyond the budget alone
+        k = sum(b.n_rows for b in setup.barriers)
+        per_run = max(1, run_bytes(longest, setup.system, k, True))  # a run: both simulations
+        fit = max(1, memory_budget() // per_run)
+        if workers > fit:
+            print(
+                f"mjcbf: {workers} workers of ~{per_run / (1 << 20):.0f} MiB each exceed the "
+                f"memory budget ({memory_budget() >> 20} MiB): {fit} workers",
+                file=log,
+            )
+            workers = fit
+    return workers
 
 
 def _count(runs: int, planned: int, limit: int | None) -> str:
