@@ -528,3 +528,12 @@ def test_files_a_model_names_are_capped_in_size(tmp_path: Path) -> None:
     rc, _, err = _call(["run", tmp_path / "s.yaml", "--out", tmp_path / "o", *SHORT])
     assert rc == EXIT_USAGE
     assert 'huge.obj">: file too large (67,108,865 bytes)' in _one_error_line(err)
+
+
+def test_needle_physics_steps_in_all_are_bounded() -> None:
+    from mjcbf.scenario import load_scenario
+
+    needle = ROOT / "scenarios" / "needle_suture.yaml"
+    with pytest.raises(ScenarioError, match=r"system.physics_dt: gives 3.4e\+08 physics steps in"):
+        load_scenario(needle, ["system.physics_dt=1e-7"])  # 4 s per control step: ~4 h per run
+    load_scenario(needle, ["system.physics_dt=1e-5"])  # 3.4e6 in all: allowed

@@ -22,6 +22,9 @@ if TYPE_CHECKING:
 DYNAMICS = ("mujoco", "first_order")
 COIL_MODELS = ("dipole", "solenoid")
 MAX_SUBSTEPS = 100_000  # physics steps per control step (control_dt / physics_dt)
+#: physics steps of one run (duration / physics_dt): each costs ~40 us (the field of every coil
+#: and the magnet's dynamics), so 2e7 is ~15 min per run
+MAX_TOTAL_SUBSTEPS = 20_000_000
 #: The solenoid field map must keep this many map spacings away from any winding (the cubic
 #: interpolation of a wire's field at distance d errs by about (spacing / d)^4).
 MIN_CLEARANCE_SPACINGS = 4
@@ -324,6 +327,13 @@ def check_substeps(sim: Section, sys_sec: Section, cfg: NeedleConfig, control_dt
         sim.fail(
             "control_dt",
             f"must be an integer multiple of system.physics_dt ({cfg.physics_dt:g} s)",
+        )
+    total = sim.number("duration", min=0, strict_min=True, unit="s") / cfg.physics_dt
+    if not total <= MAX_TOTAL_SUBSTEPS:
+        sys_sec.fail(
+            "physics_dt",
+            f"gives {total:.3g} physics steps in all (simulation.duration / physics_dt, "
+            f"~40 us each); at most {MAX_TOTAL_SUBSTEPS:,} per run",
         )
 
 
