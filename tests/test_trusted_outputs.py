@@ -537,3 +537,57 @@ def test_needle_physics_steps_in_all_are_bounded() -> None:
     with pytest.raises(ScenarioError, match=r"system.physics_dt: gives 3.4e\+08 physics steps in"):
         load_scenario(needle, ["system.physics_dt=1e-7"])  # 4 s per control step: ~4 h per run
     load_scenario(needle, ["system.physics_dt=1e-5"])  # 3.4e6 in all: allowed
+
+
+# --- 5. sweep ids cover the model files and mjcbf's version --------------------------------
+
+
+def _model_sweep(tmp_path: Path) -> Path:
+    (tmp_path / "arm.xml").write_text((ROOT / "assets" / "two_link.xml").read_text())
+    scenario = yaml.safe_load(ARM.read_text())
+    scenario["system"]["model"] = "arm.xml"  # relative to the base scenario
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(scenario))
+    sweep = {"name": "edit", "base": "base.yaml", "set": {"simulation.duration": 0.2}}
+    sweep["grid"] = {"barrier.eps": [0.03, 0.05]}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(sweep))
+    return tmp_path / "s.yaml"
+
+
+def _longer_link(tmp_path: Path) -> None:
+    xml = (tmp_path / "arm.xml").read_text()
+    (tmp_path / "arm.xml").write_text(
+        xml.replace('name="link2" pos="1 0 0"', 'name="link2" pos="0.8 0 0"')
+    )
+
+
+def test_run_ids_change_with_the_model_files_and_the_version(tmp_path: Path, monkeypatch) -> None:
+    import mjcbf
+    from mjcbf.app.sweep.plan import load_sweep
+
+    path = _model_sweep(tmp_path)
+    ids = [r.id for r in load_sweep(path).runs]
+    content = [r.content_id for r in load_sweep(path).runs]
+    assert [r.id for r in load_sweep(path).runs] == ids  # the same files: the same ids
+    _longer_link(tmp_path)
+    edited = load_sweep(path).runs
+    assert not set(r.id for r in edited) & set(ids)
+    assert [r.content_id for r in edited] == content  # the scenario text is the same
+    monkeypatch.setattr(mjcbf, "__version__", "9.9.9")
+    assert not set(r.id for r in load_sweep(path).runs) & set(r.id for r in edited)
+
+
+@pytest.mark.slow
+def test_a_resume_after_editing_the_model_says_so_and_reruns(tmp_path: Path) -> None:
+    path = _model_sweep(tmp_path)
+    out = tmp_path / "out"
+    rc, _, err = _call(["sweep", path, "--out", out, "--workers", "1"])
+    assert rc == 0
+    before = json.loads((out / "edit" / "summary.json").read_text())
+    _longer_link(tmp_path)
+    rc, _, err = _call(["sweep", path, "--out", out, "--workers", "1"])
+    assert rc == 0
+    assert "2 stored runs were made with other model files or another mjcbf version" in err
+    assert "0 already done, 2 to run" in err
+    after = json.loads((out / "edit" / "summary.json").read_text())
+    assert after["runs"]["ok"] == 2
+    assert after["distributions"]["final_task_error"] != before["distributions"]["final_task_error"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -198,6 +199,53 @@ def _over_cap(path: Path, sizes: dict[Path, int]) -> str | None:
             f"{MAX_MODEL_BYTES >> 20} MiB in all"
         )
     return None
+
+
+def model_files(path: Path) -> list[Path]:
+    """Every existing regular file the MJCF ``path`` reads: itself, its includes, meshes,
+    textures, height fields and skins (where MuJoCo may look for each), sorted, resolved."""
+    compiler = _Compiler({"meshdir": [], "texturedir": [], "assetdir": []})
+    files: set[Path] = set()
+    todo, seen = [path], set[Path]()
+    refs: list[_Reference] = []
+    while todo and len(seen) < MAX_MJCF_FILES:
+        xml = todo.pop()
+        if xml.resolve() in seen or not_regular(xml) is not None:
+            continue
+        seen.add(xml.resolve())
+        found = _file_references(xml, compiler)
+        refs += found
+        todo += [
+            p
+            for ref in found
+            if ref.tag == "include"
+            for p in _candidates(ref, path.parent, compiler)
+        ]
+    files |= seen
+    for ref in refs:
+        files |= {
+            p.resolve() for p in _candidates(ref, path.parent, compiler) if not_regular(p) is None
+        }
+    return sorted(files)
+
+
+def model_digest(path: Path) -> str:
+    """SHA-256 of the names and bytes of :func:`model_files` of ``path`` (the model as MuJoCo
+    reads it: editing a link length or a mesh changes it); cached per file version."""
+    h = hashlib.sha256()
+    for f in model_files(path):
+        st = f.stat()
+        h.update(f"{f}:{_file_digest(str(f), st.st_mtime_ns, st.st_size)}\n".encode())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=256)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:  # a regular file of at most MAX_MODEL_FILE_BYTES (scanned)
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _file_references(xml: Path, compiler: _Compiler) -> list[_Reference]:

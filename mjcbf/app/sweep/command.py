@@ -2,14 +2,17 @@
 plots.
 
 Each finished run is stored as ``DIR/<name>/runs/<id>.json`` (the id hashes the base
-scenario's text, ``cbf`` and the run's overrides); the table, summary and plots are built from
-those files only, so a restart skips every run whose file exists and gives the same table.
+scenario's text, ``cbf``, the run's overrides, every model file it reads and mjcbf's version);
+the table, summary and plots are built from those files only, so a restart skips every run
+whose file exists and gives the same table, and reruns (saying so) a run stored with other
+model files or another mjcbf version.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import shlex
 import sys
@@ -18,6 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
+from mjcbf import __version__
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
 from mjcbf.app.sweep.execute import execute_run
@@ -156,6 +160,7 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         records, todo = _stored_runs(sweep, runs_dir, args.retry_failed)
         _write_plan(sweep, out_dir / "sweep.json", len(planned), limit)
         extra = [p for p in runs_dir.glob("*.json") if p.stem not in set(planned)]
+        changed = _changed_runs(todo, extra)
         print(
             f"sweep {sweep.name}: {count}, {len(records)} already done, "
             + (
@@ -163,7 +168,17 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
                 if todo
                 else "nothing to run"
             )
-            + (f"; {len(extra)} run files of other plans ignored" if extra else ""),
+            + (
+                f"; {len(extra) - len(changed)} run files of other plans ignored"
+                if len(extra) > len(changed)
+                else ""
+            )
+            + (
+                f"; {len(changed)} stored runs were made with other model files or another "
+                "mjcbf version: run again"
+                if changed
+                else ""
+            ),
             file=log,
         )
         t0 = time.perf_counter()
@@ -230,6 +245,25 @@ def _workers(args: argparse.Namespace, sweep: Sweep, scenarios: list[Scenario], 
     return workers
 
 
+def _changed_runs(todo: list[RunSpec], extra: list[Path]) -> list[Path]:
+    """The stored run files of ``extra`` (not of this plan) that hold a run of ``todo`` made
+    with other model files or another mjcbf version: same content id, another id (a file of
+    mjcbf 0.2.0 and before is named by its content id)."""
+    content = {r.content_id for r in todo}
+    changed = []
+    for path in extra:
+        if path.stem in content:
+            changed.append(path)
+            continue
+        try:
+            rec = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(rec, dict) and rec.get("content_id") in content:
+            changed.append(path)
+    return changed
+
+
 def _count(runs: int, planned: int, limit: int | None) -> str:
     """'200 runs', or with --limit '5 of 200 runs (--limit)'."""
     return f"{runs} runs" if limit is None else f"{runs} of {planned} runs (--limit)"
@@ -268,10 +302,14 @@ def _write_plan(sweep: Sweep, path: Path, planned: int, limit: int | None) -> No
         "base": str(sweep.base),
         "base_sha256": sweep.base_digest,
         "cbf": sweep.cbf,
+        "mjcbf_version": __version__,
     }
     if limit is not None:
         plan.update(planned_runs=planned, limit=limit)
-    plan["runs"] = [{"index": r.index, "id": r.id, "overrides": r.overrides} for r in sweep.runs]
+    plan["runs"] = [
+        {"index": r.index, "id": r.id, "overrides": r.overrides, "content_id": r.content_id}
+        for r in sweep.runs
+    ]
     write_json(path, plan)
 
 
@@ -289,6 +327,7 @@ def _run_missing(
 
     runs_dir = out_dir / "runs"
     registrations = in_process_registrations()
+    specs = {r.id: r for r in todo}
     tasks = [
         {
             "id": r.id,
@@ -312,6 +351,10 @@ def _run_missing(
             for rec in backend.map(execute_run, tasks):
                 if rec["status"] == "interrupted":
                     continue
+                spec = specs.get(rec["id"])
+                if spec is not None:  # what the id covers, for a later resume to compare
+                    rec.update(content_id=spec.content_id, context=spec.context)
+                    rec.setdefault("mjcbf_version", __version__)
                 write_json(runs_dir / f"{rec['id']}.json", rec)
                 records[rec["id"]] = rec
                 slog.write(

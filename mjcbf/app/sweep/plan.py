@@ -55,9 +55,14 @@ class Distribution:
 @dataclass
 class RunSpec:
     index: int
-    id: str
+    id: str  # run_hash of the base text, cbf, the overrides, the model files and mjcbf's version
     overrides: list[str]  # 'dotted.key=JSON value', as for 'mjcbf run --set'
     values: dict[str, Any]  # CSV columns of the swept values
+    #: the id without the model files and the version (an id of mjcbf 0.2.0 and before): a
+    #: stored run of the same content_id but another id was made with other files or version
+    content_id: str = ""
+    #: SHA-256 of the run's model files and mjcbf's version (see ``run_context``)
+    context: str = ""
 
 
 @dataclass
@@ -107,6 +112,7 @@ def load_sweep(path: str | Path) -> Sweep:
     base_data = apply_overrides(parse_yaml_file(base_text, base), list(fixed_overrides), base)
     digest = hashlib.sha256(base_text).hexdigest()
     runs = _plan_runs(top, keys, fixed_overrides, base_data, digest, cbf, path)
+    _add_context(runs, base, base_data, digest, cbf)
     value_columns = _value_columns(runs)
     for run in runs:
         run.values = {c.removeprefix("derived:"): run.values.get(c) for c in value_columns}
@@ -280,14 +286,69 @@ def _plan_runs(
     return runs
 
 
-def run_hash(base_digest: str, cbf: bool, overrides: list[str]) -> str:
-    """A run's id: its content (base scenario text, cbf, overrides in key order), not its order."""
-    text = json.dumps(
-        {"base": base_digest, "cbf": bool(cbf), "overrides": sorted(overrides)},
-        sort_keys=True,
-        separators=(",", ":"),
-    )
+def run_hash(base_digest: str, cbf: bool, overrides: list[str], context: str = "") -> str:
+    """A run's id: its content (base scenario text, cbf, overrides in key order, and the
+    ``context``: its model files and mjcbf's version), not its order. Without ``context``: the
+    content id (the ids of mjcbf 0.2.0 and before)."""
+    content: dict[str, Any] = {
+        "base": base_digest,
+        "cbf": bool(cbf),
+        "overrides": sorted(overrides),
+    }
+    if context:
+        content["context"] = context
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_context(model: Path | None) -> str:
+    """SHA-256 of mjcbf's version and of the files the ``model`` reads (none: no model)."""
+    from mjcbf import __version__
+    from mjcbf.scenario.models import model_digest
+
+    models = model_digest(model) if model is not None and not_regular(model) is None else ""
+    return hashlib.sha256(f"mjcbf {__version__}\nmodels {models}".encode()).hexdigest()
+
+
+def _model_of(value: Any, folder: Path) -> Path | None:
+    """The MJCF file a ``system.model`` value names (as the loader resolves it), or None."""
+    from mjcbf.systems.menagerie import MenagerieUnavailable, is_menagerie, menagerie_path
+
+    if not isinstance(value, str) or not value:
+        return None
+    if is_menagerie(value):
+        try:
+            return menagerie_path(value)
+        except MenagerieUnavailable:
+            return None  # the run's check says so
+    path = Path(value).expanduser()
+    return path if path.is_absolute() else folder / path
+
+
+def _add_context(runs: list[RunSpec], base: Path, data: Any, digest: str, cbf: bool) -> None:
+    """Each run's ``context`` and its final id (over the model files it reads, the base's or
+    the one its overrides name, and mjcbf's version); ``content_id`` keeps the id without."""
+    system = data.get("system") if isinstance(data, dict) else None
+    base_model = _model_of(system.get("model"), base.parent) if isinstance(system, dict) else None
+    contexts: dict[Path | None, str] = {}
+    for run in runs:
+        model = base_model
+        for o in run.overrides:
+            if o.startswith("system.model="):
+                model = _model_of(plain(_parse_value(o.partition("=")[2])), base.parent)
+        if model not in contexts:
+            contexts[model] = run_context(model)
+        run.content_id, run.context = run.id, contexts[model]
+        run.id = run_hash(digest, cbf, run.overrides, run.context)
+
+
+def _parse_value(text: str) -> Any:
+    from mjcbf.scenario.yaml_reader import parse_yaml_value
+
+    try:
+        return parse_yaml_value(text)
+    except Exception:  # noqa: BLE001 - the run's own check reports a bad value
+        return None
 
 
 def _mapping(top: Section, name: str) -> dict:
