@@ -40,7 +40,7 @@ class FolderLock:
         make_folder(self.path.parent)
         check_target(self.path)  # a device or FIFO is not even opened
         try:
-            fd = os.open(self.path, _FLAGS, 0o600)
+            fd = os.open(self.path, _FLAGS, 0o666)  # less the umask, as every output
         except OSError as exc:
             raise OutputError(
                 f"{self.path}: cannot open the lock file ({exc.strerror or exc})"
