@@ -190,11 +190,15 @@ def test_a_rerun_that_dies_leaves_no_old_metrics_beside_new_files(tmp_path: Path
 
 
 def test_a_second_run_into_a_held_folder_exits_2_at_once(tmp_path: Path) -> None:
-    with FolderLock(tmp_path / NAME / ".lock", "busy"):  # as a first `mjcbf run` holds it
+    with FolderLock.on_folder(tmp_path / NAME, "busy"):  # as a first `mjcbf run` holds it
         rc, _, err = _call(["run", ARM, "--out", tmp_path, *SHORT])
     assert rc == EXIT_USAGE
     assert "another mjcbf run is writing it" in _one_error_line(err)
     assert not (tmp_path / NAME / "rollout.npz").exists()
+    with FolderLock.on_folder(tmp_path / f"{NAME}-nocbf", "busy"):  # a --no-cbf run's folder
+        rc, _, err = _call(["run", ARM, "--out", tmp_path, "--no-cbf", *SHORT])
+    assert rc == EXIT_USAGE and "-nocbf: another mjcbf run is writing it" in _one_error_line(err)
+    assert list((tmp_path / f"{NAME}-nocbf").iterdir()) == []  # a lock adds no file
 
 
 # --- 3. caches that cannot lie ------------------------------------------------------------

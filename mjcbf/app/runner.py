@@ -120,6 +120,8 @@ class _Run:
     def __init__(self, scn: Scenario, out_root: Path, cbf: bool, log: TextIO) -> None:
         self.scn, self.out_root, self.cbf, self.log = scn, out_root, cbf, log
         self.phase_s = {"simulate_s": 0.0, "plots_s": 0.0, "video_s": 0.0}
+        #: locks a run folder and removes its old metrics.json (run_scenario sets it)
+        self.claim: Callable[[Path], None] = lambda folder: None
 
     def interrupted(self, during: str) -> None:
         self.metrics["interrupted"] = True
@@ -130,12 +132,12 @@ class _Run:
         names = [run_name(self.scn, self.cbf)] + ([run_name(self.scn, False)] if self.cbf else [])
         return [self.out_root / name for name in names]
 
-    def simulate(self, claim: Callable[[], None]) -> None:
-        """Build, ``claim`` the folders (after the build: a refused scenario writes nothing),
+    def simulate(self) -> None:
+        """Build, claim the run's folder (after the build: a refused scenario writes nothing),
         then simulate."""
         t0 = time.perf_counter()
         setup = build(self.scn, cbf=self.cbf)
-        claim()
+        self.claim(self.out_root / run_name(self.scn, self.cbf))
         self.rollout, self.metrics, self.setup = simulate_setup(self.scn, setup, self.cbf)
         self.phase_s["simulate_s"] += time.perf_counter() - t0
         for note in self.setup.notes:
@@ -149,7 +151,9 @@ class _Run:
             return None
         t0 = time.perf_counter()
         try:
-            nominal, nominal_metrics, _ = simulate_scenario(self.scn, cbf=False)
+            setup = build(self.scn, cbf=False)
+            self.claim(self.out_root / run_name(self.scn, False))  # its folder, before it runs
+            nominal, nominal_metrics, _ = simulate_setup(self.scn, setup, False)
         except KeyboardInterrupt:  # while building or summarizing it: the filtered run is kept
             interrupt_handled()
             self.interrupted("running the nominal comparison")
@@ -277,16 +281,15 @@ def run_scenario(
     if make_video:
         check_video_work(scn, 2 if cbf and scn.video.layout == "side_by_side" else 1)
     with ExitStack() as held:
+        run.claim = lambda folder: _claim(held, folder)
+        return _run_in_folders(run, scn, video, make_video)
 
-        def claim() -> None:
-            for folder in run.folders():
-                held.enter_context(
-                    FolderLock(folder / ".lock", f"{folder}: another mjcbf run is writing it")
-                )
-            for folder in run.folders():  # from here on, no metrics.json until this run's
-                retract(folder / "metrics.json")
 
-        return _run_in_folders(run, scn, video, make_video, claim)
+def _claim(held: ExitStack, folder: Path) -> None:
+    """Lock the run folder ``folder`` for this run (a second run into it exits 2 at once) and
+    remove its old metrics.json: from here on, none until this run's."""
+    held.enter_context(FolderLock.on_folder(folder, f"{folder}: another mjcbf run is writing it"))
+    retract(folder / "metrics.json")
 
 
 def check_outputs(folders: list[Path], video: Path | None) -> None:
@@ -297,7 +300,6 @@ def check_outputs(folders: list[Path], video: Path | None) -> None:
     for folder in folders:
         check_target(folder / "metrics.json")
         check_target(folder / "rollout.npz")
-        check_target(folder / ".lock")
     if video is not None:
         if not video.suffix:
             raise ScenarioError(
@@ -319,13 +321,9 @@ def retract(path: Path) -> None:
 
 
 def _run_in_folders(
-    run: _Run,
-    scn: Scenario,
-    video: str | Path | None,
-    make_video: bool,
-    claim: Callable[[], None],
+    run: _Run, scn: Scenario, video: str | Path | None, make_video: bool
 ) -> RunOutput:
-    run.simulate(claim)
+    run.simulate()
     nominal = run.simulate_nominal()
     out = RunOutput(run.out_root / run_name(scn, run.cbf), run.rollout, run.metrics, nominal)
     out.phase_s = run.phase_s

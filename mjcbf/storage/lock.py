@@ -1,9 +1,11 @@
-"""Folder locks: one writer at a time for a run or sweep folder (``<folder>/.lock``).
+"""Folder locks: one writer at a time for a sweep folder (``<folder>/.lock``) or a run folder
+(the folder itself, so a run adds no file to it).
 
 The lock file is opened without following a link, without truncating and without blocking
 (``O_NOFOLLOW | O_NONBLOCK``, no ``O_TRUNC``); anything but a regular file at its name is
-refused, so a planted link or device is never written through. The lock is ``flock``'s: it
-goes with the process, a killed holder leaves no stale lock.
+refused, so a planted link or device is never written through; a locked folder is opened
+``O_DIRECTORY | O_NOFOLLOW``. The lock is ``flock``'s: it goes with the process, a killed
+holder leaves no stale lock.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ from mjcbf.storage.io import check_target, make_folder
 
 __all__ = ["FolderLock"]
 
-_FLAGS = os.O_RDWR | os.O_CREAT | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0)
-_FLAGS |= getattr(os, "O_CLOEXEC", 0)
+_NOFOLLOW_CLOEXEC = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+_FLAGS = os.O_RDWR | os.O_CREAT | os.O_NONBLOCK | _NOFOLLOW_CLOEXEC
 
 
 class FolderLock:
@@ -36,7 +38,27 @@ class FolderLock:
         self.path, self.busy = Path(path), busy
         self.fd: int | None = None
 
+    @classmethod
+    def on_folder(cls, folder: str | Path, busy: str) -> FolderLock:
+        """A lock on ``folder`` itself (made if missing; a link there is refused)."""
+        lock = cls(folder, busy)
+        lock.folder = True
+        return lock
+
+    folder = False  # lock the folder ``path`` itself, not a file in it
+
     def __enter__(self) -> FolderLock:
+        if self.folder:
+            if os.path.islink(self.path):
+                raise OutputError(f"{self.path}: is a symbolic link; a run folder must be a folder")
+            make_folder(self.path)
+            try:
+                fd = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY | _NOFOLLOW_CLOEXEC)
+            except OSError as exc:
+                raise OutputError(
+                    f"{self.path}: cannot lock the folder ({exc.strerror or exc})"
+                ) from None
+            return self._hold(fd)
         make_folder(self.path.parent)
         check_target(self.path)  # a device or FIFO is not even opened
         try:
@@ -49,6 +71,9 @@ class FolderLock:
         if not stat.S_ISREG(mode):  # swapped since the check
             os.close(fd)
             raise OutputError(f"{self.path}: is {describe_kind(mode)}, not a lock file")
+        return self._hold(fd)
+
+    def _hold(self, fd: int) -> FolderLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
