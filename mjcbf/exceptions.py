@@ -24,6 +24,17 @@ class ScenarioError(MjcbfError, ValueError):
     """
 
 
+class OutputError(MjcbfError, OSError):
+    """An output mjcbf cannot write: its path is something other than a regular file (a link,
+    a device, a FIFO, a folder), its folder cannot be made, the disk is full or read-only, or
+    another run holds its folder. The message is one line naming the path; the command line
+    exits 2. ``strerror`` is the short reason alone ('Is a directory')."""
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.strerror = reason
+
+
 class ModelError(MjcbfError, ValueError):
     """A model lacks what was asked for (site, body, joint, keyframe, task component), or an
     argument does not fit the model (its shape or its units)."""
@@ -37,6 +48,11 @@ class RegistryError(MjcbfError, ValueError):
 class QpError(MjcbfError, RuntimeError):
     """A QP backend is unknown, could not be created or is sized for another problem, or it
     failed while solving."""
+
+
+class ConcurrentUseError(MjcbfError, RuntimeError):
+    """An object that serves one thread at a time (a :class:`~mjcbf.SafetyFilter` and its
+    system) was called from a second thread while a call ran."""
 
 
 class VideoUnavailable(MjcbfError, RuntimeError):
@@ -70,9 +86,11 @@ class NoSolutionFound(MjcbfError, RuntimeError):
 
 
 __all__ = [
+    "ConcurrentUseError",
     "MjcbfError",
     "ModelError",
     "NoSolutionFound",
+    "OutputError",
     "QpError",
     "RegistryError",
     "ScenarioError",

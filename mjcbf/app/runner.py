@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -12,14 +15,22 @@ import numpy as np
 
 from mjcbf import __version__
 from mjcbf.app.presenters.base import presenter_for
-from mjcbf.exceptions import VideoUnavailable
+from mjcbf.exceptions import OutputError, ScenarioError, VideoUnavailable
+from mjcbf.scenario.budgets import check_video_work
 from mjcbf.scenario.build import Setup, build
 from mjcbf.scenario.model import Scenario
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.loop import simulate
 from mjcbf.sim.metrics import compute_metrics, spike_ratio
 from mjcbf.sim.rollout import Rollout
-from mjcbf.storage.io import checkpoint, interrupt_handled, interrupts_held, write_json
+from mjcbf.storage.io import (
+    check_target,
+    checkpoint,
+    interrupt_handled,
+    interrupts_held,
+    write_json,
+)
+from mjcbf.storage.lock import FolderLock
 
 
 @dataclass
@@ -43,7 +54,11 @@ def run_name(scn: Scenario, cbf: bool) -> str:
 
 def simulate_scenario(scn: Scenario, cbf: bool) -> tuple[Rollout, dict, Setup]:
     """Build fresh objects and simulate; returns (rollout, metrics, setup)."""
-    setup = build(scn, cbf=cbf)
+    return simulate_setup(scn, build(scn, cbf=cbf), cbf)
+
+
+def simulate_setup(scn: Scenario, setup: Setup, cbf: bool) -> tuple[Rollout, dict, Setup]:
+    """Simulate the built ``setup`` of ``scn``; returns (rollout, metrics, setup)."""
     t0 = time.perf_counter()
     rollout = simulate(
         setup.system,
@@ -81,6 +96,7 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
     metrics["eps"] = scn.barrier.eps
     metrics["interrupted"] = bool(rollout.interrupted)
     metrics["warnings"] = list(setup.warnings)
+    metrics["warnings"] += scn.case.run_warnings(scn, setup, metrics)
     metrics.update(recovery_metrics(rollout))
     if scn.faults is not None:
         metrics["faults"] = scn.faults.describe()
@@ -105,18 +121,29 @@ class _Run:
     def __init__(self, scn: Scenario, out_root: Path, cbf: bool, log: TextIO) -> None:
         self.scn, self.out_root, self.cbf, self.log = scn, out_root, cbf, log
         self.phase_s = {"simulate_s": 0.0, "plots_s": 0.0, "video_s": 0.0}
+        #: locks a run folder and removes its old metrics.json (run_scenario sets it)
+        self.claim: Callable[[Path], None] = lambda folder: None
 
     def interrupted(self, during: str) -> None:
         self.metrics["interrupted"] = True
         self.metrics.setdefault("interrupted_during", during)
 
+    def folders(self) -> list[Path]:
+        """The run folders this run writes: its own, and with the barrier the nominal's."""
+        names = [run_name(self.scn, self.cbf)] + ([run_name(self.scn, False)] if self.cbf else [])
+        return [self.out_root / name for name in names]
+
     def simulate(self) -> None:
+        """Build, claim the run's folder (after the build: a refused scenario writes nothing),
+        then simulate."""
         t0 = time.perf_counter()
-        self.rollout, self.metrics, self.setup = simulate_scenario(self.scn, self.cbf)
+        setup = build(self.scn, cbf=self.cbf)
+        self.claim(self.out_root / run_name(self.scn, self.cbf))
+        self.rollout, self.metrics, self.setup = simulate_setup(self.scn, setup, self.cbf)
         self.phase_s["simulate_s"] += time.perf_counter() - t0
         for note in self.setup.notes:
             print(f"mjcbf: {note}", file=self.log)
-        for warning in self.setup.warnings:
+        for warning in self.metrics["warnings"]:  # the setup's, then the run's cross-checks
             print(f"mjcbf: warning: {warning}", file=self.log)
 
     def simulate_nominal(self) -> Rollout | None:
@@ -125,7 +152,9 @@ class _Run:
             return None
         t0 = time.perf_counter()
         try:
-            nominal, nominal_metrics, _ = simulate_scenario(self.scn, cbf=False)
+            setup = build(self.scn, cbf=False)
+            self.claim(self.out_root / run_name(self.scn, False))  # its folder, before it runs
+            nominal, nominal_metrics, _ = simulate_setup(self.scn, setup, False)
         except KeyboardInterrupt:  # while building or summarizing it: the filtered run is kept
             interrupt_handled()
             self.interrupted("running the nominal comparison")
@@ -248,9 +277,56 @@ def run_scenario(
     elsewhere skips the remaining plots and the video.
     """
     run = _Run(scn, Path(out_root), cbf, log or sys.stderr)  # stderr looked up now: redirectable
+    default = Path("videos") / f"{run_name(scn, cbf)}.mp4"
+    check_outputs(run.folders(), (Path(video) if video else default) if make_video else None)
+    if make_video:
+        check_video_work(scn, 2 if cbf and scn.video.layout == "side_by_side" else 1)
+    with ExitStack() as held:
+        run.claim = lambda folder: _claim(held, folder)
+        return _run_in_folders(run, scn, video, make_video)
+
+
+def _claim(held: ExitStack, folder: Path) -> None:
+    """Lock the run folder ``folder`` for this run (a second run into it exits 2 at once) and
+    remove its old metrics.json: from here on, none until this run's."""
+    held.enter_context(FolderLock.on_folder(folder, f"{folder}: another mjcbf run is writing it"))
+    retract(folder / "metrics.json")
+
+
+def check_outputs(folders: list[Path], video: Path | None) -> None:
+    """Refuse, before anything is simulated, outputs that cannot be written: a run folder that
+    is a file, a file in it that is a link, device or folder, a video path without a suffix
+    (ffmpeg picks the container by it) (:class:`~mjcbf.exceptions.OutputError`, or
+    ScenarioError for the suffix)."""
+    for folder in folders:
+        check_target(folder / "metrics.json")
+        check_target(folder / "rollout.npz")
+    if video is not None:
+        if not video.suffix:
+            raise ScenarioError(
+                f"--video: {video}: needs a file suffix such as .mp4 (ffmpeg picks the "
+                "container by it)"
+            )
+        check_target(video)
+
+
+def retract(path: Path) -> None:
+    """Remove the old ``metrics.json`` (a file or a link; never followed) before a run
+    writes anything beside it: present, it vouches for every file in its folder."""
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot remove the old file ({exc.strerror or exc})") from None
+
+
+def _run_in_folders(
+    run: _Run, scn: Scenario, video: str | Path | None, make_video: bool
+) -> RunOutput:
     run.simulate()
     nominal = run.simulate_nominal()
-    out = RunOutput(run.out_root / run_name(scn, cbf), run.rollout, run.metrics, nominal)
+    out = RunOutput(run.out_root / run_name(scn, run.cbf), run.rollout, run.metrics, nominal)
     out.phase_s = run.phase_s
     run.save_rollout(out)
     run.write_plots(out, nominal)

@@ -2,22 +2,26 @@
 plots.
 
 Each finished run is stored as ``DIR/<name>/runs/<id>.json`` (the id hashes the base
-scenario's text, ``cbf`` and the run's overrides); the table, summary and plots are built from
-those files only, so a restart skips every run whose file exists and gives the same table.
+scenario's text, ``cbf``, the run's overrides, every model file it reads and mjcbf's version);
+the table, summary and plots are built from those files only, so a restart skips every run
+whose file exists and gives the same table, and reruns (saying so) a run stored with other
+model files or another mjcbf version.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import fcntl
+import json
 import os
 import shlex
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
-from typing import IO, Any, TextIO
+from typing import Any, TextIO
 
+from mjcbf import __version__
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.app.sweep.backends import ProcessBackend, RayBackend
 from mjcbf.app.sweep.execute import execute_run
@@ -25,9 +29,11 @@ from mjcbf.app.sweep.plan import RunSpec, Sweep, load_sweep
 from mjcbf.app.sweep.plots import scenario_units, write_plots
 from mjcbf.app.sweep.progress import Progress
 from mjcbf.app.sweep.results import build_table, read_record, summarize, sweep_dir, write_csv
-from mjcbf.exceptions import ScenarioError
+from mjcbf.exceptions import OutputError, ScenarioError
+from mjcbf.scenario.budgets import MAX_CHECKED_RUNS, memory_budget, run_bytes
 from mjcbf.scenario.model import Scenario
-from mjcbf.storage.io import write_json
+from mjcbf.storage.io import open_append, write_json
+from mjcbf.storage.lock import FolderLock
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -109,28 +115,9 @@ def check_runs(sweep: Sweep) -> list[Scenario]:
     return scenarios
 
 
-class _Lock:
+def _lock(out_dir: Path) -> FolderLock:
     """One sweep at a time writes a sweep directory."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.fh: IO[str] | None = None
-
-    def __enter__(self) -> _Lock:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fh = self.fh = open(self.path, "w")  # noqa: SIM115 - held for the sweep's lifetime
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            raise ScenarioError(
-                f"{self.path.parent}: another sweep is writing this directory"
-            ) from None
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.fh is not None:
-            self.fh.close()
+    return FolderLock(out_dir / ".lock", f"{out_dir}: another sweep is writing this directory")
 
 
 def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
@@ -146,22 +133,35 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
     if limit is not None:  # the first N of the plan: the same ids, so a later call resumes
         sweep = dataclasses.replace(sweep, runs=sweep.runs[:limit])
     count = _count(len(sweep.runs), len(planned), limit)
-    workers = args.workers or _usable_cores()
-    scenarios = check_runs(sweep)
+    out_dir = sweep_dir(args.out, sweep)
+    runs_dir = out_dir / "runs"
+    # every run not stored yet is checked before the first starts (and the first run, for the
+    # table's units): a bounded number per call
+    stored = {p.stem for p in runs_dir.glob("*.json")} if runs_dir.is_dir() else set()
+    unchecked = [r for r in sweep.runs if r.id not in stored] or sweep.runs[:1]
+    if len(unchecked) > MAX_CHECKED_RUNS:
+        raise ScenarioError(
+            f"{sweep.file}: {count}: {len(unchecked):,} runs to check before the first starts "
+            f"(~0.6 ms and ~7 kB each); at most {MAX_CHECKED_RUNS:,} per call: pass --limit "
+            f"{MAX_CHECKED_RUNS} (a later call with a larger --limit resumes)"
+        )
+    checked_list = check_runs(replace(sweep, runs=unchecked))
+    checked = dict(zip((r.id for r in unchecked), checked_list, strict=True))
+    scenarios = [checked[r.id] for r in sweep.runs if r.id in checked]
     if args.dry_run:
         _print_plan(sweep, count)
         return EXIT_OK
+    workers = _workers(args, sweep, scenarios, log)
     backend = (
         RayBackend(workers, args.ray_head, args.workers is not None)
         if args.backend == "ray"
         else ProcessBackend(workers)
     )
-    out_dir = sweep_dir(args.out, sweep)
-    runs_dir = out_dir / "runs"
-    with _Lock(out_dir / ".lock"):
+    with _lock(out_dir):
         records, todo = _stored_runs(sweep, runs_dir, args.retry_failed)
         _write_plan(sweep, out_dir / "sweep.json", len(planned), limit)
         extra = [p for p in runs_dir.glob("*.json") if p.stem not in set(planned)]
+        changed = _changed_runs(todo, extra)
         print(
             f"sweep {sweep.name}: {count}, {len(records)} already done, "
             + (
@@ -169,14 +169,26 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
                 if todo
                 else "nothing to run"
             )
-            + (f"; {len(extra)} run files of other plans ignored" if extra else ""),
+            + (
+                f"; {len(extra) - len(changed)} run files of other plans ignored"
+                if len(extra) > len(changed)
+                else ""
+            )
+            + (
+                f"; {len(changed)} stored runs were made with other model files or another "
+                "mjcbf version: run again"
+                if changed
+                else ""
+            ),
             file=log,
         )
         t0 = time.perf_counter()
         stopped = None
         if todo:
-            by_id = {r.id: s for r, s in zip(sweep.runs, scenarios, strict=True)}
-            todo_scenarios = [by_id[r.id] for r in todo]
+            for r in todo:  # stored but to rerun (failed, unreadable): checked now
+                if r.id not in checked:
+                    checked[r.id] = check_runs(replace(sweep, runs=[r]))[0]
+            todo_scenarios = [checked[r.id] for r in todo]
             todo_scenarios[0].case.prewarm(todo_scenarios, log)
             stopped = _run_missing(sweep, todo, records, backend, workers, out_dir, log)
         elapsed = time.perf_counter() - t0
@@ -204,6 +216,53 @@ def run_sweep(args: argparse.Namespace, log: TextIO | None = None) -> int:
         summary, [k for k, _ in presenter_for(scenarios[0].case).summary_keys] if scenarios else []
     )
     return EXIT_INTERNAL if summary["runs"]["failed"] else EXIT_OK
+
+
+def _workers(args: argparse.Namespace, sweep: Sweep, scenarios: list[Scenario], log: TextIO) -> int:
+    """--workers, or the usable cores; on the process pool at most the usable cores, and no more
+    than fit in the memory budget together (each with a note)."""
+    cores = _usable_cores()
+    workers = args.workers or cores
+    if args.backend != "process":
+        return workers
+    if workers > cores:
+        print(f"mjcbf: --workers {workers}: clamped to the {cores} usable cores", file=log)
+        workers = cores
+    if scenarios and workers > 1:
+        from mjcbf.scenario.build import build
+
+        longest = max(scenarios, key=lambda s: s.duration / s.control_dt)
+        setup = build(longest, cbf=sweep.cbf)  # refuses a run beyond the budget alone
+        k = sum(b.n_rows for b in setup.barriers)
+        per_run = max(1, run_bytes(longest, setup.system, k, True))  # a run: both simulations
+        fit = max(1, memory_budget() // per_run)
+        if workers > fit:
+            print(
+                f"mjcbf: {workers} workers of ~{per_run / (1 << 20):.0f} MiB each exceed the "
+                f"memory budget ({memory_budget() >> 20} MiB): {fit} workers",
+                file=log,
+            )
+            workers = fit
+    return workers
+
+
+def _changed_runs(todo: list[RunSpec], extra: list[Path]) -> list[Path]:
+    """The stored run files of ``extra`` (not of this plan) that hold a run of ``todo`` made
+    with other model files or another mjcbf version: same content id, another id (a file of
+    mjcbf 0.2.0 and before is named by its content id)."""
+    content = {r.content_id for r in todo}
+    changed = []
+    for path in extra:
+        if path.stem in content:
+            changed.append(path)
+            continue
+        try:
+            rec = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(rec, dict) and rec.get("content_id") in content:
+            changed.append(path)
+    return changed
 
 
 def _count(runs: int, planned: int, limit: int | None) -> str:
@@ -244,10 +303,14 @@ def _write_plan(sweep: Sweep, path: Path, planned: int, limit: int | None) -> No
         "base": str(sweep.base),
         "base_sha256": sweep.base_digest,
         "cbf": sweep.cbf,
+        "mjcbf_version": __version__,
     }
     if limit is not None:
         plan.update(planned_runs=planned, limit=limit)
-    plan["runs"] = [{"index": r.index, "id": r.id, "overrides": r.overrides} for r in sweep.runs]
+    plan["runs"] = [
+        {"index": r.index, "id": r.id, "overrides": r.overrides, "content_id": r.content_id}
+        for r in sweep.runs
+    ]
     write_json(path, plan)
 
 
@@ -265,6 +328,7 @@ def _run_missing(
 
     runs_dir = out_dir / "runs"
     registrations = in_process_registrations()
+    specs = {r.id: r for r in todo}
     tasks = [
         {
             "id": r.id,
@@ -279,7 +343,7 @@ def _run_missing(
     progress = Progress(sweep.name, len(sweep.runs), len(records), log)
     progress.update(len(records), force=True)
     try:
-        with open(out_dir / "sweep.log", "a") as slog:
+        with open_append(out_dir / "sweep.log") as slog:
             slog.write(
                 f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start backend={backend.name} "
                 f"workers={workers} done={len(records)} todo={len(todo)}\n"
@@ -288,6 +352,10 @@ def _run_missing(
             for rec in backend.map(execute_run, tasks):
                 if rec["status"] == "interrupted":
                     continue
+                spec = specs.get(rec["id"])
+                if spec is not None:  # what the id covers, for a later resume to compare
+                    rec.update(content_id=spec.content_id, context=spec.context)
+                    rec.setdefault("mjcbf_version", __version__)
                 write_json(runs_dir / f"{rec['id']}.json", rec)
                 records[rec["id"]] = rec
                 slog.write(
@@ -299,6 +367,8 @@ def _run_missing(
                 progress.update(len(records))
     except KeyboardInterrupt:
         return "interrupted"
+    except OutputError:  # a record or the log cannot be written: the user's to fix (exit 2)
+        raise
     except Exception as exc:  # a worker died (killed, out of memory) or Ray failed
         return f"stopped: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
     finally:
