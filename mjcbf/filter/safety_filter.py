@@ -51,7 +51,7 @@ from mjcbf.filter.fallback import (
 )
 from mjcbf.filter.result import CbfProblem, FilterResult, FilterStatus
 from mjcbf.filter.sampled_data import SampledDataTerm
-from mjcbf.filter.task_space import task_space_input
+from mjcbf.filter.task_space import nominal_input, task_space_input, within
 from mjcbf.qp import INF, QpSolution, QpSolver, SolverFactory
 from mjcbf.qp.registry import checked_solver
 from mjcbf.systems.base import ControlAffineSystem
@@ -305,7 +305,7 @@ class SafetyFilter:
         """
         t0 = time.perf_counter()
         if task_velocity is not None or v is None:
-            v = self._nominal(x, v, task_velocity)
+            v = nominal_input(self, x, v, task_velocity)
         v = np.asarray(v, dtype=float)
         h, A, b = self._rows(x)  # 1. rows A u >= b
         term = self.sampled_data
@@ -336,16 +336,6 @@ class SafetyFilter:
         )
 
     filter = checked_filter(_step)  # the step, its arguments and its caller checked first
-
-    def _nominal(
-        self, x: np.ndarray, v: np.ndarray | None, task_velocity: np.ndarray | None
-    ) -> np.ndarray:
-        """v from the arguments of :meth:`filter` where it is not simply given."""
-        if task_velocity is None:
-            raise ModelError("filter() needs the nominal input v or task_velocity")
-        if v is not None:
-            raise ModelError("give the nominal input v or task_velocity, not both")
-        return self.task_space_input(x, task_velocity)
 
     # ----------------------------------------------------------------------------------------
     # 1. rows
@@ -419,7 +409,7 @@ class SafetyFilter:
             margin = A @ v
             margin -= b
             least = float(margin.min(initial=np.inf))
-        if least >= 0.0 and (not self.has_bounds or self._within_bounds(v)):
+        if least >= 0.0 and (not self.has_bounds or within(self._lower_list, v, self._upper_list)):
             return v.copy(), self._no_rows, FilterStatus.INACTIVE
         if self._one_row:
             u = self._project_one_row(x, v, A[0], float(b[0]))
@@ -460,13 +450,6 @@ class SafetyFilter:
         if aa < 1e-24:
             return None
         return project_onto_row(self._normalized_cost(x), v, a, b)
-
-    def _within_bounds(self, v: np.ndarray) -> bool:
-        """lower <= v <= upper (False for NaN), in plain floats: cheaper than four array ops."""
-        return all(
-            lo <= a <= hi
-            for lo, a, hi in zip(self._lower_list, v.tolist(), self._upper_list, strict=True)
-        )
 
     # ----------------------------------------------------------------------------------------
     # 3. cost

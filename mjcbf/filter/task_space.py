@@ -29,3 +29,20 @@ def task_space_input(flt: Any, x: np.ndarray, task_velocity: np.ndarray) -> np.n
         rhs /= q_scale
     Q += flt._reg_eye
     return np.linalg.solve(Q, rhs)
+
+
+def nominal_input(
+    flt: Any, x: np.ndarray, v: np.ndarray | None, task_velocity: np.ndarray | None
+) -> np.ndarray:
+    """v from the arguments of :meth:`~mjcbf.SafetyFilter.filter` where it is not simply
+    given: the task-space input of ``task_velocity``."""
+    if task_velocity is None:
+        raise ModelError("filter() needs the nominal input v or task_velocity")
+    if v is not None:
+        raise ModelError("give the nominal input v or task_velocity, not both")
+    return task_space_input(flt, x, task_velocity)
+
+
+def within(lower: list[float], v: np.ndarray, upper: list[float]) -> bool:
+    """lower <= v <= upper (False for NaN), in plain floats: cheaper than four array ops."""
+    return all(lo <= a <= hi for lo, a, hi in zip(lower, v.tolist(), upper, strict=True))
