@@ -63,8 +63,6 @@ class Barrier(ABC):
     n_rows: int
     labels: list[str]
     sample_margin: float | None = None
-    #: whether its rows are slots that different obstacles fill from step to step (what the
-    #: filter learns between samples is then shared by all its rows)
     rows_reassigned: bool = False
 
     @abstractmethod
