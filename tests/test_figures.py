@@ -1,7 +1,8 @@
 """Every figure type mjcbf writes, read through matplotlib's objects (never pixels): axis labels
 carry a unit in brackets, legends list exactly the labelled artists that were drawn, count axes
-have integer ticks, every text lies inside the figure, no legend covers another panel, and one
-colour bar per figure."""
+have integer ticks, every text lies inside the figure, no two texts overlap (tick labels, axis
+labels, titles, names, legends: their extents as matplotlib draws them), no legend covers
+another panel or a drawn point of its own, and one colour bar per figure."""
 
 from __future__ import annotations
 
@@ -82,10 +83,15 @@ def _extents(fig: Any, renderer: Any) -> list[tuple[Any, Any]]:
     its legends."""
     out = [(t, t.get_window_extent(renderer)) for t in (fig._suptitle,) if t is not None]
     for ax in fig.axes:
-        if ax.get_visible() and ax.axison:
+        if _is_panel(ax):
             out.append((ax, ax.get_tightbbox(renderer)))
             out += [(t, t.get_window_extent(renderer)) for t in ax.texts if t.get_text()]
     return out + [(lg, lg.get_window_extent(renderer)) for lg in fig.legends]
+
+
+def _is_panel(ax: Any) -> bool:
+    """A visible panel: 2-D axes that are on, or 3-D axes (which keep ``axison`` False)."""
+    return bool(ax.get_visible() and (ax.axison or hasattr(ax, "zaxis")))
 
 
 def _axes_of(ax: Any) -> list[Any]:
@@ -103,7 +109,7 @@ def check_figure(fig: Any) -> None:
     """The properties every mjcbf figure keeps (see mjcbf.app.plots)."""
     renderer = _draw(fig)
     frame = fig.bbox
-    panels = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+    panels = [ax for ax in fig.axes if _is_panel(ax)]
     assert panels, "a figure without panels"
     for ax in panels:
         for axis in _axes_of(ax):
@@ -133,12 +139,94 @@ def check_figure(fig: Any) -> None:
             and box.x1 <= frame.x1 + 1
             and box.y1 <= frame.y1 + 1
         ), f"{artist!r} outside the figure: {box} not in {frame}"
+    _no_text_overlap(fig, renderer)
+    for ax in panels:
+        if ax.get_legend() is not None:
+            _legend_off_data(ax, ax.get_legend(), renderer)
     bars = [ax for ax in fig.axes if hasattr(ax, "_colorbar")]
     assert len(bars) <= 1, "more than one colour bar"
     for ax in bars:
         cb = ax._colorbar
         axis = ax.yaxis if cb.orientation == "vertical" else ax.xaxis
         assert UNIT.search(axis.label.get_text()), axis.label.get_text()
+
+
+def _texts(fig: Any, renderer: Any) -> list[tuple[str, Any]]:
+    """(what, window extent) of every visible text of the figure: each legend as one box."""
+    out: list[tuple[str, Any]] = []
+
+    def add(t: Any, what: str) -> None:
+        if t is not None and t.get_visible() and t.get_text().strip():
+            box = t.get_window_extent(renderer)
+            if box.width > 0 and box.height > 0:
+                out.append((f"{what} {t.get_text()!r}", box))
+
+    add(fig._suptitle, "suptitle")
+    for t in fig.texts:
+        if t is not fig._suptitle:
+            add(t, "figure text")
+    for ax in fig.axes:
+        if not _is_panel(ax):
+            continue
+        name = ax.get_title() or ax.get_ylabel()
+        for t in (ax.title, ax._left_title, ax._right_title):
+            add(t, f"title of {name!r}")
+        for axis in _axes_of(ax):
+            if hasattr(ax, "zaxis"):  # 3-D: tick labels follow the projection; labels only
+                add(axis.label, f"axis label of {name!r}")
+                continue
+            add(axis.label, f"axis label of {name!r}")
+            add(axis.get_offset_text(), f"offset text of {name!r}")
+            scale = axis.get_transform()  # to the scale's coordinates (log10 on a log axis)
+            view = np.reshape(axis.get_view_interval(), (-1, 1))
+            lo, hi = sorted(np.ravel(scale.transform(view)))
+            tol = 1e-9 * (hi - lo)
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                at = float(np.ravel(scale.transform([[tick.get_loc()]]))[0])
+                if lo - tol <= at <= hi + tol:
+                    add(tick.label1, f"tick of {name!r}")
+                    add(tick.label2, f"tick of {name!r}")
+        for t in ax.texts:
+            add(t, f"text in {name!r}")
+        legend = ax.get_legend()
+        if legend is not None and legend.get_visible():
+            out.append((f"legend of {name!r}", legend.get_window_extent(renderer)))
+    for legend in fig.legends:
+        out.append(("figure legend", legend.get_window_extent(renderer)))
+    return out
+
+
+def _no_text_overlap(fig: Any, renderer: Any) -> None:
+    """No two texts of the figure cover each other (by more than a pixel each way)."""
+    texts = _texts(fig, renderer)
+    for k, (a, box) in enumerate(texts):
+        for b, other in texts[k + 1 :]:
+            dx = min(box.x1, other.x1) - max(box.x0, other.x0)
+            dy = min(box.y1, other.y1) - max(box.y0, other.y0)
+            assert dx <= 1 or dy <= 1, f"{a} overlaps {b}: {box} and {other}"
+
+
+def _legend_off_data(ax: Any, legend: Any, renderer: Any) -> None:
+    """No drawn point of the axes' lines lies under its legend (2-D axes)."""
+    if hasattr(ax, "zaxis"):
+        return
+    box = legend.get_window_extent(renderer)
+    clip = ax.get_window_extent(renderer)
+    for line in ax.lines:
+        if not line.get_visible() or line.get_label() in ("", None):
+            continue
+        xy = np.column_stack([np.asarray(v, dtype=float) for v in line.get_data()])
+        if line.get_transform() is not ax.transData:
+            continue  # axhline and the like: they span the axes by design
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        if not len(xy):
+            continue
+        px = ax.transData.transform(xy)
+        seen = (px[:, 0] >= clip.x0) & (px[:, 0] <= clip.x1) & (px[:, 1] >= clip.y0)
+        seen &= px[:, 1] <= clip.y1
+        under = seen & (px[:, 0] > box.x0) & (px[:, 0] < box.x1) & (px[:, 1] > box.y0)
+        under &= px[:, 1] < box.y1
+        assert not under.any(), f"legend of {ax.get_title()!r} covers {line.get_label()!r}"
 
 
 def _no_overlap(legend: Any, others: list[Any], renderer: Any) -> None:
@@ -230,9 +318,21 @@ def test_arm_run_figures(which: str, request) -> None:
     names = run["setup"].system.state_names()
     assert _legend_texts(joints[1]) == names  # one legend, one entry per joint
 
-    path = figures["task_path"].axes[0]
+    task_path = figures["task_path"]
+    path = task_path.axes[0]
     assert (path.get_xlabel(), path.get_ylabel()) == ("x [m]", "y [m]")
-    assert set(_legend_texts(path)) == {"without CBF", "with CBF", "start", "targets"}
+    legend = path.get_legend() or task_path.legends[0]
+    texts = {t.get_text() for t in legend.get_texts()}
+    assert texts == {"without CBF", "with CBF", "start", "targets"}
+    views = [(ax.get_xlabel(), ax.get_ylabel()) for ax in task_path.axes]
+    if which == "panda":  # a spatial task: its vertical motion in two more views
+        assert views == [("x [m]", "y [m]"), ("x [m]", "z [m]"), ("y [m]", "z [m]")]
+    else:
+        assert views == [("x [m]", "y [m]")]
+    for ax in task_path.axes:  # both runs in every view, in the runs' styles
+        styles = {ln.get_label(): (ln.get_color(), ln.get_linestyle()) for ln in ax.lines}
+        assert styles["without CBF"] == ("tab:red", "--")
+        assert styles["with CBF"] == ("tab:blue", "-")
 
     sigma, *groups = figures["barriers"].axes
     assert sigma.get_ylabel().startswith("sigma_min(phi) [m/rad")
@@ -282,15 +382,27 @@ def test_needle_run_figures(needle) -> None:
 
     signals = needle_signals_figure(nominal, filtered, map_threshold(scn), 4.0)
     check_figure(signals)
-    assert signals.axes[3].get_ylabel() == "sigma_min(V) [(m/s)/A]"
+    assert signals.axes[-1].get_ylabel() == "sigma_min(V) [(m/s)/A]"
     run_colours = {"tab:red", "tab:blue"}
-    coils = [ln for ln in signals.axes[0].lines if ln.get_label().startswith("coil")]
-    assert len(coils) == 4 and not {ln.get_color() for ln in coils} & run_colours
+    for ax in signals.axes[1:3]:  # each run's coil currents, titled by the run
+        coils = [ln for ln in ax.lines if ln.get_label().startswith("coil")]
+        assert len(coils) == 4 and not {ln.get_color() for ln in coils} & run_colours
+    assert [ax.get_title() for ax in signals.axes[1:3]] == [
+        "coil currents, without CBF",
+        "coil currents, with CBF",
+    ]
 
     points = scn.controller.reference.build().sample()
-    snapshots = snapshots_figure(filtered, points, scn.system.workspace_radius)
+    snapshots = snapshots_figure(filtered, points, scn.system.workspace_radius, nominal=nominal)
     check_figure(snapshots)
-    assert "start" in [t.get_text() for t in snapshots.legends[0].get_texts()]
+    texts = [t.get_text() for t in snapshots.legends[0].get_texts()]
+    assert {"start", "needle and path, without CBF", "needle and path, with CBF"} <= set(texts)
+
+    both = singular_map_figure(scenario_singular_map(scn), filtered.x, nominal=nominal.x)
+    check_figure(both)
+    ax3 = both.axes[0]
+    paths = {ln.get_label(): (ln.get_color(), ln.get_linestyle()) for ln in ax3.lines}
+    assert paths == {"without CBF": ("tab:red", "--"), "with CBF": ("tab:blue", "-")}
 
     smap = scenario_singular_map(scn)
     trajectory = singular_map_figure(smap, filtered.x, filtered.t)

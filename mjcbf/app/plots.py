@@ -28,6 +28,8 @@ if TYPE_CHECKING:
     from mjcbf.scenario.build import Setup
     from mjcbf.scenario.model import Scenario
 
+#: font size [pt] of the names written beside lines
+NAME_SIZE = 7
 #: line style of each run, the same in every figure
 RUN_STYLES: dict[str, dict[str, Any]] = {
     "without CBF": {"color": "tab:red", "ls": "--", "lw": 1.3},
@@ -78,7 +80,8 @@ def joints_figure(
     units: SignalUnits | None = None,
 ) -> Figure:
     """Like the paper's Fig. 2: joint angles and velocities, without the barrier beside with it
-    (one colour per joint in every panel)."""
+    (one colour per joint in every panel; the run without the barrier dashed, as everywhere),
+    each column titled by its run."""
     runs = runs_of(nominal, filtered)
     fig, axes = new_figure(
         2, len(runs), figsize=(5.4 * len(runs) + 1.2, 6), sharex=True, squeeze=False
@@ -89,11 +92,12 @@ def joints_figure(
     for col, (title, r) in enumerate(runs):
         names = joint_names or [f"q{j + 1}" for j in range(r.x.shape[1])]
         top, bottom = axes[0, col], axes[1, col]
+        ls = RUN_STYLES[title]["ls"]
         for j, name in enumerate(names):
             colour = f"C{j % 10}"
-            top.plot(r.t, r.x[:, j], color=colour, lw=1.3, label=name)
-            bottom.plot(r.t, r.u[:, j], color=colour, lw=1.3)
-        top.set_title(title)
+            top.plot(r.t, r.x[:, j], color=colour, ls=ls, lw=1.3, label=name)
+            bottom.plot(r.t, r.u[:, j], color=colour, ls=ls, lw=1.3)
+        top.set_title(title + (" (dashed)" if ls == "--" else " (solid)"))
         top.set_ylabel(axis_label(what, state_unit))
         bottom.set_ylabel(
             axis_label("velocity u" if units is None else "joint velocity u", input_unit)
@@ -175,7 +179,8 @@ def barriers_figure(
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
-        add_legend(ax, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        named = any(t.get_position()[0] > 1.0 for t in ax.texts)  # names right of the axes
+        add_legend(ax, loc="upper left", bbox_to_anchor=(1.1 if named else 1.01, 1.0))
     return fig
 
 
@@ -205,21 +210,23 @@ def _eigenvalue_panel(
 
 
 def _name_rows(ax: Axes, run: tuple[str, Rollout], rows: slice, offset: float) -> None:
-    """Each row's name at the right end of its line (of ``run``), inside the axes, moved
-    apart where lines end close together."""
+    """Each row's name just right of the axes at the height where its line (of ``run``) ends,
+    moved apart by a line of text where lines end close together (off the data; the panel's
+    legend sits to the right of the names)."""
     title, r = run
     ends = np.maximum(r.h[-1, rows] + offset, 1e-16)
     lo, hi = np.log10(ax.get_ylim())  # autoscaled now; kept, so the names stay where put
     ax.set_ylim(10**lo, 10**hi)
-    frac = (np.log10(ends) - lo) / (hi - lo)
-    gap = 0.07  # [axes fraction] a line of small text
+    frac = np.clip((np.log10(ends) - lo) / (hi - lo), 0.0, 1.0)
+    height_pt = ax.figure.get_size_inches()[1] * 72 * ax.get_position().height
+    gap = NAME_SIZE * 1.35 / max(height_pt, 1.0)  # [axes fraction] a line of small text
     placed, order = frac.copy(), np.argsort(frac)
     for below, above in zip(order[:-1], order[1:], strict=True):
         placed[above] = max(placed[above], placed[below] + gap)
-    shift = max(0.0, placed.max() - 0.97) if placed.size else 0.0
-    for name, y in zip(r.barrier_labels[rows], placed - shift, strict=True):
-        ax.text(0.99, y + 0.01, name, transform=ax.transAxes, ha="right", va="bottom",
-                fontsize=7, color=RUN_STYLES[title]["color"])  # fmt: skip
+    placed -= max(0.0, placed.max() - 1.0) if placed.size else 0.0
+    for name, y in zip(r.barrier_labels[rows], placed, strict=True):
+        ax.text(1.01, y, name, transform=ax.transAxes, ha="left", va="center", clip_on=False,
+                fontsize=NAME_SIZE, color=RUN_STYLES[title]["color"])  # fmt: skip
 
 
 def _smallest_row_panel(
@@ -274,27 +281,44 @@ def task_path_figure(
     units: SignalUnits | None = None,
     position_rows: Sequence[int] = (),
 ) -> Figure:
-    """The task-space path of both runs in two task components (the first two position rows
-    where there are two, else the first two rows), with its start and the targets."""
+    """The task-space path of both runs, with its start and the targets: one view of the first
+    two position rows (the first two rows where there are no position rows), or three views
+    (x-y, x-z, y-z) where three rows are positions, so a spatial arm's vertical motion shows.
+    The legend sits beside the views, off the data."""
     runs = runs_of(nominal, filtered)
     d = runs[0][1].z.shape[1] if runs else 2
-    i, j = list(position_rows)[:2] if len(position_rows) >= 2 else (0, min(1, d - 1))
+    rows = list(position_rows)
+    if len(rows) >= 3:
+        views = [(rows[0], rows[1]), (rows[0], rows[2]), (rows[1], rows[2])]
+    elif len(rows) == 2:
+        views = [(rows[0], rows[1])]
+    else:
+        views = [(0, min(1, d - 1))]
     names = names or [f"z{k + 1}" for k in range(d)]
-    fig, ax = new_figure(figsize=(6.5, 6))
-    for title, r in runs:
-        ax.plot(r.z[:, i], r.z[:, j], **RUN_STYLES[title], label=title)
-    if runs and runs[0][1].steps:
-        z0 = runs[0][1].z[0]
-        ax.plot(z0[i], z0[j], "o", color="k", ms=7, zorder=5, label="start")
-    if targets is not None and len(targets):
-        ax.plot(targets[:, i], targets[:, j], "*", color="tab:green", ms=13, mec="k", mew=0.6,
-                label="targets")  # fmt: skip
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel(axis_label(names[i], units.task[i] if units else None))
-    ax.set_ylabel(axis_label(names[j], units.task[j] if units else None))
-    ax.set_title("task-space path", fontsize=10)
-    ax.grid(alpha=0.3)
-    add_legend(ax)
+    size = (6.5, 5.2) if len(views) == 1 else (4.6 * len(views) + 0.4, 4.8)
+    fig, axes = new_figure(1, len(views), figsize=size, squeeze=False)
+    for ax, (i, j) in zip(axes[0], views, strict=True):
+        for title, r in runs:
+            ax.plot(r.z[:, i], r.z[:, j], **RUN_STYLES[title], label=title)
+        if runs and runs[0][1].steps:
+            z0 = runs[0][1].z[0]
+            ax.plot(z0[i], z0[j], "o", color="k", ms=6, zorder=7, label="start")
+        if targets is not None and len(targets):
+            ax.plot(targets[:, i], targets[:, j], "*", color="tab:green", ms=13, mec="k",
+                    mew=0.6, zorder=6, label="targets")  # fmt: skip
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(axis_label(names[i], units.task[i] if units else None))
+        ax.set_ylabel(axis_label(names[j], units.task[j] if units else None))
+        ax.set_title(f"task-space path, {names[i]}-{names[j]}", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.margins(0.08)
+    first = axes[0, 0]
+    handles, labels = first.get_legend_handles_labels()
+    if labels:
+        if len(views) == 1:
+            first.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        else:
+            fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
     return fig
 
 

@@ -6,7 +6,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -53,6 +53,17 @@ def _integer_counts(ax: Axes) -> None:
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
 
 
+def _plain_log_ticks(axis: Any) -> None:
+    """Log-axis ticks at 1, 2 and 5 per decade written as plain numbers, minor ticks unlabelled:
+    matplotlib labels minor ticks where the range spans less than a decade, and their labels
+    run into each other."""
+    from matplotlib.ticker import LogLocator, NullFormatter, StrMethodFormatter
+
+    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(StrMethodFormatter("{x:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def sweep_figures(
     sweep: Sweep, columns: list[str], rows: list[dict], units: SweepUnits | None = None
 ) -> dict[str, Figure]:
@@ -78,6 +89,7 @@ def sweep_figures(
             if s.max() > s.min() * (1 + 1e-6):  # log bins need distinct ends
                 ax.hist(s, bins=np.geomspace(s.min(), s.max(), 30), color=WITH)
                 ax.set_xscale("log")
+                _plain_log_ticks(ax.xaxis)
             else:  # one value (to 1e-6): one bar around it
                 ax.hist(s, bins=1, range=(0.5 * s.min(), 1.5 * s.min()), color=WITH)
             ax.set_xlabel("spike ratio [1]: peak |u| without / with the barrier")

@@ -61,9 +61,19 @@ class NeedlePresenter(Presenter):
         assert shown is not None
         path_points = scn.controller.reference.build().sample()
         threshold = map_threshold(scn)
-        plot_snapshots(shown, path_points, out_dir / "snapshots.png", scn.system.workspace_radius)
+        beside = nominal if filtered is not None else None  # both runs where there are two
+        radius = scn.system.workspace_radius
+        label = "with CBF" if filtered is not None else "without CBF"
+        plot_snapshots(
+            shown, path_points, out_dir / "snapshots.png", radius, nominal=beside, label=label
+        )
         plot_singular_map(
-            scenario_singular_map(scn), out_dir / "trajectory_3d.png", shown.x, times=shown.t
+            scenario_singular_map(scn),
+            out_dir / "trajectory_3d.png",
+            shown.x,
+            times=shown.t,
+            nominal=None if beside is None else beside.x,
+            label=label,
         )
         plot_needle_signals(nominal, filtered, out_dir / "signals.png", threshold, _limit(scn))
         plot_barriers(

@@ -37,15 +37,27 @@ def _segment(pose: np.ndarray, half: float = NEEDLE_HALF_LENGTH) -> np.ndarray:
     return np.array([[x, y] - d, [x, y] + d])
 
 
-def snapshots_figure(r: Rollout, path_points: np.ndarray, radius: float, n: int = 6) -> Figure:
-    """Like the paper's Fig. 5: snapshots of the needle (dark) over its reference ghost (grey);
-    ``radius`` [m] of the dish, ``path_points`` (P, 2+) [m]."""
+def snapshots_figure(
+    r: Rollout,
+    path_points: np.ndarray,
+    radius: float,
+    n: int = 6,
+    nominal: Rollout | None = None,
+    label: str = "with CBF",
+) -> Figure:
+    """Like the paper's Fig. 5: snapshots of the needle over its reference ghost (grey);
+    ``radius`` [m] of the dish, ``path_points`` (P, 2+) [m]. ``r`` is the run ``label``
+    ("with CBF" or "without CBF", drawn in its style); with ``nominal`` (the run without the
+    barrier) both runs are drawn at the same instants. The title says what is shown."""
     times = np.linspace(0, r.steps - 1, n + 2).astype(int)[1:-1]
     # Show the moment of largest tilt (where the barrier acts) in place of its nearest snapshot.
     tilt = np.abs(wrap_angle(r.z[:, 2] - r.z_ref[:, 2]))
     peak = int(np.argmax(tilt))
     times[int(np.argmin(np.abs(times - peak)))] = peak
     times = np.unique(times)
+    runs: list[tuple[str, Rollout]] = [(label, r)]
+    if nominal is not None and nominal.steps:
+        runs.insert(0, ("without CBF", nominal))
     cols = 3
     rows = int(np.ceil(n / cols))
     fig, axes = new_figure(rows, cols, figsize=(4 * cols, 4 * rows + 0.6), squeeze=False)
@@ -53,26 +65,33 @@ def snapshots_figure(r: Rollout, path_points: np.ndarray, radius: float, n: int 
     mm = 1e3
     for k, (ax, idx, letter) in enumerate(zip(axes.ravel(), times, "abcdefghij", strict=False)):
 
-        def label(text: str, first: bool = k == 0) -> str | None:
+        def once(text: str, first: bool = k == 0) -> str | None:
             return text if first else None  # one legend for all panels
 
         ax.plot(mm * radius * np.cos(circle), mm * radius * np.sin(circle), "k-", lw=0.6,
-                label=label("dish"))  # fmt: skip
-        ax.axhline(0.0, color="#c66", lw=3, alpha=0.4, label=label("incision"))
-        ax.plot(mm * path_points[:, 0], mm * path_points[:, 1], "-", color="tab:blue", lw=1,
-                alpha=0.6, label=label("reference path"))  # fmt: skip
-        ax.plot(mm * r.z[: idx + 1, 0], mm * r.z[: idx + 1, 1], "-", color="tab:orange", lw=1,
-                label=label("travelled"))  # fmt: skip
+                label=once("dish"))  # fmt: skip
+        ax.axhline(0.0, color="#c66", lw=3, alpha=0.4, label=once("incision"))
+        ax.plot(mm * path_points[:, 0], mm * path_points[:, 1], "-", color="0.45", lw=1,
+                alpha=0.6, label=once("reference path"))  # fmt: skip
         ax.plot(mm * path_points[0, 0], mm * path_points[0, 1], "o", color="k", ms=5,
-                label=label("start"))  # fmt: skip
-        ghost, needle = _segment(r.z_ref[idx]) * mm, _segment(r.z[idx]) * mm
+                label=once("start"))  # fmt: skip
+        ghost = _segment(r.z_ref[idx]) * mm
         ax.plot(ghost[:, 0], ghost[:, 1], "-", color="0.6", lw=5, alpha=0.6,
-                label=label("reference pose"))  # fmt: skip
-        ax.plot(needle[:, 0], needle[:, 1], "-", color="0.15", lw=3, label=label("needle"))
-        ax.plot(needle[1, 0], needle[1, 1], "o", color="#c22", ms=4,
-                label=label("needle tip (theta direction)"))  # fmt: skip
-        err = np.degrees(wrap_angle(r.z[idx, 2] - r.z_ref[idx, 2]))
-        ax.set_title(f"{letter}) t = {r.t[idx]:.1f} s, tilt {err:+.0f} deg", fontsize=9)
+                label=once("reference pose"))  # fmt: skip
+        tilts = []
+        for title, run in runs:
+            j = min(int(idx), run.steps - 1)
+            style = RUN_STYLES[title]
+            z = 3 if title == "without CBF" else 2  # dashed over solid: both show where equal
+            ax.plot(mm * run.z[: j + 1, 0], mm * run.z[: j + 1, 1], color=style["color"],
+                    ls=style["ls"], lw=0.9, alpha=0.8, zorder=z)  # fmt: skip
+            needle = _segment(run.z[j]) * mm
+            ax.plot(needle[:, 0], needle[:, 1], color=style["color"], ls=style["ls"],
+                    lw=2.6, zorder=z, label=once(f"needle and path, {title}"))  # fmt: skip
+            ax.plot(needle[1, 0], needle[1, 1], "o", color=style["color"], ms=4, zorder=z)
+            tilts.append(np.degrees(wrap_angle(run.z[j, 2] - run.z_ref[j, 2])))
+        what = ", ".join(f"{t:+.0f}" for t in tilts)
+        ax.set_title(f"{letter}) t = {r.t[idx]:.1f} s, tilt {what} deg", fontsize=9)
         ax.set_aspect("equal")
         ax.set_xlim(-radius * mm, radius * mm)
         ax.set_ylim(-radius * mm, radius * mm)
@@ -82,14 +101,25 @@ def snapshots_figure(r: Rollout, path_points: np.ndarray, radius: float, n: int 
         ax.axis("off")
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)
+    if len(runs) == 1:
+        fig.suptitle(f"the needle {label} (dot: its tip, the theta direction)", fontsize=10)
+    else:
+        fig.suptitle("the needle without CBF (dashed) and with CBF (solid), at the same "
+                     "instants; tilt without, with (dot: the tip)", fontsize=10)  # fmt: skip
     return fig
 
 
 def plot_snapshots(
-    r: Rollout, path_points: np.ndarray, out: Path, radius: float, n: int = 6
+    r: Rollout,
+    path_points: np.ndarray,
+    out: Path,
+    radius: float,
+    n: int = 6,
+    nominal: Rollout | None = None,
+    label: str = "with CBF",
 ) -> None:
     """Write :func:`snapshots_figure` to ``out``."""
-    save_figure(snapshots_figure(r, path_points, radius, n), out)
+    save_figure(snapshots_figure(r, path_points, radius, n, nominal, label), out)
 
 
 def needle_signals_figure(
@@ -98,31 +128,44 @@ def needle_signals_figure(
     threshold: float,
     current_limit: float | None,
 ) -> Figure:
-    """Coil currents (of the filtered run, else the nominal one), position and orientation
-    errors, and sigma_min over time, both runs; ``threshold`` of the map [(m/s)/A]."""
+    """Both runs over time: the largest coil current |I| (log axis), each run's coil currents
+    in its own panel (titled by the run, on one current axis), position and orientation errors,
+    and sigma_min; ``threshold`` of the map [(m/s)/A], ``current_limit`` [A]."""
     runs = runs_of(nominal, filtered)
-    fig, axes = new_figure(4, 1, figsize=(10, 10), sharex=True)
+    fig, axes = new_figure(4 + len(runs), 1, figsize=(10, 3.0 + 2.1 * (4 + len(runs))), sharex=True)
+    peak_ax, coil_axes, (pos_ax, ori_ax, sig_ax) = axes[0], axes[1 : 1 + len(runs)], axes[-3:]
     for title, r in runs:
         e = r.z_ref - r.z
         style = RUN_STYLES[title]
-        axes[1].plot(r.t, 1e3 * np.hypot(e[:, 0], e[:, 1]), **style, label=title)
-        axes[2].plot(r.t, wrap_angle(e[:, 2]), **style, label=title)
-        axes[3].semilogy(r.t, np.maximum(r.sigma_min, 1e-12), **style, label=title)
-    shown_title, shown = runs[-1]
-    for c in range(shown.u.shape[1]):
-        colour = COIL_COLOURS[c % len(COIL_COLOURS)]
-        axes[0].plot(shown.t, shown.u[:, c], color=colour, lw=1.2, label=f"coil {c}")
+        peak = np.abs(r.u).max(axis=1) if r.u.size else np.zeros(r.steps)
+        peak_ax.semilogy(r.t, np.maximum(peak, 1e-6), **style,
+                         label=f"{title}: max {peak.max(initial=0.0):.3g} A")  # fmt: skip
+        pos_ax.plot(r.t, 1e3 * np.hypot(e[:, 0], e[:, 1]), **style, label=title)
+        ori_ax.plot(r.t, wrap_angle(e[:, 2]), **style, label=title)
+        sig_ax.semilogy(r.t, np.maximum(r.sigma_min, 1e-12), **style, label=title)
     if current_limit is not None:
-        for s in (-1, 1):
-            axes[0].axhline(s * current_limit, color="k", lw=0.8, ls=":",
-                            label=f"limit +-{current_limit:g} A" if s > 0 else None)  # fmt: skip
-    axes[0].set_title(f"coil currents, {shown_title}", fontsize=10)
-    axes[0].set_ylabel("current [A]")
-    axes[1].set_ylabel("position error [mm]")
-    axes[2].set_ylabel("orientation error [rad]")
-    axes[3].axhline(threshold, color="k", lw=0.9, ls=":", label=f"map threshold = {threshold:g}")
-    axes[3].set_ylabel(f"sigma_min(V) [{SIGMA_UNIT}]")
-    axes[3].set_xlabel("time [s]")
+        peak_ax.axhline(current_limit, color="k", lw=0.8, ls=":",
+                        label=f"limit {current_limit:g} A")  # fmt: skip
+    peak_ax.set_title("largest coil current", fontsize=10)
+    peak_ax.set_ylabel("max_c |I_c| [A]")
+    top = max((float(np.abs(r.u).max()) for _, r in runs if r.u.size), default=1.0)
+    for ax, (title, r) in zip(coil_axes, runs, strict=True):
+        for c in range(r.u.shape[1]):
+            colour = COIL_COLOURS[c % len(COIL_COLOURS)]
+            ax.plot(r.t, r.u[:, c], color=colour, ls=RUN_STYLES[title]["ls"], lw=1.2,
+                    label=f"coil {c}")  # fmt: skip
+        if current_limit is not None:
+            for s in (-1, 1):
+                ax.axhline(s * current_limit, color="k", lw=0.8, ls=":",
+                           label=f"limit +-{current_limit:g} A" if s > 0 else None)  # fmt: skip
+        ax.set_ylim(-1.08 * top, 1.08 * top)  # one current axis for both runs
+        ax.set_title(f"coil currents, {title}", fontsize=10)
+        ax.set_ylabel("current [A]")
+    pos_ax.set_ylabel("position error [mm]")
+    ori_ax.set_ylabel("orientation error [rad]")
+    sig_ax.axhline(threshold, color="k", lw=0.9, ls=":", label=f"map threshold = {threshold:g}")
+    sig_ax.set_ylabel(f"sigma_min(V) [{SIGMA_UNIT}]")
+    sig_ax.set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
         add_legend(ax, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -141,18 +184,55 @@ def plot_needle_signals(
 
 
 def singular_map_figure(
-    smap: SingularMap, trajectory: ArrayLike | None = None, times: ArrayLike | None = None
+    smap: SingularMap,
+    trajectory: ArrayLike | None = None,
+    times: ArrayLike | None = None,
+    nominal: ArrayLike | None = None,
+    label: str | None = None,
 ) -> Figure:
     """3-D scatter of the map (x, y [mm], theta [rad]) like the paper's Fig. 4 and 6.
 
     Alone, the map's points are coloured by sigma_min (its colour bar). With ``trajectory``
     (T, 3) of poses, its theta wrapped into [0, pi) like the map, the map's points are one
     colour and the path is coloured by ``times`` (T,) [s] (default: the sample index), with
-    its start and end marked: one colour bar either way.
+    its start and end marked: one colour bar either way. With ``nominal`` too (the run
+    without the barrier), both paths are drawn as lines in the runs' styles (without CBF
+    dashed red, ``trajectory`` with CBF solid blue) and there is no colour bar. ``label``
+    names the run of a lone ``trajectory`` in the title.
     """
     fig, ax = new_figure(figsize=(8.0, 7.0), subplot_kw={"projection": "3d"})
-    draw_singular_map(fig, ax, smap, trajectory, times)
+    if nominal is not None and trajectory is not None:
+        draw_singular_map(fig, ax, smap, None, None, colorbar=False)
+        _draw_paths(ax, [("without CBF", nominal), ("with CBF", trajectory)])
+        ax.set_title(f"the paths over the singular map ({ax.get_title().split('(')[-1]}",
+                     fontsize=10)  # fmt: skip
+    else:
+        draw_singular_map(fig, ax, smap, trajectory, times)
+        if trajectory is not None and label:
+            ax.set_title(ax.get_title().replace("the path", f"the path {label}"), fontsize=10)
     return fig
+
+
+def _draw_paths(ax: Any, paths: list[tuple[str, ArrayLike]]) -> None:
+    """Poses (T, 3) as lines in the runs' styles, theta wrapped into [0, pi) (the line broken
+    where it wraps), each with its end marked; the start marked once."""
+    for title, poses in paths:
+        traj = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        if not len(traj):
+            continue
+        theta = np.mod(traj[:, 2], np.pi)
+        x, y, th = traj[:, 0] * 1e3, traj[:, 1] * 1e3, theta.copy()
+        jumps = np.flatnonzero(np.abs(np.diff(theta)) > np.pi / 2) + 1
+        x, y, th = (np.insert(v, jumps, np.nan) for v in (x, y, th))
+        style = RUN_STYLES[title]
+        ax.plot(x, y, th, **style, label=title)
+        ax.scatter(x[-1], y[-1], th[-1], color=style["color"], s=60, marker="X",
+                   depthshade=False, label=f"end, {title}")  # fmt: skip
+    first = np.asarray(paths[0][1], dtype=np.float64).reshape(-1, 3)
+    if len(first):
+        ax.scatter(first[0, 0] * 1e3, first[0, 1] * 1e3, np.mod(first[0, 2], np.pi), color="k",
+                   s=60, marker="o", depthshade=False, label="start")  # fmt: skip
+    add_legend(ax, loc="upper left")
 
 
 def singular_maps_figure(maps: list[tuple[str, SingularMap]]) -> Figure:
@@ -174,8 +254,10 @@ def draw_singular_map(
     smap: SingularMap,
     trajectory: ArrayLike | None = None,
     times: ArrayLike | None = None,
+    colorbar: bool = True,
 ) -> None:
-    """Draw :func:`singular_map_figure`'s scatter into the 3-D axes ``ax`` of ``fig``."""
+    """Draw :func:`singular_map_figure`'s scatter into the 3-D axes ``ax`` of ``fig``
+    (``colorbar=False``: the map's points in one colour, for paths drawn over it)."""
     from matplotlib import colormaps
     from matplotlib.colors import ListedColormap
 
@@ -186,7 +268,12 @@ def draw_singular_map(
         pick.sort()
         points, sigma = points[pick], sigma[pick]
     set_label = f"singular set: sigma_min < {smap.threshold:.3g} {SIGMA_UNIT}"
-    if trajectory is None:
+    if trajectory is None and not colorbar:
+        if points.shape[0]:
+            ax.scatter(points[:, 0] * 1e3, points[:, 1] * 1e3, points[:, 2], color="teal",
+                       s=8.0, alpha=0.75, linewidths=0, depthshade=False,
+                       label=set_label)  # fmt: skip
+    elif trajectory is None:
         if points.shape[0]:
             # viridis without its pale yellow end: every point stands out on white
             cmap = ListedColormap(colormaps["viridis"](np.linspace(0.0, 0.8, 256)))
@@ -221,7 +308,7 @@ def draw_singular_map(
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("theta [rad]")
     ax.set_box_aspect(None, zoom=0.88)  # room for the z label inside the figure
-    what = set_label if trajectory is None else "the path over the singular map"
+    what = set_label if trajectory is None and colorbar else "the path over the singular map"
     ax.set_title(f"{what} ({points.shape[0]} map points shown)", fontsize=10)
 
 
@@ -230,14 +317,17 @@ def plot_singular_map(
     path: str | os.PathLike[str],
     trajectory: ArrayLike | None = None,
     times: ArrayLike | None = None,
+    nominal: ArrayLike | None = None,
+    label: str | None = None,
 ) -> Path:
     """Write the 3-D scatter of the map as PNG (singular_map_figure: x, y [mm], theta [rad];
-    the map coloured by sigma_min, or ``trajectory`` (T, 3) coloured by
-    ``times`` [s] over it). More than 20k map points are subsampled (deterministically)."""
+    the map coloured by sigma_min, or ``trajectory`` (T, 3) coloured by ``times`` [s] over
+    it, or both runs' paths with ``nominal``). More than 20k map points are subsampled
+    (deterministically)."""
     from mjcbf.app.plots import save_figure
 
     target = Path(path)
-    save_figure(singular_map_figure(smap, trajectory, times), target)
+    save_figure(singular_map_figure(smap, trajectory, times, nominal, label), target)
     return target
 
 

@@ -2,8 +2,9 @@
 and the needle's trail, the incision, a scale bar, and the slice of the singular set at the
 needle's current orientation shaded on the dish (it turns with the needle: the viewer sees the
 needle steer around it). The four coils sit far outside the dish; each is drawn at the frame's
-edge in its direction, coloured on the run's own current range (diverging: red +, blue -) with
-a colour bar, and its current written beside it. The nominal run and the filtered one side by
+edge in its direction, coloured on one current scale shared by both panels (diverging: red +,
+blue -; the largest |current| of either run) with a colour bar, and its current written beside
+it: the same current has the same colour in both runs. The nominal run and the filtered one side by
 side on one time base, or one run alone."""
 
 from __future__ import annotations
@@ -73,6 +74,12 @@ class SingularSlices:
         return np.concatenate([corners, z], axis=2)
 
 
+def shared_current_scale(runs: list[Rollout]) -> float:
+    """The half-range I [A] of the coils' colour scale [-I, I]: the largest |current| of any
+    of ``runs``, so both panels of a video colour a current alike."""
+    return max([float(np.abs(r.u).max()) for r in runs if r.steps and r.u.size] + [1e-9])
+
+
 def render_needle_video(
     scn: Scenario,
     system: MagneticNeedle,
@@ -92,10 +99,10 @@ def render_needle_video(
     slices = SingularSlices(system, radius, threshold)
     model = system.model
     base_rgba = model.geom_rgba.copy()
-    # each run's coils on its own current range: the nominal run's spikes would wash out the
-    # filtered run's colours
+    current = shared_current_scale([r for r, _ in runs])
     panels = [
-        _panel(scn, system, r, cbf, path_points, slices, threshold, base_rgba) for r, cbf in runs
+        _panel(scn, system, r, cbf, path_points, slices, threshold, base_rgba, current)
+        for r, cbf in runs
     ]
     try:
         return render_panels(
@@ -121,9 +128,9 @@ def _panel(
     slices: SingularSlices,
     threshold: float,
     base_rgba: np.ndarray,
+    current: float,
 ) -> Panel:
     model = system.model
-    current = max(float(np.abs(run.u).max()) if run.steps else 0.0, 1e-9)  # [A]
     ghost = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "ghost")
     mocap = int(model.body_mocapid[ghost]) if ghost >= 0 else -1
     radius = float(scn.system.workspace_radius)
@@ -162,7 +169,7 @@ def _panel(
         canvas.text_block(m, m, [(label, color), (f"t = {run.t[sample]:5.2f} s", WHITE)])
         ok = sigma >= threshold
         lines: list[tuple[str, Any]] = [
-            (f"sigma_min {sigma:.3g} m/s/A (threshold {threshold:.3g})", GOOD if ok else BAD)
+            (f"sigma_min {sigma:.3g} (m/s)/A (threshold {threshold:.3g})", GOOD if ok else BAD)
         ]
         if run.h.shape[1]:
             least = float(np.min(run.h[sample]))
