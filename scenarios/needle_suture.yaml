@@ -47,7 +47,7 @@ barrier:
     nx: 61                  # grid over the workspace disk x [-R, R]
     ny: 61
     ntheta: 60              # theta in [0, pi): the singular set is pi-periodic
-    threshold: 1.0e-3       # [m/s per A] sigma_min of the velocity map under which a pose is singular
+    threshold: 1.0e-3       # [(m/s)/A] sigma_min of the velocity map under which a pose is singular
   alpha: 0.05               # alpha-shape radius [unit-cube units]
   delta: 0.02               # minimum distance to an obstacle [unit-cube units]
   activation_distance: 0.06 # obstacles nearer than this give barrier rows [unit-cube units]
@@ -57,7 +57,7 @@ barrier:
 filter:
   solver: proxsuite
   weight: [1.0, 1.0, 1.0e-6]          # W on (xdot [m/s], ydot [m/s], thetadot [rad/s])
-  # Gamma [(m/s)^2 per A^2]: d < m needs it. It also sets the conditioning: at 1e-9 Q spanned
+  # Gamma [(m/s)^2/A^2]: d < m needs it. It also sets the conditioning: at 1e-9 Q spanned
   # 7 decades and ProxSuite missed the exact optimum by 5e-3 A along the flat direction.
   gamma_reg: [1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5]
   input_lower: [-4.0, -4.0, -4.0, -4.0]   # [A]

@@ -478,7 +478,7 @@ def test_needle_start_in_the_singular_set_warns() -> None:
     _, m, setup = simulate_scenario(scn, cbf=True)
     assert setup.warnings == [
         f"{NEEDLE}: system.initial_state: the initial state lies in the singular set (sigma_min "
-        "< 1e-12 < barrier.map.threshold 0.001 m/s per A): the distance barrier keeps the "
+        "< 1e-12 < barrier.map.threshold 0.001 (m/s)/A): the distance barrier keeps the "
         "needle off the set's surface but cannot drive it out from inside; start outside the "
         "set (metrics: min_sigma)"
     ]

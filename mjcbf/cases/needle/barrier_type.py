@@ -52,7 +52,7 @@ class SingularSetType(BarrierType):
         # inside, its gradient points deeper in, so the filter cannot drive the needle out.
         return (
             f"{scn.file}: system.initial_state: the initial state lies in the singular set "
-            f"({stated('sigma_min', sigma0)} < barrier.map.threshold {threshold:g} m/s per A): the "
+            f"({stated('sigma_min', sigma0)} < barrier.map.threshold {threshold:g} (m/s)/A): the "
             "distance barrier keeps the needle off the set's surface but cannot drive it out "
             "from inside; start outside the set (metrics: min_sigma)"
         )

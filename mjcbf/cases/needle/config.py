@@ -107,7 +107,7 @@ class MapConfig:
     nx: int
     ny: int
     ntheta: int
-    threshold: float  # sigma_min of the velocity map [m/s per A]
+    threshold: float  # sigma_min of the velocity map [(m/s)/A]
 
 
 @dataclass
@@ -356,7 +356,7 @@ def parse_singular_set(
         nx=ms.integer("nx", 121, min=3, max=2001),
         ny=ms.integer("ny", 121, min=3, max=2001),
         ntheta=ms.integer("ntheta", 90, min=3, max=2001),
-        threshold=ms.number("threshold", 1e-3, min=0, strict_min=True, unit="m/s per A"),
+        threshold=ms.number("threshold", 1e-3, min=0, strict_min=True, unit="(m/s)/A"),
     )
     ms.finish()
     cfg = SingularSetConfig(

@@ -77,7 +77,7 @@ def map_grid(scn: Scenario) -> MapGrid:
 
 
 def map_threshold(scn: Scenario) -> float:
-    """sigma_min under which a pose is singular [m/s per A]."""
+    """sigma_min under which a pose is singular [(m/s)/A]."""
     mc = singular_set_config(scn).map
     assert mc is not None
     return mc.threshold
@@ -141,8 +141,8 @@ def scenario_obstacles(
     if key not in _OBSTACLES:
         if log is not None:
             print(
-                f"meshing the singular set: {len(smap.points)} map points, tiled over one "
-                f"theta period (alpha {alpha:g})",
+                f"meshing the singular set: {len(smap.points)} map points over one theta "
+                f"period (pi), tiled to three periods (alpha {alpha:g})",
                 file=log,
             )
         t0 = time.perf_counter()

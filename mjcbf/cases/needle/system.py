@@ -230,7 +230,7 @@ class MagneticNeedle(ControlAffineSystem):
             x: The pose (x [m], y [m], theta [rad]).
 
         Returns:
-            V [m/s per A, m/s per A, rad/s per A], shape (3, k), read-only (cached per
+            V [(m/s)/A, (m/s)/A, (rad/s)/A], shape (3, k), read-only (cached per
             state).
         """
         key = np.asarray(x, dtype=float).tobytes()
@@ -293,7 +293,7 @@ class MagneticNeedle(ControlAffineSystem):
         """The units of the signals, for figures.
 
         Returns:
-            Poses in m, m, rad; currents in A; sigma_min of V in m/s per A, the unit of the
+            Poses in m, m, rad; currents in A; sigma_min of V in (m/s)/A, the unit of the
             singular map's threshold (the README's numbers).
         """
         return SignalUnits(
