@@ -67,7 +67,7 @@ filter:
   # needed up to 18000 iterations (130 ms) per QP. Relaxed steps are counted in metrics.
   slack_penalty: 1.0e3
 video:
-  fps: 30
+  fps: 15                    # the needle moves 2 mm/s: 0.13 mm a frame; half the frames of 30
   width: 640
   height: 480
   quality: fast

@@ -181,7 +181,9 @@ def test_needle_video_from_above(tmp_path: Path) -> None:
     assert all(f.shape == (h, w, 3) for f in frames)
     f = frames[5]
     dish = (f.min(axis=-1) > 235).mean()
-    assert dish > 0.35  # the white dish fills the frame's height (its disk: ~50 % of the area)
+    # the white dish fills the frame's height (its disk: ~50 % of the area, less the shaded
+    # singular band and the 24-sided outline of the fast preset)
+    assert dish > 0.33
     dark = f.max(axis=-1) < 90  # the needle (dark steel) and the text boxes
     assert dark[h // 6 : -h // 6, w // 6 : -w // 6].mean() > 0.004  # the needle, mid-frame
     # coil indicators: a square at each edge's middle (about 1.3 % of the frame each), filled

@@ -66,6 +66,15 @@ def _context_classes() -> list[tuple[str, Any]]:
     return candidates
 
 
+_OPENED = [0]
+
+
+def opened_gl_contexts() -> int:
+    """How many GL contexts this process has opened: a process that holds (or held) one must
+    not fork renderers (the GL driver's state does not survive a fork)."""
+    return _OPENED[0]
+
+
 def open_render_context(model: mujoco.MjModel, width: int, height: int) -> tuple[Any, Any]:
     """A current offscreen GL context of at least width x height and MuJoCo's render context
     on it, from the first backend that works; VideoUnavailable naming why none did."""
@@ -111,6 +120,7 @@ def _first_context(
             warnings.simplefilter("always")
             ctx = None
             try:
+                _OPENED[0] += 1
                 ctx = cls(width, height)
                 ctx.make_current()
                 mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)

@@ -44,6 +44,16 @@ def text_box(text: str, size: int) -> tuple[int, int, int, int]:
     return int(x0), int(y0), int(x1), int(y1)
 
 
+@functools.lru_cache(maxsize=2048)
+def text_mask(text: str, size: int) -> tuple[Any, int, int]:
+    """``text`` in ``font(size)`` as a grey-level mask and its offset (x0, y0) [px] from the
+    drawing point: a label repeated every frame is rasterized once."""
+    x0, y0, x1, y1 = text_box(text, size)
+    mask = Image.new("L", (max(1, x1 - x0), max(1, y1 - y0)), 0)
+    ImageDraw.Draw(mask).text((-x0, -y0), text, font=font(size), fill=255)
+    return mask, x0, y0
+
+
 class Canvas:
     """Drawing on one RGB frame (H, W, 3) uint8, in place (``finish`` writes it back)."""
 
@@ -73,7 +83,6 @@ class Canvas:
         """Lines of text on a translucent box with its top-left corner at (x, y) [px] (its
         bottom-left corner for ``anchor="bottom"``); returns the box (x0, y0, x1, y1)."""
         px = self.px(size)
-        f = font(px)
         pad, gap = self.px(6), self.px(3)
         widths, heights = [], []
         for text, _ in lines:
@@ -88,8 +97,13 @@ class Canvas:
         self._drawn(*box, grow=2 + line_h)  # glyphs may reach past their bounding boxes
         self.draw.rectangle(box, fill=PANEL_BG)
         for k, (text, color) in enumerate(lines):
-            self.draw.text((x + pad, y + pad + k * (line_h + gap)), text, font=f, fill=color)
+            self._stamp(x + pad, y + pad + k * (line_h + gap), text, px, color)
         return box
+
+    def _stamp(self, x: float, y: float, text: str, px: int, color: Any) -> None:
+        """``text`` at (x, y) [px] in ``font(px)``, from its cached mask."""
+        mask, x0, y0 = text_mask(text, px)
+        self.draw.bitmap((int(round(x)) + x0, int(round(y)) + y0), mask, fill=tuple(color))
 
     def gauge(
         self,
@@ -101,18 +115,31 @@ class Canvas:
         threshold: float,
         top: float,
         label: str,
+        ticks: bool = True,
     ) -> None:
         """A horizontal bar of ``value`` on [0, top] with the ``threshold`` marked: green above
-        it, red below."""
-        self._drawn(x, y - self.px(17), x + w + self.px(120), y + h + self.px(3))
+        it, red below; with ``ticks``, its scale under it (0, the threshold, ``top``)."""
+        self._drawn(x, y - self.px(17), x + w + self.px(120), y + h + self.px(20))
         self.draw.rectangle((x, y, x + w, y + h), fill=(255, 255, 255, 40), outline=WHITE)
         frac = float(np.clip(value / top, 0.0, 1.0)) if top > 0 and np.isfinite(value) else 0.0
         color = GOOD if value >= threshold else BAD
         self.draw.rectangle((x, y, x + int(frac * w), y + h), fill=(*color, 230))
         tx = x + int(np.clip(threshold / top, 0.0, 1.0) * w) if top > 0 else x
         self.draw.line((tx, y - self.px(3), tx, y + h + self.px(3)), fill=WHITE, width=2)
-        f = font(self.px(13))
-        self.draw.text((x, y - self.px(17)), label, font=f, fill=WHITE)
+        self._stamp(x, y - self.px(17), label, self.px(13), WHITE)
+        if not ticks or top <= 0:
+            return
+        marks = [(0.0, "0"), (threshold, f"{threshold:.2g}"), (top, f"{top:.2g}")]
+        right_edge = -np.inf
+        for value_at, text in marks:
+            px = x + int(np.clip(value_at / top, 0.0, 1.0) * w)
+            x0, _, x1, _ = text_box(text, self.px(11))
+            left = min(max(px - (x1 - x0) // 2, x), x + w - (x1 - x0))
+            if left <= right_edge + self.px(4):  # would run into the previous number
+                continue
+            self.draw.line((px, y + h, px, y + h + self.px(4)), fill=WHITE, width=1)
+            self._stamp(left, y + h + self.px(5), text, self.px(11), WHITE)
+            right_edge = left + (x1 - x0)
 
     def colorbar(
         self, x: int, y: int, w: int, h: int, lo: float, hi: float, cmap: Any, label: str
@@ -124,10 +151,10 @@ class Canvas:
         for k, c in enumerate(colors):
             self.draw.line((x, y + k, x + w, y + k), fill=(*c.tolist(), 255))
         self.draw.rectangle((x, y, x + w, y + h), outline=WHITE)
-        f = font(self.px(12))
-        self.draw.text((x + w + self.px(4), y - self.px(6)), f"{hi:+.2f}", font=f, fill=WHITE)
-        self.draw.text((x + w + self.px(4), y + h - self.px(8)), f"{lo:+.2f}", font=f, fill=WHITE)
-        self.draw.text((x, y - self.px(22)), label, font=f, fill=WHITE)
+        px = self.px(12)
+        self._stamp(x + w + self.px(4), y - self.px(6), f"{hi:+.2f}", px, WHITE)
+        self._stamp(x + w + self.px(4), y + h - self.px(8), f"{lo:+.2f}", px, WHITE)
+        self._stamp(x, y - self.px(22), label, px, WHITE)
 
     def polygon(self, points: np.ndarray, fill: tuple[int, int, int, int]) -> None:
         pts = np.asarray(points, dtype=float)
@@ -147,10 +174,10 @@ class Canvas:
         self.draw.line(list(points), fill=fill, width=width)
 
     def text(self, xy: tuple[float, float], text: str, size: int = 13, fill: Any = WHITE) -> None:
-        f = font(self.px(size))
-        x0, y0, x1, y1 = self.draw.textbbox(xy, text, font=f)
-        self._drawn(x0, y0, x1, y1, grow=2 + self.px(size))
-        self.draw.text(xy, text, font=f, fill=fill)
+        px = self.px(size)
+        x0, y0, x1, y1 = text_box(text, px)
+        self._drawn(xy[0] + x0, xy[1] + y0, xy[0] + x1, xy[1] + y1, grow=2 + px)
+        self._stamp(xy[0], xy[1], text, px, fill)
 
     def shade(self, mask: np.ndarray, color: RGB, alpha: int) -> None:
         """Tint the pixels where ``mask`` (H, W) is true."""

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 import mujoco
 import numpy as np
 
-from mjcbf.app.gl import OffscreenRenderer
+from mjcbf.app.gl import OffscreenRenderer, opened_gl_contexts
 from mjcbf.app.overlay import Canvas
 from mjcbf.exceptions import VideoUnavailable
 from mjcbf.sim.progress import text_progress
@@ -206,33 +206,56 @@ class Panel:
 
 
 def fit_free_camera(
-    model: mujoco.MjModel, samples: list[np.ndarray], cam: mujoco.MjvCamera, margin: float = 1.15
+    model: mujoco.MjModel,
+    samples: list[np.ndarray],
+    cam: mujoco.MjvCamera,
+    margin: float = 1.08,
+    aspect: float = 4 / 3,
 ) -> None:
-    """Point the free camera ``cam`` at the moving bodies of ``samples`` (qpos rows): it looks
-    at the centre of everything they sweep, from far enough that it fills the frame; straight
-    down when the motion is planar in x-y (a planar arm), else from 30 degrees above."""
+    """Point the free camera ``cam`` at what the robot sweeps over ``samples`` (qpos rows): the
+    corners of every geom's bounding box on a body other than the world (the floor and the
+    world's own geoms left out), seen straight down where the motion is planar in x-y (a planar
+    arm), else from 30 degrees above; the view is centred on them and as close as lets them fit
+    both the frame's height and its width (``aspect`` = width / height), with ``margin``."""
     data = mujoco.MjData(model)
+    own = np.flatnonzero(model.geom_bodyid != 0)
     moving = [b for b in range(1, model.nbody) if model.body_weldid[b] != 0]
-    points = []
+    signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+    points, swept = [], []
     for q in samples:
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        points.append(data.xpos[moving] if moving else data.xpos[1:])
-        geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] in moving]
-        if geoms:
-            points.append(data.geom_xpos[geoms])
-    pts = np.vstack(points) if points else np.zeros((1, 3))
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    own = [g for g in range(model.ngeom) if model.geom_bodyid[g] in moving]
-    size = float(np.max(model.geom_rbound[own])) if own else 0.0
-    extent = hi - lo
-    radius = 0.5 * float(np.linalg.norm(extent)) + 0.5 * size
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = 0.5 * (lo + hi)
+        swept.append(data.xpos[moving] if moving else data.xpos[1:])
+        if own.size:
+            rot = data.geom_xmat[own].reshape(-1, 3, 3)
+            centre = data.geom_xpos[own] + np.einsum("gij,gj->gi", rot, model.geom_aabb[own, :3])
+            corners = signs[None] * model.geom_aabb[own, None, 3:]  # (G, 8, 3) in geom frames
+            points.append(
+                (centre[:, None] + np.einsum("gij,gkj->gki", rot, corners)).reshape(-1, 3)
+            )
+    moved = np.vstack(swept) if swept else np.zeros((1, 3))
+    pts = np.vstack(points) if points else moved
+    extent = moved.max(axis=0) - moved.min(axis=0)
     planar = extent[2] < 0.05 * max(extent[0], extent[1], 1e-9)
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.elevation, cam.azimuth = (-90.0, 90.0) if planar else (-30.0, 135.0)
-    half_fov = np.radians(model.vis.global_.fovy) / 2
-    cam.distance = margin * max(radius, 1e-3) / np.tan(half_fov)
+    el, az = np.radians(cam.elevation), np.radians(cam.azimuth)
+    forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    right = np.cross(forward, [0.0, 0.0, 1.0]) if not planar else np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_y = np.tan(np.radians(model.vis.global_.fovy) / 2)
+    tan_x = tan_y * aspect
+    lookat = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    for _ in range(2):  # centre the projected extent, then fit the distance to it
+        rel = pts - lookat
+        x, y, depth = rel @ right, rel @ up, rel @ forward
+        lookat = lookat + right * 0.5 * (x.max() + x.min()) + up * 0.5 * (y.max() + y.min())
+    rel = pts - lookat
+    x, y, depth = rel @ right, rel @ up, rel @ forward
+    need = np.maximum(np.abs(x) * margin / tan_x, np.abs(y) * margin / tan_y) - depth
+    cam.lookat[:] = lookat
+    cam.distance = max(float(need.max()), 1e-3)
 
 
 def render_panels(
@@ -250,6 +273,7 @@ def render_panels(
     render_times_ns: list[int] | None = None,
     finish: Callable[[Canvas, int], None] | None = None,
     fast_slices: int = 12,
+    workers: int | None = None,
 ) -> int:
     """Render runs side by side (one ``width`` x ``height`` panel each, left to right, the same
     time base) to an MP4; returns the frame count.
@@ -258,7 +282,8 @@ def render_panels(
     sweep (``fit_free_camera``). ``finish(canvas, frame)`` draws on the whole composed frame
     last. The file appears under ``path`` only when complete (written to a temporary name
     first). ``render_times_ns``, if given, receives each frame's rasterization and read-back
-    time [ns] (all panels).
+    time [ns] (all panels). ``workers`` processes render consecutive parts of the video at once
+    (default :func:`render_workers`); their parts are joined without re-encoding.
     """
     samples, shadows, reflections, preset = QUALITY[quality]
     model.vis.quality.offsamples = samples
@@ -272,71 +297,248 @@ def render_panels(
             raise ValueError(f"camera '{camera}' does not exist. Available cameras: {names}")
     longest = max(len(p.qpos) for p in panels)
     frames = frame_indices(longest, dt, fps, duration)
-    # one buffer for all panels, each drawn into its own viewport and read back at once: one
-    # synchronisation with the (software) rasterizer per frame instead of one per panel
-    renderer = OffscreenRenderer(model, height=height, width=width * len(panels), max_geom=2000)
+    free = mujoco.MjvCamera()
     if cam_id < 0:
         picks = np.linspace(0, longest - 1, 24).astype(int)
         sweep = [p.qpos[min(i, len(p.qpos) - 1)] for p in panels for i in picks]
-        fit_free_camera(model, sweep, renderer.camera)
-    data = mujoco.MjData(model)
-    try:
-        with atomic_path(path) as tmp:
-            writer = BackgroundWriter(open_mp4_writer(tmp, fps, preset))
-            try:
-                for k, idx in enumerate(frames):
-                    checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
-                    cameras = []
-                    t0 = time.perf_counter_ns()
-                    for j, panel in enumerate(panels):
-                        sample = min(int(idx), len(panel.qpos) - 1)
-                        _draw_panel(model, renderer, data, panel, sample, cam_id, shadows,
-                                    reflections, j * width, width)  # fmt: skip
-                        # the two eyes' cameras are offset by the inter-pupillary distance;
-                        # mono is their mean
-                        eyes = renderer.scene.camera
-                        cameras.append(mujoco.mjv_averageCamera(eyes[0], eyes[1]))
-                    image = renderer.read()
-                    if render_times_ns is not None:  # per panel: the rate of one panel's size
-                        share = (time.perf_counter_ns() - t0) // len(panels)
-                        render_times_ns.extend([share] * len(panels))
-                    for j, panel in enumerate(panels):
-                        if panel.overlay is not None and height >= OVERLAY_MIN_HEIGHT:
-                            canvas = Canvas(image[:, j * width : (j + 1) * width])
-                            sample = min(int(idx), len(panel.qpos) - 1)
-                            panel.overlay(canvas, sample, cameras[j])
-                            canvas.finish()
-                    for j in range(1, len(panels)):  # a line between the runs
-                        image[:, j * width - 1 : j * width + 1] = 235
-                    if finish is not None:
-                        canvas = Canvas(image)
-                        finish(canvas, k)
-                        canvas.finish()
-                    writer.append_data(image)
-                    if progress is not None and k % 10 == 0:
-                        progress((k + 1) / len(frames))
-            finally:
-                writer.close()
-    finally:
-        renderer.close()
+        fit_free_camera(model, sweep, free, aspect=width / height)
+    job = _Job(model, panels, frames, fps, width, height, cam_id, free, shadows, reflections,
+               preset, finish, render_times_ns is not None)  # fmt: skip
+    count = render_workers(len(frames)) if workers is None else max(1, int(workers))
+    with atomic_path(path) as tmp:
+        if count > 1 and not opened_gl_contexts():
+            times = _render_parallel(job, tmp, count, progress)
+        else:
+            times = _render_range(job, 0, len(frames), tmp, progress)
+    if render_times_ns is not None:
+        render_times_ns.extend(times)
     if progress is not None:
         progress(1.0)
     return len(frames)
 
 
-def _draw_panel(
+#: videos shorter than this [frames] are rendered by one process (starting more costs more)
+PARALLEL_MIN_FRAMES = 90
+
+
+def render_workers(frames: int) -> int:
+    """Processes that render a video of ``frames`` frames: one per processor this process may
+    use (at most 4), or ``MJCBF_RENDER_WORKERS``; 1 for short videos or where processes cannot
+    be forked."""
+    import multiprocessing
+    import os
+
+    if frames < PARALLEL_MIN_FRAMES or "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    env = os.environ.get("MJCBF_RENDER_WORKERS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"MJCBF_RENDER_WORKERS={env!r}: expected a whole number") from None
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(4, cpus))
+
+
+@dataclass
+class _Job:
+    """What every part of a video is rendered with."""
+
+    model: mujoco.MjModel
+    panels: list[Panel]
+    frames: np.ndarray
+    fps: float
+    width: int
+    height: int
+    cam_id: int
+    free: mujoco.MjvCamera
+    shadows: bool
+    reflections: bool
+    preset: str
+    finish: Callable[[Canvas, int], None] | None
+    timed: bool
+
+
+def _render_range(
+    job: _Job,
+    start: int,
+    stop: int,
+    path: Path,
+    progress: Callable[[float], None] | None = None,
+    done: Any = None,
+) -> list[int]:
+    """Frames [start, stop) of the job to the MP4 ``path``; returns their render times [ns].
+    Panels whose decorations keep state (trails) see every earlier frame first (kinematics and
+    decorations, no rasterization). ``done`` (a shared counter) counts finished frames."""
+    panels, width, height, frames = job.panels, job.width, job.height, job.frames
+    model = job.model
+    # one buffer for all panels, each drawn into its own viewport and read back at once: one
+    # synchronisation with the (software) rasterizer per frame instead of one per panel
+    renderer = OffscreenRenderer(model, height=height, width=width * len(panels), max_geom=2000)
+    _copy_camera(job.free, renderer.camera)
+    data = mujoco.MjData(model)
+    times: list[int] = []
+    try:
+        for idx in frames[:start]:  # the state of the decorations at the first frame
+            for panel in panels:
+                if panel.decorate is None:
+                    continue
+                sample = min(int(idx), len(panel.qpos) - 1)
+                data.qpos[:] = panel.qpos[sample]
+                if panel.prepare is not None:
+                    panel.prepare(sample, data)
+                mujoco.mj_kinematics(model, data)
+                renderer.scene.ngeom = 0  # thrown away: only the panel's own state counts
+                panel.decorate(renderer.scene, sample, data)
+        writer = BackgroundWriter(open_mp4_writer(path, job.fps, job.preset))
+        try:
+            for k in range(start, stop):
+                idx = frames[k]
+                checkpoint()  # a Ctrl-C whose KeyboardInterrupt was lost in a finalizer
+                cameras = []
+                t0 = time.perf_counter_ns()
+                for j, panel in enumerate(panels):
+                    sample = min(int(idx), len(panel.qpos) - 1)
+                    _prepare_panel(model, renderer, data, panel, sample, job.cam_id,
+                                   job.shadows, job.reflections)  # fmt: skip
+                    renderer.draw(j * width, width)
+                    # the two eyes' cameras are offset by the inter-pupillary distance;
+                    # mono is their mean
+                    eyes = renderer.scene.camera
+                    cameras.append(mujoco.mjv_averageCamera(eyes[0], eyes[1]))
+                image = renderer.read()
+                if job.timed:  # per panel: the rate of one panel's size
+                    share = (time.perf_counter_ns() - t0) // len(panels)
+                    times.extend([share] * len(panels))
+                for j, panel in enumerate(panels):
+                    if panel.overlay is not None and height >= OVERLAY_MIN_HEIGHT:
+                        canvas = Canvas(image[:, j * width : (j + 1) * width])
+                        sample = min(int(idx), len(panel.qpos) - 1)
+                        panel.overlay(canvas, sample, cameras[j])
+                        canvas.finish()
+                for j in range(1, len(panels)):  # a line between the runs
+                    image[:, j * width - 1 : j * width + 1] = 235
+                if job.finish is not None:
+                    canvas = Canvas(image)
+                    job.finish(canvas, k)
+                    canvas.finish()
+                writer.append_data(image)
+                if done is not None:
+                    with done.get_lock():
+                        done.value += 1
+                if progress is not None and k % 10 == 0:
+                    progress((k + 1) / len(frames))
+        finally:
+            writer.close()
+    finally:
+        renderer.close()
+    return times
+
+
+def _render_parallel(
+    job: _Job, path: Path, count: int, progress: Callable[[float], None] | None
+) -> list[int]:
+    """The job's frames in ``count`` consecutive parts, each by a forked process into its own
+    MP4, then joined into ``path`` (stream copy: the parts share every encoder setting)."""
+    import multiprocessing
+    import shutil
+    import tempfile
+
+    ctx = multiprocessing.get_context("fork")
+    n = len(job.frames)
+    bounds = np.linspace(0, n, count + 1).astype(int)
+    done = ctx.Value("i", 0)
+    results = ctx.Queue()
+    parts_dir = Path(tempfile.mkdtemp(prefix=".mjcbf-video-", dir=path.parent))
+    parts = [parts_dir / f"part{k}.mp4" for k in range(count)]
+    procs = [
+        ctx.Process(target=_render_part, args=(job, int(a), int(b), parts[k], done, results, k))
+        for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))
+    ]
+    try:
+        for proc in procs:
+            proc.start()
+        outcomes: dict[int, tuple[str, Any]] = {}
+        while len(outcomes) < count:
+            checkpoint()
+            try:
+                k, status, value = results.get(timeout=0.2)
+                outcomes[k] = (status, value)
+            except Exception:  # queue.Empty: nothing finished yet
+                if any(p.exitcode not in (None, 0) for p in procs) and results.empty():
+                    time.sleep(0.2)
+                    if results.empty():
+                        raise RuntimeError("a video worker process died") from None
+            if progress is not None:
+                progress(min(done.value, n - 1) / n)
+        for proc in procs:
+            proc.join()
+        failed = [v for s, v in outcomes.values() if s != "ok"]
+        if failed:
+            raise RuntimeError(f"rendering the video failed: {failed[0]}")
+        _join_mp4(parts, path)
+        return [t for k in range(count) for t in outcomes[k][1]]
+    finally:
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+            proc.join()
+        shutil.rmtree(parts_dir, ignore_errors=True)
+
+
+def _render_part(
+    job: _Job, start: int, stop: int, path: Path, done: Any, results: Any, k: int
+) -> None:
+    """A worker process: frames [start, stop) to ``path``; ('ok', times) or ('error', why)."""
+    import os
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and ends us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        results.put((k, "ok", _render_range(job, start, stop, path, done=done)))
+    except BaseException as exc:  # reported to the parent, which raises it
+        results.put((k, "error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        results.close()
+        results.join_thread()
+        os._exit(0)
+
+
+def _join_mp4(parts: list[Path], path: Path) -> None:
+    """Concatenate MP4 ``parts`` (same encoder settings) into ``path`` without re-encoding."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    listing = parts[0].parent / "parts.txt"
+    listing.write_text("".join(f"file '{p.name}'\n" for p in parts))
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-y", "-f", "concat", "-safe", "0",
+           "-i", str(listing), "-c", "copy", "-movflags", "+faststart", str(path)]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"joining the video's parts failed: {done.stderr.strip()[:300]}")
+
+
+def _copy_camera(src: mujoco.MjvCamera, dst: mujoco.MjvCamera) -> None:
+    dst.type, dst.lookat[:], dst.distance = src.type, src.lookat, src.distance
+    dst.azimuth, dst.elevation = src.azimuth, src.elevation
+
+
+def _prepare_panel(
     model: mujoco.MjModel,
     renderer: OffscreenRenderer,
     data: mujoco.MjData,
     panel: Panel,
     sample: int,
     cam_id: int,
-    shadows: bool,
-    reflections: bool,
-    left: int,
-    width: int,
+    shadows: bool = False,
+    reflections: bool = False,
 ) -> None:
-    """Rasterize one panel at ``sample``, with its decorations, into its viewport."""
+    """The scene of one panel at ``sample``, with its decorations, ready to rasterize."""
     data.qpos[:] = panel.qpos[sample]
     if panel.prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
         panel.prepare(sample, data)
@@ -346,7 +548,6 @@ def _draw_panel(
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
     if panel.decorate is not None:
         panel.decorate(renderer.scene, sample, data)
-    renderer.draw(left, width)
 
 
 def render_video(

@@ -49,7 +49,7 @@ def render_arm_video(
     top = max(float(np.nanmax(r.sigma_min)) for r, _ in runs if r.steps)
     panels = [_panel(scn, system, r, cbf, threshold, top) for r, cbf in runs]
     return render_panels(
-        system.model,
+        shown_model(scn, system),
         panels,
         rollout.dt,
         path,
@@ -57,6 +57,21 @@ def render_arm_video(
         progress=text_progress(f"video {path.name}", log),
         render_times_ns=render_times_ns,
     )
+
+
+def shown_model(scn: Scenario, system: MujocoArm) -> mujoco.MjModel:
+    """The model a video or the viewer shows: the arm's file in its scene (a floor, a light,
+    lighter meshes for the 'fast' preset: ``mjcbf.app.scene``) where it needs one, else the
+    simulated model itself."""
+    from mjcbf.app.scene import scene_model
+
+    source = getattr(scn.system, "model", None)
+    if not isinstance(source, Path) or not source.is_file():
+        return system.model
+    shown = scene_model(source, simplify=scn.video.quality == "fast")
+    if shown is None or shown.nq != system.model.nq:
+        return system.model
+    return shown
 
 
 def _panel(
@@ -110,13 +125,13 @@ def _panel(
             w = canvas.width // 2
             canvas.gauge(
                 margin,
-                canvas.height - canvas.px(28),
+                canvas.height - canvas.px(40),
                 w,
                 canvas.px(12),
                 sigma,
                 threshold,
                 max(top, 2.0 * threshold),
-                "sigma_min",
+                "sigma_min (white mark: threshold)",
             )
 
     return Panel(run.qpos, label, decorate=decorate, overlay=overlay)

@@ -62,6 +62,35 @@ class SingularSlices:
         sigma = compute_sigma_min(system.coils, poses, system.needle_moment, system.c_t, system.c_r)
         self.singular = sigma < threshold  # (angles, P)
 
+        #: pixels (flat indices) of each orientation's slice, per camera and frame size
+        self._pixels: dict[tuple, tuple[np.ndarray, ...]] = {}
+
+    def shade(self, canvas: Canvas, theta: float, camera: Any) -> None:
+        """Tint the singular cells at ``theta`` [rad] on the frame (under the overlays): the
+        cells are rasterized once per orientation and view, then blended each frame."""
+        w, h = canvas.width, canvas.height
+        k = int(np.round((theta % np.pi) / (np.pi / SLICE_ANGLES))) % SLICE_ANGLES
+        view = (k, w, h, *np.round(np.asarray(camera.pos, dtype=float), 9))
+        view += tuple(np.round(np.asarray(camera.forward, dtype=float), 9))
+        pixels = self._pixels.get(view)
+        if pixels is None:
+            from PIL import Image, ImageDraw
+
+            mask = Image.new("L", (w, h), 0)
+            draw = ImageDraw.Draw(mask)
+            cells = self.cells(theta)
+            if len(cells):
+                px = project(camera, cells.reshape(-1, 3), w, h).reshape(-1, 4, 2)
+                for quad in px[np.isfinite(px).all(axis=(1, 2))]:
+                    draw.polygon([tuple(p) for p in quad], fill=255)
+            pixels = np.nonzero(np.asarray(mask) > 0)
+            self._pixels[view] = pixels
+        if pixels[0].size:  # the frame may be a view of a wider image: index, never reshape
+            frame = canvas.frame
+            alpha = SLICE_RGBA[3] / 255.0
+            tint = np.asarray(SLICE_RGBA[:3], dtype=np.float32) * alpha
+            frame[pixels] = (frame[pixels] * (1.0 - alpha) + tint + 0.5).astype(np.uint8)
+
     def cells(self, theta: float) -> np.ndarray:
         """Corners (K, 4, 3) [m] of the singular cells at orientation ``theta`` [rad]."""
         k = int(np.round((theta % np.pi) / (np.pi / SLICE_ANGLES))) % SLICE_ANGLES
@@ -113,7 +142,7 @@ def render_needle_video(
             **video_options(scn.video),
             progress=text_progress(f"video {path.name}", log),
             render_times_ns=render_times_ns,
-            fast_slices=48,
+            fast_slices=24,  # the dish stays round; 48 cost 28 % more a frame
         )
     finally:
         model.geom_rgba[:] = base_rgba
@@ -158,11 +187,7 @@ def _panel(
 
     def overlay(canvas: Canvas, sample: int, camera: Any) -> None:
         w, h = canvas.width, canvas.height
-        cells = slices.cells(float(run.z[sample, 2]))
-        if len(cells):
-            px = project(camera, cells.reshape(-1, 3), w, h).reshape(-1, 4, 2)
-            for quad in px[np.isfinite(px).all(axis=(1, 2))]:
-                canvas.polygon(quad, SLICE_RGBA)
+        slices.shade(canvas, float(run.z[sample, 2]), camera)
         _coils(canvas, system, run.u[sample], current, camera)
         sigma = float(run.sigma_min[sample])
         m = canvas.px(10)
