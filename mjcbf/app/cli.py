@@ -205,7 +205,55 @@ def _print_summary(m: dict, case_keys: tuple[tuple[str, str], ...]) -> None:
         if key in m:
             print(f"  {label} {num(m[key])}")
     if "comparison" in m:
-        print(f"  spike ratio (without / with CBF) {_rounded(m['comparison']['spike_ratio'], 1)}")
+        for line in effect_lines(m):
+            print(f"  {line}")
+
+
+#: a spike ratio below this is no spike: the nominal run's peak input was not far above the
+#: filtered run's
+SPIKE_RATIO_SHOWN = 2.0
+
+
+def effect_lines(m: dict) -> list[str]:
+    """What the filter changed, without CBF -> with CBF, from a filtered run's metrics.json:
+    the spike ratio where the nominal run spiked, steps below the singular threshold,
+    steps outside a joint (state) range and the largest excursion, the peak input against
+    its limit."""
+    c = m["comparison"]
+    lines = ["without CBF -> with CBF:"]
+    ratios = np.asarray(c.get("spike_ratio") or [], dtype=float)
+    finite = ratios[np.isfinite(ratios)]
+    if finite.size and finite.max() >= SPIKE_RATIO_SHOWN:
+        j = int(np.nanargmax(np.where(np.isfinite(ratios), ratios, -np.inf)))
+        peak_n, peak_f = c["nominal_max_abs_u"][j], m["max_abs_u"][j]
+        lines.append(
+            f"  peak |u_{j + 1}| {peak_n:.3g} -> {peak_f:.3g}: the nominal spiked "
+            f"{finite.max():.3g}x (spike ratio per input {_rounded(ratios.tolist(), 1)})"
+        )
+    elif finite.size:
+        lines.append(
+            f"  no input spike without CBF (peak |u| at most {finite.max():.2g}x the filtered "
+            "run's)"
+        )
+    if "steps_below_threshold" in m and "nominal_steps_below_threshold" in c:
+        lines.append(
+            f"  steps with sigma_min < {m['singular_threshold']:.3g} (singular threshold): "
+            f"{c['nominal_steps_below_threshold']} -> {m['steps_below_threshold']} "
+            f"of {m['steps']}"
+        )
+    if "state_limit_violation_steps" in m and "nominal_state_limit_violation_steps" in c:
+        lines.append(
+            f"  steps outside a joint range: {c['nominal_state_limit_violation_steps']} -> "
+            f"{m['state_limit_violation_steps']} (largest excursion "
+            f"{c['nominal_max_state_limit_violation']:.3g} -> "
+            f"{m['max_state_limit_violation']:.3g})"
+        )
+    if "peak_input_over_limit" in m and "nominal_peak_input_over_limit" in c:
+        lines.append(
+            f"  peak input / its limit: {c['nominal_peak_input_over_limit']:.3g} -> "
+            f"{m['peak_input_over_limit']:.3g} (1 = at the limit)"
+        )
+    return lines
 
 
 def _rounded(values: list[float], decimals: int) -> list[float]:

@@ -152,6 +152,7 @@ def _run_method(
     from mjcbf.sim.faults import FaultInjector
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
+    from mjcbf.systems.units import joined
 
     setup = build(scn, cbf=method == "cbf")
     system = setup.system
@@ -163,6 +164,8 @@ def _run_method(
         out["joints"] = list(system.state_names() or [])
         out["_units"] = system.units()  # for the figure (not in comparison.json)
         out["_task_split"] = system.task_split()
+        units = system.units()
+        out["task_unit"] = joined(units.task) if units is not None else None
     reference = scn.controller.reference.build()
     nominal: Any = make_controller(method, system, reference, scn.controller.kp, out["settings"])
     bounds = input_bounds(scn)
@@ -202,8 +205,12 @@ def _run_method(
     }
     pos, rot = system.task_split()
     if pos and rot and r.steps:
-        entry["rms_position_error"] = float(np.sqrt(np.mean(np.sum(err[:, pos] ** 2, axis=1))))
-        entry["rms_orientation_error"] = float(np.sqrt(np.mean(np.sum(err[:, rot] ** 2, axis=1))))
+        p_err = np.sqrt(np.sum(err[:, pos] ** 2, axis=1))  # [m]
+        r_err = np.sqrt(np.sum(err[:, rot] ** 2, axis=1))  # [rad]
+        entry["rms_position_error"] = float(np.sqrt(np.mean(p_err**2)))
+        entry["rms_orientation_error"] = float(np.sqrt(np.mean(r_err**2)))
+        entry["final_position_error"] = float(p_err[-1])
+        entry["final_orientation_error"] = float(r_err[-1])
     entry["metrics"] = metrics
     return entry, r, err
 
@@ -273,15 +280,19 @@ def markdown_table(result: dict) -> str:
     th = result["threshold_sigma"]
     joints = result.get("joints") or []
     split = any("rms_position_error" in e for e in methods.values())
-    head = [
-        "method",
-        "max \\|u\\| per joint" + (f" ({', '.join(joints)})" if joints else ""),
-        "RMS task error",
-    ]
-    if split:
-        head += ["RMS position error [m]", "RMS orientation error [rad]"]
+    unit = result.get("task_unit")
+    head = ["method", "max \\|u\\| per joint" + (f" ({', '.join(joints)})" if joints else "")]
+    if split:  # metres and radians apart: their sum would weigh 1 m like 1 rad
+        head += [
+            "RMS position error [m]",
+            "RMS orientation error [rad]",
+            "final position error [m]",
+            "final orientation error [rad]",
+        ]
+    else:
+        head += [f"RMS task error [{unit}]" if unit else "RMS task error"]
+        head += [f"final task error [{unit}]" if unit else "final task error"]
     head += [
-        "final task error",
         "min sigma",
         f"time with sigma < {th:.3g} [s]",
         "time per step, median [us]",
@@ -298,15 +309,17 @@ def markdown_table(result: dict) -> str:
         row = [
             e["label"] + ("" if e["complete"] else " (stopped early)"),
             ", ".join(_fmt(u) for u in e["max_abs_u"]),
-            _fmt(e["rms_task_error"], ".4g"),
         ]
         if split:
             row += [
                 _fmt(e.get("rms_position_error"), ".4g"),
                 _fmt(e.get("rms_orientation_error"), ".4g"),
+                _fmt(e.get("final_position_error"), ".3g"),
+                _fmt(e.get("final_orientation_error"), ".3g"),
             ]
+        else:
+            row += [_fmt(e["rms_task_error"], ".4g"), _fmt(e["final_task_error"], ".3g")]
         row += [
-            _fmt(e["final_task_error"], ".3g"),
             _fmt(e["min_sigma"], ".4g"),
             _fmt(e["time_below_threshold_s"], ".2f"),
             _fmt(e["step_time_us_median"], ".0f"),
@@ -334,22 +347,53 @@ def markdown_table(result: dict) -> str:
             )
             + ".",
         ]
-    if "cbf_to_best_ratio" in s:
-        best = methods[s["best_baseline"]]["label"]
-        lines.append(
-            f"CBF RMS task error {_fmt(s['cbf_rms_task_error'], '.4g')} = "
-            f"{_fmt(s['cbf_to_best_ratio'], '.3g')} x the best baseline's ({best}, "
-            f"{_fmt(s['best_baseline_rms_task_error'], '.4g')}); bound {TASK_ERROR_BOUND:g} x: "
-            f"{'holds' if s['within_bound'] else 'does not hold'}."
-        )
-    if "best_safe_baseline" in s:
-        lines.append(
-            "Among the baselines that also keep sigma_min >= sigma_s, the best is "
-            f"{methods[s['best_safe_baseline']]['label']} "
-            f"({_fmt(s['best_safe_baseline_rms_task_error'], '.4g')}; CBF / it = "
-            f"{_fmt(s['cbf_to_best_safe_ratio'], '.3g')})."
-        )
+    lines += _error_lines(result, split, unit)
     return "\n".join(lines) + "\n"
+
+
+def _error_lines(result: dict, split: bool, unit: str | None) -> list[str]:
+    """The CBF's tracking against the baselines': RMS position and orientation error apart
+    where the task has both, else the RMS task error; the best baseline overall and the best
+    one that also stays above the threshold."""
+    methods, th = result["methods"], result["threshold_sigma"]
+    if "cbf" not in methods:
+        return []
+    keys = (
+        [("rms_position_error", "position", "m"), ("rms_orientation_error", "orientation", "rad")]
+        if split
+        else [("rms_task_error", "task", unit)]
+    )
+    out = []
+    for key, what, u in keys:
+        cbf = methods["cbf"].get(key)
+        base = {m: e[key] for m, e in methods.items() if m != "cbf" and e.get(key) is not None}
+        if cbf is None or not base:
+            continue
+        best = min(base, key=lambda m: base[m])
+        safe = {m: v for m, v in base.items() if _stays_above(methods[m], th)}
+        text = (
+            f"CBF RMS {what} error {_fmt(cbf, '.4g')}{f' {u}' if u else ''}: "
+            f"{_ratio(cbf, base[best])} the best baseline's ({methods[best]['label']}, "
+            f"{_fmt(base[best], '.4g')})"
+        )
+        if safe:
+            b = min(safe, key=lambda m: safe[m])
+            text += (
+                f"; {_ratio(cbf, safe[b])} the best that also keeps sigma_min >= {th:.3g} "
+                f"({methods[b]['label']}, {_fmt(safe[b], '.4g')})"
+            )
+        out.append(text + ".")
+    return out
+
+
+def _stays_above(entry: dict, threshold: float) -> bool:
+    return bool(
+        entry["complete"] and entry["min_sigma"] is not None and entry["min_sigma"] >= threshold
+    )
+
+
+def _ratio(a: float, b: float) -> str:
+    return f"{_fmt(a / b, '.3g')} x" if b > 0 else "n/a x"
 
 
 #: line style of each method, the same in every panel: pinv wide and pale, so that a method

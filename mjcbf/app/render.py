@@ -303,7 +303,7 @@ def render_panels(
         sweep = [p.qpos[min(i, len(p.qpos) - 1)] for p in panels for i in picks]
         fit_free_camera(model, sweep, free, aspect=width / height)
     job = _Job(model, panels, frames, fps, width, height, cam_id, free, shadows, reflections,
-               preset, finish, render_times_ns is not None)  # fmt: skip
+               preset, finish, render_times_ns is not None, quality == "fast")  # fmt: skip
     count = render_workers(len(frames)) if workers is None else max(1, int(workers))
     with atomic_path(path) as tmp:
         if count > 1 and not opened_gl_contexts():
@@ -360,6 +360,7 @@ class _Job:
     preset: str
     finish: Callable[[Canvas, int], None] | None
     timed: bool
+    flat: bool = False
 
 
 def _render_range(
@@ -403,7 +404,7 @@ def _render_range(
                 for j, panel in enumerate(panels):
                     sample = min(int(idx), len(panel.qpos) - 1)
                     _prepare_panel(model, renderer, data, panel, sample, job.cam_id,
-                                   job.shadows, job.reflections)  # fmt: skip
+                                   job.shadows, job.reflections, job.flat)  # fmt: skip
                     renderer.draw(j * width, width)
                     # the two eyes' cameras are offset by the inter-pupillary distance;
                     # mono is their mean
@@ -537,8 +538,10 @@ def _prepare_panel(
     cam_id: int,
     shadows: bool = False,
     reflections: bool = False,
+    flat_planes: bool = False,
 ) -> None:
-    """The scene of one panel at ``sample``, with its decorations, ready to rasterize."""
+    """The scene of one panel at ``sample``, with its decorations, ready to rasterize
+    (``flat_planes``: planes as thin boxes, the 'fast' preset)."""
     data.qpos[:] = panel.qpos[sample]
     if panel.prepare is not None:  # e.g. mocap ghosts, colours, before kinematics
         panel.prepare(sample, data)
@@ -546,8 +549,28 @@ def _prepare_panel(
     renderer.update_scene(data, camera=cam_id, keep_free_camera=True)
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
+    if flat_planes:
+        flatten_planes(renderer.scene)
     if panel.decorate is not None:
         panel.decorate(renderer.scene, sample, data)
+
+
+#: half-thickness [m] of the box a plane is drawn as, and its half-size where the plane has none
+FLAT_PLANE_HALF = (1e-5, 50.0)
+
+
+def flatten_planes(scene: mujoco.MjvScene) -> None:
+    """Draw each plane of the scene as a thin box of the plane's size: MuJoCo draws a plane as a
+    grid of small squares (for lighting per vertex), which a software rasterizer pays for with
+    a third of a simple frame; a flat floor looks the same under directional lights."""
+    plane, box = mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_BOX
+    for i in range(scene.ngeom):
+        g = scene.geoms[i]
+        if g.type == plane:
+            g.type = box
+            half = FLAT_PLANE_HALF[1]
+            g.size[:] = [g.size[0] or half, g.size[1] or half, FLAT_PLANE_HALF[0]]
+            g.pos[:] = g.pos - FLAT_PLANE_HALF[0] * np.asarray(g.mat).reshape(3, 3)[:, 2]
 
 
 def render_video(

@@ -17,7 +17,7 @@ from mjcbf.scenario.build import Setup, build
 from mjcbf.scenario.model import Scenario
 from mjcbf.sim.faults import FaultInjector
 from mjcbf.sim.loop import simulate
-from mjcbf.sim.metrics import compute_metrics, spike_ratio
+from mjcbf.sim.metrics import EFFECT_KEYS, compute_metrics, effect_metrics, spike_ratio
 from mjcbf.sim.rollout import Rollout
 from mjcbf.storage.io import checkpoint, interrupt_handled, interrupts_held, write_json
 
@@ -71,6 +71,13 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
         rollout, scn.name, cbf, scn.controller.reference.segment_ends, task_error=task_error
     )
     metrics.update(scn.case.extra_metrics(scn, setup, rollout))
+    for key, value in effect_metrics(
+        rollout,
+        float(np.sqrt(scn.barrier.eps)) if scn.barrier.eps else None,
+        system.state_limits(),
+        input_limit(scn),
+    ).items():
+        metrics.setdefault(key, value)  # a case's own (the needle's map threshold) first
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = rollout.steps * rollout.dt / wall if wall > 0 else None
     metrics["scenario_file"] = str(scn.file)
@@ -84,6 +91,19 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
     if scn.faults is not None:
         metrics["faults"] = scn.faults.describe()
     return metrics
+
+
+def input_limit(scn: Scenario) -> np.ndarray | None:
+    """The inputs' limits [input units]: the velocity box, else the larger bound of each
+    input; None without either."""
+    flt = scn.filter
+    if flt.velocity_limit is not None:
+        return np.asarray(flt.velocity_limit, dtype=float)
+    if flt.input_lower is None and flt.input_upper is None:
+        return None
+    lo = np.abs(flt.input_lower) if flt.input_lower is not None else 0.0
+    hi = np.abs(flt.input_upper) if flt.input_upper is not None else 0.0
+    return np.asarray(np.maximum(lo, hi), dtype=float)
 
 
 def recovery_metrics(r: Rollout) -> dict:
@@ -137,6 +157,9 @@ class _Run:
             "nominal_min_sigma": nominal_metrics["min_sigma"],
             "nominal_min_barrier": nominal_metrics["min_barrier"],
         }
+        for key in EFFECT_KEYS:
+            if key in nominal_metrics:
+                self.metrics["comparison"][f"nominal_{key}"] = nominal_metrics[key]
         nominal_dir = self.out_root / run_name(self.scn, False)
         with interrupts_held() as held:
             nominal.save(nominal_dir / "rollout.npz")
@@ -210,13 +233,16 @@ class _Run:
             raise
         finally:
             self.phase_s["video_s"] += time.perf_counter() - t0
+        panels = 2 if beside is not None else 1
         m["video"] = {
             "path": str(path),
             "layout": scn.video.layout if out.nominal is not None else "single",
             "frames": frames,
             "fps": scn.video.fps,
-            "width": scn.video.width,
+            "width": scn.video.width * panels,  # [px] the file's: the panels side by side
             "height": scn.video.height,
+            "panels": panels,
+            "panel_width": scn.video.width,
             "quality": scn.video.quality,
         }
         out.video = path

@@ -19,7 +19,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-__all__ = ["FLOOR_RGBA", "cluster_mesh", "has_floor", "scene_model"]
+__all__ = ["FLOOR_RGBA", "cluster_mesh", "has_floor", "model_in_scene", "scene_model"]
 
 #: the added floor's colour: mid grey-blue, against which both a white and a dark arm stand out
 FLOOR_RGBA = (0.30, 0.32, 0.36, 1.0)
@@ -152,3 +152,15 @@ def scene_model(
     p = Path(path)
     cached = _scene_model(str(p.resolve()), p.stat().st_mtime, simplify, floor)
     return None if cached is None else copy.copy(cached)
+
+
+def model_in_scene(source: object, model: mujoco.MjModel, simplify: bool) -> mujoco.MjModel:
+    """What a video or the viewer shows of ``model``, loaded from the file ``source``: the
+    file in its scene (:func:`scene_model`) where it needs one and keeps ``model``'s positions,
+    else ``model`` itself (no file, nothing to add)."""
+    if not isinstance(source, Path) or not source.is_file():
+        return model
+    shown = scene_model(source, simplify=simplify)
+    if shown is None or shown.nq != model.nq or shown.nmocap != model.nmocap:
+        return model
+    return shown

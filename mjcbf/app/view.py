@@ -333,7 +333,17 @@ def run_view(args: argparse.Namespace) -> int:
         f"space pause, {CAMERA_KEYS}; close the window to quit"
     )
     system = setup.system
-    return _show(system.model, system.data, session, _camera(scn, system.model), args.screenshot)
+    return _show(
+        system.model, system.data, session, _camera(scn, system.model), args.screenshot,
+        _in_scene(scn, system.model),
+    )  # fmt: skip
+
+
+def _in_scene(scn: Scenario, model: Any) -> Any:
+    """The model shown: the scenario's file with a floor and a light where it ships none."""
+    from mjcbf.app.scene import model_in_scene
+
+    return model_in_scene(getattr(scn.system, "model", None), model, simplify=False)
 
 
 def _probe_system(scn: Scenario) -> Any:
@@ -376,7 +386,10 @@ def _replay(args: argparse.Namespace) -> int:
         f"{barrier}); keys: space pause (at the end: from the start), {CAMERA_KEYS}; close "
         "the window to quit"
     )
-    return _show(system.model, system.data, session, _camera(scn, system.model), args.screenshot)
+    return _show(
+        system.model, system.data, session, _camera(scn, system.model), args.screenshot,
+        _in_scene(scn, system.model),
+    )  # fmt: skip
 
 
 def _load_rollout(run_dir: Path) -> Rollout:
@@ -505,9 +518,18 @@ def _try_window(glfw: Any, mujoco: Any, model: Any) -> str | None:
     return None
 
 
-def _show(model: Any, data: Any, session: Session, camera: int, screenshot: Path | None) -> int:
+def _show(
+    model: Any,
+    data: Any,
+    session: Session,
+    camera: int,
+    screenshot: Path | None,
+    shown: Any = None,
+) -> int:
     """The viewer loop: keys, the session up to the wall clock, an overlay, ~60 syncs a second;
-    until the window closes (or, with ``screenshot``, the end is shown and saved)."""
+    until the window closes (or, with ``screenshot``, the end is shown and saved). ``shown``:
+    the model displayed in place of ``model`` (the same positions in a scene), its data
+    following ``data`` at each sync; without a named ``camera`` the view frames the robot."""
     import queue
     import threading
 
@@ -515,12 +537,24 @@ def _show(model: Any, data: Any, session: Session, camera: int, screenshot: Path
     import mujoco.viewer
 
     from mjcbf.app.cli import EXIT_INTERNAL, EXIT_OK
+    from mjcbf.app.render import fit_free_camera
 
+    shown = model if shown is None else shown
+    view_data = data if shown is model else mujoco.MjData(shown)
+
+    def mirror() -> None:
+        if view_data is not data:
+            view_data.qpos[:] = data.qpos
+            view_data.mocap_pos[:] = data.mocap_pos
+            view_data.mocap_quat[:] = data.mocap_quat
+            mujoco.mj_forward(shown, view_data)
+
+    mirror()
     keys: queue.SimpleQueue[int] = queue.SimpleQueue()
     before = set(threading.enumerate())
     try:
         viewer = mujoco.viewer.launch_passive(
-            model, data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
+            shown, view_data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
         )
     except RuntimeError as exc:  # e.g. macOS outside mjpython
         print(f"mjcbf: error: MuJoCo's viewer cannot open here ({exc})", file=sys.stderr)
@@ -528,9 +562,15 @@ def _show(model: Any, data: Any, session: Session, camera: int, screenshot: Path
     threads = [t for t in threading.enumerate() if t not in before]  # the viewer's own
     rc = EXIT_OK
     try:
-        if camera >= 0:
-            with viewer.lock():
+        with viewer.lock():
+            if camera >= 0:
                 viewer.cam.type, viewer.cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, camera
+            else:  # the robot in the middle of the window, filling it
+                rect = getattr(viewer, "viewport", None)
+                aspect = rect.width / rect.height if rect is not None and rect.height else 1.6
+                fit_free_camera(
+                    shown, [np.array(data.qpos)], viewer.cam, 1.5, aspect
+                )  # room to move
         last, next_print, ended_at, printed = time.perf_counter(), 0.0, None, ""
         while viewer.is_running():
             while not keys.empty():
@@ -540,6 +580,7 @@ def _show(model: Any, data: Any, session: Session, camera: int, screenshot: Path
             now = time.perf_counter()
             with viewer.lock():  # the viewer's panels (reset, sliders) write data too
                 session.tick(now - last)
+                mirror()
             last = now
             status = session.status()
             if hasattr(viewer, "set_texts"):  # mujoco >= 3.3

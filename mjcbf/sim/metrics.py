@@ -90,3 +90,47 @@ def spike_ratio(nominal: dict, filtered: dict) -> list[float]:
         return []
     with np.errstate(divide="ignore", invalid="ignore"):  # 0 / 0: an input unused by both
         return (a / b).tolist()
+
+
+#: metrics.json keys of :func:`effect_metrics` (each run's; the comparison repeats the
+#: nominal run's with the prefix ``nominal_``)
+EFFECT_KEYS = (
+    "singular_threshold",
+    "steps_below_threshold",
+    "state_limit_violation_steps",
+    "max_state_limit_violation",
+    "peak_input_over_limit",
+)
+
+
+def effect_metrics(
+    r: Rollout,
+    threshold: float | None,
+    state_limits: tuple[np.ndarray, np.ndarray] | None,
+    input_limit: np.ndarray | None,
+) -> dict:
+    """What a filter changes, per run: steps with sigma_min below ``threshold`` (its unit),
+    steps with a state outside ``state_limits`` (lower, upper) and the largest excursion
+    beyond them (the state's unit, e.g. rad), and the peak |u_j| / ``input_limit``_j
+    (1 = at the limit). Keys absent where their input is None."""
+    out: dict = {}
+    if not r.steps:
+        return out
+    if threshold is not None and threshold > 0:
+        out["singular_threshold"] = float(threshold)
+        out["steps_below_threshold"] = int((r.sigma_min < threshold).sum())
+    if state_limits is not None:
+        lo, hi = (np.asarray(v, dtype=float) for v in state_limits)
+        x = r.x[:, : len(lo)]
+        with np.errstate(invalid="ignore"):
+            beyond = np.maximum(np.maximum(lo - x, x - hi), 0.0).max(axis=1)
+        out["state_limit_violation_steps"] = int((beyond > 0).sum())
+        out["max_state_limit_violation"] = float(beyond.max())
+    if input_limit is not None:
+        limit = np.broadcast_to(np.asarray(input_limit, dtype=float), (r.u.shape[1],))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.abs(r.u).max(axis=0) / limit
+        finite = ratio[np.isfinite(ratio)]
+        if finite.size:
+            out["peak_input_over_limit"] = float(finite.max())
+    return out

@@ -151,6 +151,11 @@ class NeedleCase(Case):
             "rms_orientation_error_rad": float(np.sqrt(np.mean(ang**2))),
             "max_current_A": float(np.abs(r.u).max()),
         }
+        from mjcbf.cases.needle.maps import map_threshold
+
+        threshold = map_threshold(scn)  # [(m/s)/A]: where the map calls a pose singular
+        out["singular_threshold"] = float(threshold)
+        out["steps_below_threshold"] = int((r.sigma_min < threshold).sum())
         barrier = setup.barriers[0] if setup.barriers else None
         if isinstance(barrier, SingularSetBarrier):
             out["barrier_rows_truncated"] = int(barrier.truncations)

@@ -60,18 +60,12 @@ def render_arm_video(
 
 
 def shown_model(scn: Scenario, system: MujocoArm) -> mujoco.MjModel:
-    """The model a video or the viewer shows: the arm's file in its scene (a floor, a light,
-    lighter meshes for the 'fast' preset: ``mjcbf.app.scene``) where it needs one, else the
-    simulated model itself."""
-    from mjcbf.app.scene import scene_model
+    """The model the video shows: the arm's file in its scene (a floor, a light, lighter meshes
+    for the 'fast' preset: ``mjcbf.app.scene``) where it needs one, else the simulated model."""
+    from mjcbf.app.scene import model_in_scene
 
     source = getattr(scn.system, "model", None)
-    if not isinstance(source, Path) or not source.is_file():
-        return system.model
-    shown = scene_model(source, simplify=scn.video.quality == "fast")
-    if shown is None or shown.nq != system.model.nq:
-        return system.model
-    return shown
+    return model_in_scene(source, system.model, simplify=scn.video.quality == "fast")
 
 
 def _panel(
