@@ -67,7 +67,8 @@ filter:
   # needed up to 18000 iterations (130 ms) per QP. Relaxed steps are counted in metrics.
   slack_penalty: 1.0e3
 video:
-  fps: 15                    # the needle moves 2 mm/s: 0.13 mm a frame; half the frames of 30
+  fps: 30
+  speed: 2                   # [s/s] the 34 s run in 17 s: the needle moves 2 mm/s
   width: 640
   height: 480
   quality: fast

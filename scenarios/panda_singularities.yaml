@@ -47,6 +47,7 @@ baselines:
   scaling_stop: 0.1
 video:
   fps: 30
+  speed: 2           # [s/s] the 10 s run in 5 s: each 5 s waypoint settles in about 2 s
   width: 640
   height: 480
   quality: fast

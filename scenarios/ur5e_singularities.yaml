@@ -46,6 +46,7 @@ baselines:
   scaling_stop: 0.1
 video:
   fps: 30
+  speed: 2           # [s/s] the 16 s run in 8 s: each 4 s waypoint settles in about 1.5 s
   width: 640
   height: 480
   quality: fast

@@ -56,6 +56,7 @@ baselines:            # settings of the other methods in 'mjcbf compare'
   scaling_stop: 0.1         # ... halt an approaching command at sigma_s
 video:
   fps: 30
+  speed: 2           # [s/s] the 16 s run in 8 s: each 4 s waypoint settles in about 1.5 s
   width: 640
   height: 480
   quality: fast

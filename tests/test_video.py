@@ -73,6 +73,8 @@ def test_frame_indices() -> None:
     assert len(frame_indices(200, 0.01, 30)) == 60  # whole rollout by default
     assert len(frame_indices(200, 0.01, 30, duration=100.0)) == 60  # never past the end
     assert frame_indices(200, 0.01, 7).max() <= 199
+    fast = frame_indices(200, 0.01, 10, speed=2.0)  # video.speed: 2 simulated s a second
+    np.testing.assert_array_equal(fast, np.arange(10) * 20)  # frame k shows t = 2 k / fps
 
 
 def test_failed_render_leaves_no_file(arm_run, tmp_path: Path) -> None:

@@ -37,6 +37,7 @@ __all__ = [
     "fit_free_camera",
     "frame_indices",
     "open_mp4_writer",
+    "playback",
     "render_panels",
     "render_system_video",
     "render_video",
@@ -174,16 +175,23 @@ def video_options(video: VideoConfig) -> dict:
         "quality": video.quality,
         "camera": video.camera,
         "duration": video.duration,
+        "speed": video.speed,
     }
 
 
+def playback(speed: float) -> str:
+    """The video's pace, written beside its clock: '' at real time, else e.g. ' (2x)'."""
+    return "" if speed == 1 else f" ({speed:g}x)"
+
+
 def frame_indices(
-    n_samples: int, dt: float, fps: float, duration: float | None = None
+    n_samples: int, dt: float, fps: float, duration: float | None = None, speed: float = 1.0
 ) -> np.ndarray:
-    """Rollout sample shown in each frame: frame k shows simulation time k / fps [s]."""
+    """Rollout sample shown in each frame: frame k shows simulation time k speed / fps [s]
+    (``speed``: simulated seconds per second of video; ``duration``: simulated seconds)."""
     total = n_samples * dt if duration is None else min(duration, n_samples * dt)
-    n_frames = max(1, int(round(total * fps)))
-    t = np.arange(n_frames) / fps
+    n_frames = max(1, int(round(total * fps / speed)))
+    t = np.arange(n_frames) * speed / fps
     return np.minimum(np.round(t / dt).astype(int), n_samples - 1)
 
 
@@ -274,9 +282,10 @@ def render_panels(
     finish: Callable[[Canvas, int], None] | None = None,
     fast_slices: int = 12,
     workers: int | None = None,
+    speed: float = 1.0,
 ) -> int:
     """Render runs side by side (one ``width`` x ``height`` panel each, left to right, the same
-    time base) to an MP4; returns the frame count.
+    time base) to an MP4, ``speed`` simulated seconds a second; returns the frame count.
 
     The camera is the model's ``camera`` if named, else a free camera fitted to what the runs
     sweep (``fit_free_camera``). ``finish(canvas, frame)`` draws on the whole composed frame
@@ -296,7 +305,7 @@ def render_panels(
             names = [model.camera(i).name for i in range(model.ncam)]
             raise ValueError(f"camera '{camera}' does not exist. Available cameras: {names}")
     longest = max(len(p.qpos) for p in panels)
-    frames = frame_indices(longest, dt, fps, duration)
+    frames = frame_indices(longest, dt, fps, duration, speed)
     free = mujoco.MjvCamera()
     if cam_id < 0:
         picks = np.linspace(0, longest - 1, 24).astype(int)

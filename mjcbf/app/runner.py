@@ -239,6 +239,7 @@ class _Run:
             "layout": scn.video.layout if out.nominal is not None else "single",
             "frames": frames,
             "fps": scn.video.fps,
+            "speed": scn.video.speed,
             "width": scn.video.width * panels,  # [px] the file's: the panels side by side
             "height": scn.video.height,
             "panels": panels,

@@ -13,7 +13,6 @@ Menagerie arms carry 120-135 thousand.
 from __future__ import annotations
 
 import copy
-import functools
 from pathlib import Path
 
 import mujoco
@@ -126,14 +125,18 @@ def _needs(model: mujoco.MjModel, spec_floor: bool, simplify: bool) -> tuple[boo
     return (not spec_floor, simplify and big)
 
 
-@functools.lru_cache(maxsize=8)
-def _scene_model(path: str, mtime: float, simplify: bool, floor: bool) -> mujoco.MjModel | None:
+_BUILT: dict[tuple, mujoco.MjModel | None] = {}
+
+
+def _scene_model(
+    path: str, simplify: bool, floor: bool, loaded: mujoco.MjModel | None
+) -> mujoco.MjModel | None:
     spec = mujoco.MjSpec.from_file(path)  # not compiled: a compiled mesh keeps its file's data
-    add_floor, simplify = _needs(mujoco.MjModel.from_xml_path(path), has_floor(spec), simplify)
+    model = loaded if loaded is not None else mujoco.MjModel.from_xml_path(path)
+    add_floor, simplify = _needs(model, has_floor(spec), simplify)
     add_floor = add_floor and floor
     if not (add_floor or simplify):
         return None
-    model = mujoco.MjModel.from_xml_path(path)
     if add_floor:
         _add_floor(spec, model)
     if simplify:
@@ -142,16 +145,23 @@ def _scene_model(path: str, mtime: float, simplify: bool, floor: bool) -> mujoco
 
 
 def scene_model(
-    path: str | Path, simplify: bool = False, floor: bool = True
+    path: str | Path,
+    simplify: bool = False,
+    floor: bool = True,
+    loaded: mujoco.MjModel | None = None,
 ) -> mujoco.MjModel | None:
     """The model of the file ``path`` to show, where it needs a scene: a floor and a light
     added where its world has no plane (``floor``), meshes of many triangles simplified
     (``simplify``: the 'fast' video preset). Its joints, bodies and sites are the file's, in
-    the same order. None where the file needs neither (show the simulated model itself). Built
+    the same order. None where the file needs neither (show the simulated model itself).
+    ``loaded``: the file's model already compiled (its meshes are read, never changed). Built
     once per file and options; each call returns a copy (rendering sets visual options)."""
-    p = Path(path)
-    cached = _scene_model(str(p.resolve()), p.stat().st_mtime, simplify, floor)
-    return None if cached is None else copy.copy(cached)
+    p = Path(path).resolve()
+    key = (str(p), p.stat().st_mtime, simplify, floor)
+    if key not in _BUILT:
+        _BUILT[key] = _scene_model(str(p), simplify, floor, loaded)
+    built = _BUILT[key]
+    return None if built is None else copy.copy(built)
 
 
 def model_in_scene(source: object, model: mujoco.MjModel, simplify: bool) -> mujoco.MjModel:
@@ -160,7 +170,7 @@ def model_in_scene(source: object, model: mujoco.MjModel, simplify: bool) -> muj
     else ``model`` itself (no file, nothing to add)."""
     if not isinstance(source, Path) or not source.is_file():
         return model
-    shown = scene_model(source, simplify=simplify)
+    shown = scene_model(source, simplify=simplify, loaded=model)
     if shown is None or shown.nq != model.nq or shown.nmocap != model.nmocap:
         return model
     return shown

@@ -243,6 +243,7 @@ def _video(top: Section) -> VideoConfig:
         camera=vid.string("camera", None),
         duration=vid.number("duration", None, min=0, strict_min=True, unit="s"),
         layout=vid.choice("layout", VIDEO_LAYOUTS, "side_by_side"),
+        speed=vid.number("speed", 1.0, min=0.05, max=100, strict_min=True, unit="s/s"),
     )
     vid.finish()
     return cfg

@@ -113,6 +113,8 @@ class VideoConfig:
     duration: float | None  # seconds of simulation to show (default: all)
     #: 'side_by_side': the nominal run beside the filtered one in one MP4; 'single': one run
     layout: str = "side_by_side"
+    #: simulated seconds per second of video (2: the run plays at twice its speed)
+    speed: float = 1.0
 
 
 @dataclass

@@ -16,6 +16,7 @@ from mjcbf.app.render import (
     Panel,
     add_polyline,
     add_sphere,
+    playback,
     render_panels,
     text_progress,
     video_options,
@@ -97,11 +98,12 @@ def _panel(
             add_sphere(scene, pos, 0.05, (*TARGET_RGBA, 0.95 if k == now else 0.3))
 
     label, color = LABELS[cbf]
+    pace = playback(scn.video.speed)
 
     def overlay(canvas: Canvas, sample: int, camera: Any) -> None:
         sigma = float(run.sigma_min[sample])
         lines: list[tuple[str, Any]] = [(label, color)]
-        now = f"t = {run.t[sample]:5.2f} s   waypoint {active(sample) + 1}/{len(targets)}"
+        now = f"t = {run.t[sample]:5.2f} s{pace}   waypoint {active(sample) + 1}/{len(targets)}"
         lines.append((now, WHITE))
         if threshold is not None:
             ok = sigma >= threshold

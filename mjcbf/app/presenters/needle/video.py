@@ -22,6 +22,7 @@ from mjcbf.app.render import (
     Panel,
     add_polyline,
     add_segment,
+    playback,
     render_panels,
     text_progress,
     video_options,
@@ -191,7 +192,8 @@ def _panel(
         _coils(canvas, system, run.u[sample], current, camera)
         sigma = float(run.sigma_min[sample])
         m = canvas.px(10)
-        canvas.text_block(m, m, [(label, color), (f"t = {run.t[sample]:5.2f} s", WHITE)])
+        clock = f"t = {run.t[sample]:5.2f} s{playback(scn.video.speed)}"
+        canvas.text_block(m, m, [(label, color), (clock, WHITE)])
         ok = sigma >= threshold
         lines: list[tuple[str, Any]] = [
             (f"sigma_min {sigma:.3g} (m/s)/A (threshold {threshold:.3g})", GOOD if ok else BAD)
