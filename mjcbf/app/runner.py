@@ -250,6 +250,7 @@ class _Run:
         return True
 
     def write_metrics(self, out: RunOutput) -> None:
+        self.metrics["phases_s"] = dict(self.phase_s)  # [s] simulate (both runs), plots, video
         with interrupts_held() as held:
             write_json(out.out_dir / "metrics.json", self.metrics)  # last: marks a finished run
         if held:  # it was written whole; a second write says the run was interrupted at the end

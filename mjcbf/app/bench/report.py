@@ -167,7 +167,8 @@ def _run_with_video_target(s: dict, limit: float, quick: bool) -> dict:
         limit,
         measured,
         (not quick) and measured <= limit,
-        f"new process (mjcbf run) {_fmt(cli['wall_s'] if cli else None)} s; in-process "
+        f"new process (mjcbf run) {_fmt(cli['wall_s'] if cli else None)} s{_video_share(cli)}"
+        "; in-process "
         f"run_scenario {_fmt(rv['wall_s'])} s, of which video {_fmt(rv['video_s'])} s "
         f"({rv['video_frames']} frames), plots {_fmt(rv['plots_s'])} s, simulations "
         f"{_fmt(rv['simulate_both_runs_s'])} s",
@@ -349,10 +350,17 @@ def _run_table(results: dict) -> list[str]:
             f"{_fmt(rv['real_time_factor'])} | {_fmt(rv['simulate_both_runs_s'])} | "
             f"{_fmt(rv['plots_s'])} | {_fmt(rv['video_s'])} | {rv['video_frames']} "
             f"({rv['video_config']}) | {_fmt(rv['video_render_fps'])} | "
-            f"{_fmt(cli['wall_s']) if cli else 'n/a'} |"
+            f"{_fmt(cli['wall_s']) if cli else 'n/a'}{_video_share(cli)} |"
         )
     L.append("")
     return L
+
+
+def _video_share(cli: dict | None) -> str:
+    """' (video 4.2 s, 61 %)' of a timed ``mjcbf run``, where its metrics.json said."""
+    if not cli or cli.get("video_share") is None:
+        return ""
+    return f" (video {_fmt(cli['video_s'])} s, {100 * cli['video_share']:.0f} %)"
 
 
 def _step_table(results: dict) -> list[str]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gc
 import io
+import json
 import os
 import resource
 import subprocess
@@ -167,7 +168,15 @@ def time_cli_run(path: Path, tmp: Path) -> dict:
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ), check=False)
     wall = time.perf_counter() - t0
-    return {"command": "mjcbf run " + path.name, "wall_s": wall, "exit_code": proc.returncode}
+    out: dict[str, Any] = {"command": "mjcbf run " + path.name, "wall_s": wall}
+    out["exit_code"] = proc.returncode
+    found = sorted((tmp / "cli").glob("*/metrics.json"))
+    for metrics in found:
+        phases = json.loads(metrics.read_text()).get("phases_s", {})
+        if phases.get("video_s"):  # the filtered run's: it renders the video
+            out["video_s"] = phases["video_s"]
+            out["video_share"] = phases["video_s"] / wall if wall > 0 else None
+    return out
 
 
 def bench_render(path: Path, frames: int, tmp: Path, log: TextIO, sections: list) -> dict:

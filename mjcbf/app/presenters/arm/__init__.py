@@ -21,6 +21,7 @@ class ArmPresenter(Presenter):
         quick_overrides=("simulation.duration=2.0", "video.duration=0.5"),
         rollout_repeats=5,
         render_benchmark=True,
+        run_with_video_target_s=20.0,  # issue 25: mjcbf run with its video, a new process
         scenario_targets=(
             (
                 "two_link_singularity",

@@ -32,6 +32,7 @@ class NeedlePresenter(Presenter):
         quick_overrides=("simulation.duration=12.0", "video.duration=0.5"),
         rollout_repeats=3,
         filter_target_us=100.0,
+        run_with_video_target_s=20.0,  # issue 25: mjcbf run with its video, a new process
         piece_labels=(
             ("closest_points", "closest-point query (part of the barrier; its neighbor list)"),
             (
