@@ -126,7 +126,11 @@ class Canvas:
         self.draw.rectangle((x, y, x + int(frac * w), y + h), fill=(*color, 230))
         tx = x + int(np.clip(threshold / top, 0.0, 1.0) * w) if top > 0 else x
         self.draw.line((tx, y - self.px(3), tx, y + h + self.px(3)), fill=WHITE, width=2)
-        self._stamp(x, y - self.px(17), label, self.px(13), WHITE)
+        if ticks:  # the label beside the bar: above it, the threshold's mark would cross it
+            self._drawn(x, y, x + w + self.px(8) + text_box(label, self.px(13))[2], y + h)
+            self._stamp(x + w + self.px(8), y - self.px(2), label, self.px(13), WHITE)
+        else:
+            self._stamp(x, y - self.px(17), label, self.px(13), WHITE)
         if not ticks or top <= 0:
             return
         marks = [(0.0, "0"), (threshold, f"{threshold:.2g}"), (top, f"{top:.2g}")]

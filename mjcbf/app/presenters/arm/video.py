@@ -127,7 +127,7 @@ def _panel(
                 sigma,
                 threshold,
                 max(top, 2.0 * threshold),
-                "sigma_min (white mark: threshold)",
+                "sigma_min (mark: threshold)",
             )
 
     return Panel(run.qpos, label, decorate=decorate, overlay=overlay)
