@@ -218,7 +218,10 @@ def _name_rows(ax: Axes, run: tuple[str, Rollout], rows: slice, offset: float) -
     lo, hi = np.log10(ax.get_ylim())  # autoscaled now; kept, so the names stay where put
     ax.set_ylim(10**lo, 10**hi)
     frac = np.clip((np.log10(ends) - lo) / (hi - lo), 0.0, 1.0)
-    height_pt = ax.figure.get_size_inches()[1] * 72 * ax.get_position().height
+    fig = ax.get_figure(root=True)
+    height_pt = (
+        (fig.get_size_inches()[1] if fig is not None else 6.0) * 72 * ax.get_position().height
+    )
     gap = NAME_SIZE * 1.35 / max(height_pt, 1.0)  # [axes fraction] a line of small text
     placed, order = frac.copy(), np.argsort(frac)
     for below, above in zip(order[:-1], order[1:], strict=True):
