@@ -275,7 +275,8 @@ def _fmt(v: Any, spec: str = ".3g") -> str:
 
 
 def markdown_table(result: dict) -> str:
-    """The comparison table (and the acceptance line) as Markdown."""
+    """The comparison table and what it says of the CBF (threshold, tracking against the
+    baselines) as Markdown."""
     methods = result["methods"]
     th = result["threshold_sigma"]
     joints = result.get("joints") or []
