@@ -203,7 +203,8 @@ def singular_map_figure(
     fig, ax = new_figure(figsize=(8.0, 7.0), subplot_kw={"projection": "3d"})
     if nominal is not None and trajectory is not None:
         draw_singular_map(fig, ax, smap, None, None, colorbar=False)
-        _draw_paths(ax, [("without CBF", nominal), ("with CBF", trajectory)])
+        # the dashed nominal last, over the solid filtered path: both show where they agree
+        _draw_paths(ax, [("with CBF", trajectory), ("without CBF", nominal)])
         ax.set_title(f"the paths over the singular map ({ax.get_title().split('(')[-1]}",
                      fontsize=10)  # fmt: skip
     else:
