@@ -23,12 +23,13 @@ from typing import Any
 
 def _fire(how: str) -> Callable[[], None]:
     sig = signal.SIGTERM if how == "SIGTERM" else signal.SIGINT
+    target = os.getpid()  # mjcbf's process, also where a hook runs in a forked video renderer
 
     def fire() -> None:
         if how.endswith("-group"):
             os.killpg(os.getpgid(0), sig)
         else:
-            os.kill(os.getpid(), sig)
+            os.kill(target, sig)
 
     return fire
 

@@ -20,7 +20,7 @@ from mjcbf.app.gl import OffscreenRenderer, opened_gl_contexts
 from mjcbf.app.overlay import Canvas
 from mjcbf.exceptions import VideoUnavailable
 from mjcbf.sim.progress import text_progress
-from mjcbf.storage.io import atomic_path, checkpoint
+from mjcbf.storage.io import atomic_path, checkpoint, interrupts_held
 
 if TYPE_CHECKING:
     from mjcbf.scenario.model import Scenario, VideoConfig
@@ -492,11 +492,12 @@ def _render_parallel(
         _join_mp4(parts, path)
         return [t for k in range(count) for t in outcomes[k][1]]
     finally:
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
-            proc.join()
-        shutil.rmtree(parts_dir, ignore_errors=True)
+        with interrupts_held():  # a second Ctrl-C must not leave the parts behind
+            for proc in procs:
+                if proc.is_alive():
+                    proc.terminate()
+                proc.join()
+            shutil.rmtree(parts_dir, ignore_errors=True)
 
 
 def _render_part(
