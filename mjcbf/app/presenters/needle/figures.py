@@ -148,7 +148,7 @@ def needle_signals_figure(
                         label=f"limit {current_limit:g} A")  # fmt: skip
     peak_ax.set_title("largest coil current", fontsize=10)
     peak_ax.set_ylabel("max_c |I_c| [A]")
-    top = max((float(np.abs(r.u).max()) for _, r in runs if r.u.size), default=1.0)
+    top = max([float(np.abs(r.u).max()) for _, r in runs if r.u.size] + [1e-6])  # [A]
     for ax, (title, r) in zip(coil_axes, runs, strict=True):
         for c in range(r.u.shape[1]):
             colour = COIL_COLOURS[c % len(COIL_COLOURS)]
