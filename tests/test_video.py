@@ -73,6 +73,8 @@ def test_frame_indices() -> None:
     assert len(frame_indices(200, 0.01, 30)) == 60  # whole rollout by default
     assert len(frame_indices(200, 0.01, 30, duration=100.0)) == 60  # never past the end
     assert frame_indices(200, 0.01, 7).max() <= 199
+    fast = frame_indices(200, 0.01, 10, speed=2.0)  # video.speed: 2 simulated s a second
+    np.testing.assert_array_equal(fast, np.arange(10) * 20)  # frame k shows t = 2 k / fps
 
 
 def test_failed_render_leaves_no_file(arm_run, tmp_path: Path) -> None:
@@ -181,7 +183,9 @@ def test_needle_video_from_above(tmp_path: Path) -> None:
     assert all(f.shape == (h, w, 3) for f in frames)
     f = frames[5]
     dish = (f.min(axis=-1) > 235).mean()
-    assert dish > 0.35  # the white dish fills the frame's height (its disk: ~50 % of the area)
+    # the white dish fills the frame's height (its disk: ~50 % of the area, less the shaded
+    # singular band and the 24-sided outline of the fast preset)
+    assert dish > 0.33
     dark = f.max(axis=-1) < 90  # the needle (dark steel) and the text boxes
     assert dark[h // 6 : -h // 6, w // 6 : -w // 6].mean() > 0.004  # the needle, mid-frame
     # coil indicators: a square at each edge's middle (about 1.3 % of the frame each), filled

@@ -16,6 +16,7 @@ from mjcbf.app.render import (
     Panel,
     add_polyline,
     add_sphere,
+    playback,
     render_panels,
     text_progress,
     video_options,
@@ -49,7 +50,7 @@ def render_arm_video(
     top = max(float(np.nanmax(r.sigma_min)) for r, _ in runs if r.steps)
     panels = [_panel(scn, system, r, cbf, threshold, top) for r, cbf in runs]
     return render_panels(
-        system.model,
+        shown_model(scn, system),
         panels,
         rollout.dt,
         path,
@@ -57,6 +58,15 @@ def render_arm_video(
         progress=text_progress(f"video {path.name}", log),
         render_times_ns=render_times_ns,
     )
+
+
+def shown_model(scn: Scenario, system: MujocoArm) -> mujoco.MjModel:
+    """The model the video shows: the arm's file in its scene (a floor, a light, lighter meshes
+    for the 'fast' preset: ``mjcbf.app.scene``) where it needs one, else the simulated model."""
+    from mjcbf.app.scene import model_in_scene
+
+    source = getattr(scn.system, "model", None)
+    return model_in_scene(source, system.model, simplify=scn.video.quality == "fast")
 
 
 def _panel(
@@ -88,11 +98,12 @@ def _panel(
             add_sphere(scene, pos, 0.05, (*TARGET_RGBA, 0.95 if k == now else 0.3))
 
     label, color = LABELS[cbf]
+    pace = playback(scn.video.speed)
 
     def overlay(canvas: Canvas, sample: int, camera: Any) -> None:
         sigma = float(run.sigma_min[sample])
         lines: list[tuple[str, Any]] = [(label, color)]
-        now = f"t = {run.t[sample]:5.2f} s   waypoint {active(sample) + 1}/{len(targets)}"
+        now = f"t = {run.t[sample]:5.2f} s{pace}   waypoint {active(sample) + 1}/{len(targets)}"
         lines.append((now, WHITE))
         if threshold is not None:
             ok = sigma >= threshold
@@ -110,13 +121,13 @@ def _panel(
             w = canvas.width // 2
             canvas.gauge(
                 margin,
-                canvas.height - canvas.px(28),
+                canvas.height - canvas.px(40),
                 w,
                 canvas.px(12),
                 sigma,
                 threshold,
                 max(top, 2.0 * threshold),
-                "sigma_min",
+                "sigma_min (mark: threshold)",
             )
 
     return Panel(run.qpos, label, decorate=decorate, overlay=overlay)

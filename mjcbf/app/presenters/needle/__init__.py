@@ -32,6 +32,7 @@ class NeedlePresenter(Presenter):
         quick_overrides=("simulation.duration=12.0", "video.duration=0.5"),
         rollout_repeats=3,
         filter_target_us=100.0,
+        run_with_video_target_s=20.0,  # issue 25: mjcbf run with its video, a new process
         piece_labels=(
             ("closest_points", "closest-point query (part of the barrier; its neighbor list)"),
             (
@@ -61,9 +62,19 @@ class NeedlePresenter(Presenter):
         assert shown is not None
         path_points = scn.controller.reference.build().sample()
         threshold = map_threshold(scn)
-        plot_snapshots(shown, path_points, out_dir / "snapshots.png", scn.system.workspace_radius)
+        beside = nominal if filtered is not None else None  # both runs where there are two
+        radius = scn.system.workspace_radius
+        label = "with CBF" if filtered is not None else "without CBF"
+        plot_snapshots(
+            shown, path_points, out_dir / "snapshots.png", radius, nominal=beside, label=label
+        )
         plot_singular_map(
-            scenario_singular_map(scn), out_dir / "trajectory_3d.png", shown.x, times=shown.t
+            scenario_singular_map(scn),
+            out_dir / "trajectory_3d.png",
+            shown.x,
+            times=shown.t,
+            nominal=None if beside is None else beside.x,
+            label=label,
         )
         plot_needle_signals(nominal, filtered, out_dir / "signals.png", threshold, _limit(scn))
         plot_barriers(

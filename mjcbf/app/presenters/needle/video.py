@@ -2,8 +2,9 @@
 and the needle's trail, the incision, a scale bar, and the slice of the singular set at the
 needle's current orientation shaded on the dish (it turns with the needle: the viewer sees the
 needle steer around it). The four coils sit far outside the dish; each is drawn at the frame's
-edge in its direction, coloured on the run's own current range (diverging: red +, blue -) with
-a colour bar, and its current written beside it. The nominal run and the filtered one side by
+edge in its direction, coloured on one current scale shared by both panels (diverging: red +,
+blue -; the largest |current| of either run) with a colour bar, and its current written beside
+it: the same current has the same colour in both runs. The nominal run and the filtered one side by
 side on one time base, or one run alone."""
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from mjcbf.app.render import (
     Panel,
     add_polyline,
     add_segment,
+    playback,
     render_panels,
     text_progress,
     video_options,
@@ -61,6 +63,35 @@ class SingularSlices:
         sigma = compute_sigma_min(system.coils, poses, system.needle_moment, system.c_t, system.c_r)
         self.singular = sigma < threshold  # (angles, P)
 
+        #: pixels (flat indices) of each orientation's slice, per camera and frame size
+        self._pixels: dict[tuple, tuple[np.ndarray, ...]] = {}
+
+    def shade(self, canvas: Canvas, theta: float, camera: Any) -> None:
+        """Tint the singular cells at ``theta`` [rad] on the frame (under the overlays): the
+        cells are rasterized once per orientation and view, then blended each frame."""
+        w, h = canvas.width, canvas.height
+        k = int(np.round((theta % np.pi) / (np.pi / SLICE_ANGLES))) % SLICE_ANGLES
+        view = (k, w, h, *np.round(np.asarray(camera.pos, dtype=float), 9))
+        view += tuple(np.round(np.asarray(camera.forward, dtype=float), 9))
+        pixels = self._pixels.get(view)
+        if pixels is None:
+            from PIL import Image, ImageDraw
+
+            mask = Image.new("L", (w, h), 0)
+            draw = ImageDraw.Draw(mask)
+            cells = self.cells(theta)
+            if len(cells):
+                px = project(camera, cells.reshape(-1, 3), w, h).reshape(-1, 4, 2)
+                for quad in px[np.isfinite(px).all(axis=(1, 2))]:
+                    draw.polygon([tuple(p) for p in quad], fill=255)
+            pixels = np.nonzero(np.asarray(mask) > 0)
+            self._pixels[view] = pixels
+        if pixels[0].size:  # the frame may be a view of a wider image: index, never reshape
+            frame = canvas.frame
+            alpha = SLICE_RGBA[3] / 255.0
+            tint = np.asarray(SLICE_RGBA[:3], dtype=np.float32) * alpha
+            frame[pixels] = (frame[pixels] * (1.0 - alpha) + tint + 0.5).astype(np.uint8)
+
     def cells(self, theta: float) -> np.ndarray:
         """Corners (K, 4, 3) [m] of the singular cells at orientation ``theta`` [rad]."""
         k = int(np.round((theta % np.pi) / (np.pi / SLICE_ANGLES))) % SLICE_ANGLES
@@ -71,6 +102,12 @@ class SingularSlices:
         )  # (K, 4, 2)
         z = np.full(corners.shape[:2] + (1,), 0.0005)
         return np.concatenate([corners, z], axis=2)
+
+
+def shared_current_scale(runs: list[Rollout]) -> float:
+    """The half-range I [A] of the coils' colour scale [-I, I]: the largest |current| of any
+    of ``runs``, so both panels of a video colour a current alike."""
+    return max([float(np.abs(r.u).max()) for r in runs if r.steps and r.u.size] + [1e-9])
 
 
 def render_needle_video(
@@ -92,10 +129,10 @@ def render_needle_video(
     slices = SingularSlices(system, radius, threshold)
     model = system.model
     base_rgba = model.geom_rgba.copy()
-    # each run's coils on its own current range: the nominal run's spikes would wash out the
-    # filtered run's colours
+    current = shared_current_scale([r for r, _ in runs])
     panels = [
-        _panel(scn, system, r, cbf, path_points, slices, threshold, base_rgba) for r, cbf in runs
+        _panel(scn, system, r, cbf, path_points, slices, threshold, base_rgba, current)
+        for r, cbf in runs
     ]
     try:
         return render_panels(
@@ -106,7 +143,7 @@ def render_needle_video(
             **video_options(scn.video),
             progress=text_progress(f"video {path.name}", log),
             render_times_ns=render_times_ns,
-            fast_slices=48,
+            fast_slices=24,  # the dish stays round; 48 cost 28 % more a frame
         )
     finally:
         model.geom_rgba[:] = base_rgba
@@ -121,9 +158,9 @@ def _panel(
     slices: SingularSlices,
     threshold: float,
     base_rgba: np.ndarray,
+    current: float,
 ) -> Panel:
     model = system.model
-    current = max(float(np.abs(run.u).max()) if run.steps else 0.0, 1e-9)  # [A]
     ghost = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "ghost")
     mocap = int(model.body_mocapid[ghost]) if ghost >= 0 else -1
     radius = float(scn.system.workspace_radius)
@@ -151,18 +188,15 @@ def _panel(
 
     def overlay(canvas: Canvas, sample: int, camera: Any) -> None:
         w, h = canvas.width, canvas.height
-        cells = slices.cells(float(run.z[sample, 2]))
-        if len(cells):
-            px = project(camera, cells.reshape(-1, 3), w, h).reshape(-1, 4, 2)
-            for quad in px[np.isfinite(px).all(axis=(1, 2))]:
-                canvas.polygon(quad, SLICE_RGBA)
+        slices.shade(canvas, float(run.z[sample, 2]), camera)
         _coils(canvas, system, run.u[sample], current, camera)
         sigma = float(run.sigma_min[sample])
         m = canvas.px(10)
-        canvas.text_block(m, m, [(label, color), (f"t = {run.t[sample]:5.2f} s", WHITE)])
+        clock = f"t = {run.t[sample]:5.2f} s{playback(scn.video.speed)}"
+        canvas.text_block(m, m, [(label, color), (clock, WHITE)])
         ok = sigma >= threshold
         lines: list[tuple[str, Any]] = [
-            (f"sigma_min {sigma:.3g} m/s/A (threshold {threshold:.3g})", GOOD if ok else BAD)
+            (f"sigma_min {sigma:.3g} (m/s)/A (threshold {threshold:.3g})", GOOD if ok else BAD)
         ]
         if run.h.shape[1]:
             least = float(np.min(run.h[sample]))
