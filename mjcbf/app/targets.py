@@ -292,20 +292,21 @@ def run_targets(
 
     base = load_scenario(file, overrides)
     targets = draw_targets(base, n, seed)
-    jobs = [(file, overrides, t, methods) for t in targets]
-    records: list[dict] = []
+    records: list[dict] = _resumed(partial, targets, methods, log or sys.stderr)
+    done = {r["index"] for r in records}
+    jobs = [(file, overrides, t, methods) for t in targets if t["index"] not in done]
     started = time.perf_counter()
     log = log or sys.stderr
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers) as pool:
-            for k, recs in enumerate(pool.map(_job, jobs), 1):
+            for k, recs in enumerate(pool.map(_job, jobs), len(done) + 1):
                 records.extend(recs)
                 _progress(log, k, n, started)
                 _save_partial(partial, k, records, targets)
     else:
-        for k, job in enumerate(jobs, 1):
+        for k, job in enumerate(jobs, len(done) + 1):
             records.extend(_job(job))
             _progress(log, k, n, started)
             _save_partial(partial, k, records, targets)
@@ -319,8 +320,36 @@ def _save_partial(path: Path | None, k: int, records: list[dict], targets: list[
     if path is not None and k % 10 == 0:
         from mjcbf.storage.io import write_json
 
+        done = {r["index"] for r in records}
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_json(path, {"done": k, "targets": targets[:k], "records": records})
+        write_json(path, {"done": len(done), "targets": [t for t in targets if t["index"] in done],
+                          "records": records})  # fmt: skip
+
+
+def _resumed(path: Path | None, targets: list[dict], methods: list[str], log: TextIO) -> list:
+    """The records of an earlier, interrupted run of the same target set and methods (its
+    partial.json), so that only the rest is run."""
+    if path is None or not path.is_file():
+        return []
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    same = {t["index"]: t for t in targets}
+    kept = [
+        r
+        for r in old.get("records", [])
+        if r.get("method") in methods
+        and any(
+            t["index"] == r["index"] and same.get(t["index"]) == t for t in old.get("targets", [])
+        )
+    ]
+    indices = {r["index"] for r in kept}
+    complete = {i for i in indices if sum(r["index"] == i for r in kept) == len(methods)}
+    kept = [r for r in kept if r["index"] in complete]
+    if complete:
+        print(f"[targets] resuming: {len(complete)} targets already run ({path})", file=log)
+    return kept
 
 
 def _progress(log: TextIO, k: int, n: int, started: float) -> None:
