@@ -31,7 +31,7 @@ import pytest
 from mjcbf.app.cli import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, main
 from mjcbf.app.runner import simulate_scenario
 from mjcbf.cases.needle.system import MagneticNeedle
-from mjcbf.control.controllers import TaskSpaceController
+from mjcbf.control.controllers import JointSpaceAwareController, TaskSpaceController
 from mjcbf.control.references import PathReference, WaypointReference
 from mjcbf.scenario import load_scenario
 from mjcbf.sim.rollout import STATUS_CODES, Rollout
@@ -80,15 +80,17 @@ def _no_partial_files(root: Path) -> None:
 
 # --- non-finite values -----------------------------------------------------------------------
 def _nan_controller_after(monkeypatch, k: int, value: float = np.nan) -> None:
-    """Every controller returns a non-finite input from its (k+1)-th call (control step k) on."""
-    original = TaskSpaceController.compute
+    """Every controller returns a non-finite input from its (k+1)-th call (control step k) on
+    (the task-space one, and the arms' joint-space-aware one, which has its own compute)."""
+    for cls in (TaskSpaceController, JointSpaceAwareController):
+        original = cls.compute
 
-    def compute(self, t, x):
-        u, z = original(self, t, x)
-        self.calls = getattr(self, "calls", 0) + 1
-        return (np.full_like(u, value) if self.calls > k else u), z
+        def compute(self, t, x, original=original):
+            u, z = original(self, t, x)
+            self.calls = getattr(self, "calls", 0) + 1
+            return (np.full_like(u, value) if self.calls > k else u), z
 
-    monkeypatch.setattr(TaskSpaceController, "compute", compute)
+        monkeypatch.setattr(cls, "compute", compute)
 
 
 def _check_partial(run_dir: Path, steps: int, reason: str) -> None:
@@ -589,14 +591,14 @@ def test_interrupt_while_writing_the_video(tmp_path, how) -> None:
 
 @pytest.mark.slow
 def test_interrupt_during_simulation_saves_the_steps_so_far(tmp_path, monkeypatch) -> None:
-    original = TaskSpaceController.compute
+    original = JointSpaceAwareController.compute  # the arm's nominal controller
 
     def compute(self, t, x):
         if t >= 0.25 - 1e-9:
             raise KeyboardInterrupt
         return original(self, t, x)
 
-    monkeypatch.setattr(TaskSpaceController, "compute", compute)
+    monkeypatch.setattr(JointSpaceAwareController, "compute", compute)
     rc, _, err = _call(["run", ARM, "--out", tmp_path, "--video", tmp_path / "v.mp4"])
     assert rc == EXIT_INTERRUPTED
     run_dir = tmp_path / ARM_NAME

@@ -37,15 +37,15 @@ class Posture:
 
     Attributes:
         target: The posture q_p (n,) [rad or m], or a function of (t [s], segment index)
-            giving it.
+            giving it (or None: no posture in that segment).
         gain: k [1/s], > 0.
     """
 
-    target: np.ndarray | Callable[[float, int], np.ndarray]
+    target: np.ndarray | Callable[[float, int], np.ndarray | None]
     gain: float = 1.0
 
-    def at(self, t: float, segment: int) -> np.ndarray:
-        """q_p at time t [s] in waypoint segment ``segment``."""
+    def at(self, t: float, segment: int) -> np.ndarray | None:
+        """q_p at time t [s] in waypoint segment ``segment`` (None: no posture there)."""
         return self.target(t, segment) if callable(self.target) else self.target
 
 

@@ -32,7 +32,7 @@ class ArmCase(Case):
     presenter = "mjcbf.app.presenters.arm:PRESENTER"
     barrier_types = ("two_link_analytic", "eigenvalue")
     #: [steps], [rad or m]: every run, with or without the filter (0 where no joint is limited)
-    metric_keys = ("joint_range_violation_steps", "max_joint_range_violation", "stuck_time_s")
+    metric_keys = ("joint_range_violation_steps", "max_joint_range_violation")
 
     def own_barrier_types(self) -> list[BarrierType]:
         return [TwoLinkAnalyticType()]
@@ -70,15 +70,21 @@ class ArmCase(Case):
 
         joints = [inside(q) for q in ref.joints]
         q0 = system.state()
+        # a waypoint whose joints lie beyond the ranges is reached in another configuration:
+        # no posture pulls toward its (clipped) joints, which would hold a joint on its row
+        feasible = [
+            q is not None and bool(np.all((q >= inner_lo) & (q <= inner_hi))) for q in ref.joints
+        ]
         posture = None
         if ref.posture is not None:
             target = ref.posture.target
             if isinstance(target, str):
                 start = inside(q0)
 
-                def at(t: float, k: int, word: str = target) -> np.ndarray:
-                    q = joints[k] if word == "waypoint" and k < len(joints) else None
-                    return start if q is None else q
+                def at(t: float, k: int, word: str = target) -> np.ndarray | None:
+                    if word != "waypoint" or k >= len(joints) or joints[k] is None:
+                        return start
+                    return joints[k] if feasible[k] else None
 
                 posture = Posture(at, ref.posture.gain)
             else:
