@@ -222,7 +222,11 @@ def _print_deadlock(m: dict) -> None:
         since = m.get("stuck_since_s")
         end = f", and still at the end (since t = {since:.2f} s)" if since is not None else ""
         rows = ", ".join(m.get("stuck_rows") or []) or "none"
-        print(f"  stuck {m['stuck_time_s']:.2f} s short of a target{end}; rows holding it: {rows}")
+        print(
+            f"  stuck {m['stuck_time_s']:.2f} s short of a target{end}; rows holding it: {rows} "
+            "(expected where the target is singular, beyond reach or past a range; else see "
+            "docs/not-stuck.md)"
+        )
     for e in m.get("escapes") or []:
         print(f"  escape at t = {e['t']:.2f} s: waypoint {e['waypoint']} along its joint path")
 
