@@ -363,8 +363,15 @@ def test_a_filter_used_from_two_threads_at_once_raises_and_never_answers_wrong()
 
     from mjcbf.exceptions import ConcurrentUseError
 
-    setup = _built("three_link_singularity")
+    from mjcbf.scenario import load_scenario
+    from mjcbf.scenario.build import build
+
+    # Without the sampled-data term: it learns from consecutive calls (a filter that knows its
+    # control period is stateful by design), so answers in another call order could differ
+    # by what it learned, which is not what this test is about.
+    setup = build(load_scenario("three_link_singularity", ["barrier.sample_margin=0"]))
     flt, n = setup.safety_filter, setup.system.n_state
+    assert flt.sampled_data is None
     rng = np.random.default_rng(3)
     cases = [(rng.uniform(-2, 2, n), rng.uniform(-1, 1, n)) for _ in range(40)]
     expected = [flt.filter(x, v).u.copy() for x, v in cases]
