@@ -362,7 +362,6 @@ def test_a_filter_used_from_two_threads_at_once_raises_and_never_answers_wrong()
     import threading
 
     from mjcbf.exceptions import ConcurrentUseError
-
     from mjcbf.scenario import load_scenario
     from mjcbf.scenario.build import build
 
