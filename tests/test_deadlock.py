@@ -76,3 +76,27 @@ def test_every_substep_holds_without_a_margin_set_by_the_user(scenario: str, set
     _, m, _ = simulate_scenario(load_scenario(ROOT / "scenarios" / f"{scenario}.yaml", sets), True)
     assert m["complete"]
     assert m["min_barrier_substeps"] >= 0.0
+
+
+@pytest.mark.slow
+def test_compare_targets_writes_its_table_from_seeded_targets(tmp_path: Path) -> None:
+    """``mjcbf compare --targets``: one record per method and target, a table, and the same
+    targets again from the same seed."""
+    import json
+
+    from mjcbf.app.cli import main
+
+    ur5e = ROOT / "scenarios" / "ur5e_singularities.yaml"
+    args = ["compare", str(ur5e), "--targets", "2", "--methods", "cbf,pinv", "--out",
+            str(tmp_path), "--set", "simulation.duration=0.4"]  # fmt: skip
+    assert main(args) == 0
+    out = tmp_path / "ur5e_singularities-targets"
+    result = json.loads((out / "targets.json").read_text())
+    assert len(result["targets"]) == 2 and len(result["records"]) == 4
+    assert [r["method"] for r in result["table"]] == ["cbf", "pinv"]
+    assert all(r["steps_below_threshold"] == 0 for r in result["records"] if r["method"] == "cbf")
+    assert (out / "targets.md").read_text().count("\n| ") == 3  # the header and two methods
+    # a rerun draws the same targets (seeded)
+    assert main(args) == 0
+    again = json.loads((out / "targets.json").read_text())
+    assert again["targets"] == result["targets"]

@@ -28,8 +28,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-#: [m], [rad]: a target counts as reached under both
-POSITION_TOLERANCE, ROTATION_TOLERANCE = 5e-3, 0.02
+from mjcbf.sim.deadlock import POSITION_TOLERANCE, ROTATION_TOLERANCE, STUCK_FRACTION
+
 #: how far inside the ranges targets are drawn [rad or m]
 RANGE_INSET = 0.05
 #: regular: sigma_min >= REGULAR sqrt(eps); clear: the straight path stays >= CLEAR sqrt(eps)
@@ -150,19 +150,13 @@ def _run_mjcbf(scn: Any, method: str) -> tuple[np.ndarray, np.ndarray]:
         r = simulate(
             setup.system, setup.controller, scn.duration, scn.control_dt, setup.safety_filter
         )
-        return np.vstack([r.x, setup.system.state()]), r.filter_time_us + _nominal_us(r)
+        return np.vstack([r.x, setup.system.state()]), r.filter_time_us  # (the filter's)
     if method == "manipulability_barrier":
         return _run_manipulability(scn)
     out: dict = {"eps": float(scn.barrier.eps), "threshold_sigma": math.sqrt(scn.barrier.eps)}
     entry, r, _ = _run_method(scn, method, out, None, check=False)
     q = np.vstack([r.x, r.x[-1:]]) if r.steps else r.x
     return q, np.full(r.steps, entry["step_time_us_median"] or np.nan)
-
-
-def _nominal_us(r: Any) -> np.ndarray:
-    """(The filter's time is recorded per step; the nominal's is not: counted as 0 here,
-    and the mjcbf rows' step time is the filter's.)"""
-    return np.zeros(r.steps)
 
 
 def _run_manipulability(scn: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -252,7 +246,7 @@ def _score(scn: Any, q: np.ndarray, step_us: np.ndarray) -> dict:
     moved = np.linalg.norm(np.diff(z, axis=0), axis=1) / dt
     kp = float(np.mean(scn.controller.kp))
     asked = kp * np.linalg.norm(err[:-1], axis=1)
-    stuck = far[:-1] & (moved < 0.1 * asked)
+    stuck = far[:-1] & (moved < STUCK_FRACTION * asked)  # (as mjcbf.sim.deadlock, no rows)
     finite = np.isfinite(q).all()
     return {
         "success": bool(finite and not far[-1]),
@@ -494,8 +488,3 @@ def run_command(args: Any) -> int:
     print(markdown(result))
     print(f"wrote {out_dir}/ (targets.json, targets.md, targets.png)")
     return 0
-
-
-def dumps(result: dict) -> str:
-    """(For tests.)"""
-    return json.dumps(result["table"], indent=1)
