@@ -243,3 +243,25 @@ def test_active_set_guess_gives_proxsuites_trajectory(runs, scenario):
     assert ra.complete and ra.steps == 2000 < r.steps
     np.testing.assert_allclose(r.u[: ra.steps], ra.u, rtol=0, atol=1e-6)  # currents [A]
     np.testing.assert_allclose(r.x[: ra.steps], ra.x, rtol=0, atol=1e-8)  # pose [m, rad]
+
+
+def test_barrier_values_at_many_states_agree_with_one_by_one(barrier):
+    # The loop checks a control period's substeps together (one projection); the answers are
+    # those of the states one by one, also where the states straddle the theta seam or lie far
+    # apart (then the barrier falls back to one query each).
+    s = make_needle()
+    rng = np.random.default_rng(3)
+    centre = np.array([0.0022, -0.0037, 0.1287])
+    creeping = centre + np.cumsum(rng.normal(0, [1e-5, 1e-5, 1e-3], (10, 3)), axis=0)
+    seam = np.array([[0.0018, -0.0019, np.pi - 1e-3 + 2e-4 * k] for k in range(10)])
+    scattered = rng.uniform([-0.008, -0.008, 0.0], [0.008, 0.008, np.pi], (10, 3))
+    for xs, near in ((creeping, True), (seam, True), (scattered, False)):
+        one_by_one = np.array([barrier.values(s, x) for x in xs])
+        batch = barrier.values_batch(s, xs)
+        assert batch.shape == one_by_one.shape == (10, barrier.n_rows)
+        np.testing.assert_array_equal(np.isinf(batch), np.isinf(one_by_one))
+        finite = np.isfinite(one_by_one)
+        assert finite.any(axis=1).all() if near else finite.any()  # obstacles in reach
+        np.testing.assert_allclose(batch[finite], one_by_one[finite], rtol=1e-12, atol=1e-15)
+    phis = s.compute_phi_batch(scattered)
+    np.testing.assert_allclose(phis, [s.compute_phi(x) for x in scattered], rtol=1e-12, atol=0)

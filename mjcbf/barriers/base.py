@@ -99,6 +99,19 @@ class Barrier(ABC):
         """
         return self.evaluate(system, x).h
 
+    def values_batch(self, system: ControlAffineSystem, xs: np.ndarray) -> np.ndarray:
+        """The rows' values at many states (the physics substeps of a control period);
+        barriers that can evaluate them together override this.
+
+        Args:
+            system: The system the barrier reads.
+            xs: The states, shape (N, n).
+
+        Returns:
+            h, shape (N, n_rows); by default :meth:`values` state by state.
+        """
+        return np.array([self.values(system, x) for x in xs]).reshape(len(xs), self.n_rows)
+
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         """How figures show the rows.
 

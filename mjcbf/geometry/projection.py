@@ -178,6 +178,22 @@ def project_packed(
     return p0.T + pk.origin, np.sqrt(np.einsum("ij,ij->j", diff, diff))
 
 
+def project_packed_many(pk: PackedTriangles, qs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Exact distances (Q, n) from each of the queries ``qs`` (Q, 3) to every packed triangle:
+    :func:`project_packed` for many queries in one pass (the substeps of a control period)."""
+    n, count = pk.geom.shape[1], qs.shape[0]
+    q0 = qs - pk.origin
+    x = np.dot(np.column_stack((q0, np.ones(count))), pk.lin.reshape(4, -1))
+    x = np.ascontiguousarray(x.reshape(count * n, _NROW).T)  # (rows, Q n), query-major
+    region = np.dot((x[_NZ:] >= 0.0).T, _SCORE_T).argmax(axis=1)
+    vw = (_COEF @ x[:_NZ] + _OFF).reshape(2, -1)
+    vw = vw.take(region * (count * n) + np.arange(count * n), axis=1)
+    geom = np.tile(pk.geom, (1, count))
+    p0 = geom[0:3] + vw[0] * geom[3:6] + vw[1] * geom[6:9]
+    diff = np.repeat(q0, n, axis=0).T - p0
+    return np.sqrt(np.einsum("ij,ij->j", diff, diff)).reshape(count, n)
+
+
 def closest_point_on_triangles(
     q: ArrayLike, a: ArrayLike, b: ArrayLike, c: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

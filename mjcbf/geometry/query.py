@@ -11,7 +11,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from mjcbf.geometry.alpha_shape import Obstacle, alpha_shape
-from mjcbf.geometry.projection import PackedTriangles, pack_triangles, project_packed
+from mjcbf.geometry.projection import (
+    PackedTriangles,
+    pack_triangles,
+    project_packed,
+    project_packed_many,
+)
 
 
 class ClosestPoints(NamedTuple):
@@ -201,6 +206,28 @@ class NeighborList:
             return _EMPTY
         pts, dist = project_packed(self._pk, None, q)
         return _within(self.radius, pts, dist, self._single, self._ids)
+
+    def obstacle_distances(
+        self, qs: NDArray[np.float64]
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64]] | None:
+        """Exact distances from each query of ``qs`` (Q, 3) to each obstacle that has a stored
+        site: (obstacle ids (U,), distances (Q, U)), every obstacle within ``radius`` of a
+        query among them. None when the queries do not all lie within ``skin`` of one centre
+        (then ask :meth:`closest_points` one by one). One projection for all the queries: the
+        physics substeps of a control period."""
+        d = qs - self._center
+        if not (np.einsum("ij,ij->i", d, d) <= self.skin * self.skin).all():
+            self._refresh(self.obstacles._as_query(qs[0]))
+            d = qs - self._center
+            if not (np.einsum("ij,ij->i", d, d) <= self.skin * self.skin).all():
+                return None
+        if self._pk is None:
+            return np.zeros(0, dtype=np.intp), np.zeros((len(qs), 0))
+        dist = project_packed_many(self._pk, qs)
+        ids = self._ids
+        # Sites are stored obstacle by obstacle (sorted), so each obstacle's are contiguous.
+        starts = np.flatnonzero(np.concatenate(([True], ids[1:] != ids[:-1])))
+        return ids[starts], np.minimum.reduceat(dist, starts, axis=1)
 
 
 def _within(

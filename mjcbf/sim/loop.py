@@ -321,7 +321,7 @@ def _record_substeps(
     step just taken (states ``subs`` (n_sub, n)): what happened between control samples; the
     filter's sampled-data term ``term`` learns from the same values."""
     if barriers:
-        hs = np.array([np.concatenate([b.values(system, xs) for b in barriers]) for xs in subs])
+        hs = np.concatenate([b.values_batch(system, subs) for b in barriers], axis=1)
         rec.sub_h.append(hs.min(axis=0))
         if term is not None:
             n = len(subs)
@@ -331,5 +331,5 @@ def _record_substeps(
             term.over_period(subs[-1], hs, np.arange(1, n + 1) / n)
     else:
         rec.sub_h.append(np.zeros(0))
-    phis = np.array([system.compute_phi(xs) for xs in subs])
+    phis = system.compute_phi_batch(subs)
     rec.sub_sigma.append(float(_smallest_singular_values(phis).min()))

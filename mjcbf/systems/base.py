@@ -184,6 +184,20 @@ class ControlAffineSystem(ABC):
         """
         return self.task_jacobian(x) @ self.input_matrix(x)
 
+    def compute_phi_batch(self, xs: np.ndarray) -> np.ndarray:
+        """phi at many states (the physics substeps of a control period); systems that can
+        evaluate them together override this. Leaves the system's state as it was.
+
+        Args:
+            xs: The states, shape (N, n).
+
+        Returns:
+            phi, shape (N, d, m); by default :meth:`compute_phi` state by state.
+        """
+        return np.array([self.compute_phi(x) for x in xs]).reshape(
+            len(xs), self.n_task, self.n_input
+        )
+
     def phi_svd(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The thin SVD of phi(x); systems that can cache it per state do (the barrier, the
         nominal controller and the recorder all ask at the same x).

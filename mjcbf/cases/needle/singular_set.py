@@ -90,6 +90,14 @@ class SingularObstacles:
         s[2] = (x[2] % THETA_PERIOD - lo[2]) / ext[2]
         return s
 
+    def to_unit_many(self, xs: np.ndarray) -> np.ndarray:
+        """:meth:`to_unit` of each row of ``xs`` (N, 3)."""
+        lo, ext = self.scaling.lower, self._extent
+        s = np.empty((len(xs), 3))
+        s[:, :2] = (xs[:, :2] - lo[:2]) / ext[:2]
+        s[:, 2] = (xs[:, 2] % THETA_PERIOD - lo[2]) / ext[2]
+        return s
+
     def __post_init__(self) -> None:
         self._extent = self.scaling.upper - self.scaling.lower
 
@@ -141,6 +149,24 @@ class SingularSetBarrier(Barrier):
             grad[:k] = diff * self._inv_extent  # chain rule: ds/dX = diag(1 / extent)
         self.last_obstacle_ids = near.obstacle_ids[:k]
         return BarrierValues(h=h, grad=grad)
+
+    def values_batch(self, system: ControlAffineSystem, xs: np.ndarray) -> np.ndarray:
+        """h (N, n_rows) at the states ``xs`` (N, 3), as :meth:`evaluate` row by row (the
+        distances agree to roundoff), from one projection of every state when they lie close
+        together (a control period's substeps)."""
+        xs = np.asarray(xs, dtype=float)
+        s = self.geometry.to_unit_many(xs)
+        found = self.neighbors.obstacle_distances(s) if len(xs) else None
+        if found is None:
+            return super().values_batch(system, xs)
+        _, dist = found
+        dist = np.where(dist <= self.activation_distance, dist, np.inf)
+        dist.sort(axis=1)
+        self.truncations += int((np.isfinite(dist).sum(axis=1) > self.n_rows).sum())
+        h = np.full((len(xs), self.n_rows), np.inf)
+        k = min(self.n_rows, dist.shape[1])
+        h[:, :k] = 0.5 * (dist[:, :k] ** 2 - self.delta**2)
+        return h
 
     def display(self, units: SignalUnits | None) -> BarrierDisplay:
         """h in unit-cube coordinates (dimensionless), of the nearest obstacle in reach."""

@@ -273,6 +273,18 @@ class MagneticNeedle(ControlAffineSystem):
         """
         return self.input_matrix(x)
 
+    def compute_phi_batch(self, xs: np.ndarray) -> np.ndarray:
+        """V at many poses ``xs`` (N, 3) in one vectorized evaluation of the coil model.
+
+        Args:
+            xs: The poses, shape (N, 3).
+
+        Returns:
+            V, shape (N, 3, k), as ``input_matrix`` pose by pose.
+        """
+        G = self.filter_field.actuation_matrix(np.asarray(xs, dtype=float), self.needle_moment)
+        return G * self._inv_c[:, None]
+
     def task_names(self) -> list[str]:
         """The task rows' names.
 
