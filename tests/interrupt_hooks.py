@@ -2,8 +2,10 @@
 
     python tests/interrupt_hooks.py WHERE HOW -- ARGS...
 
-WHERE: ``startup`` (while mujoco is imported), ``step:N`` (before control step N, counted over
-the filtered and then the nominal run), ``save`` (while the filtered run's rollout.npz is
+WHERE: ``startup`` (while mujoco is imported), ``step:N`` (before the filtered run's control
+step N), ``nominal:N`` (the nominal run, simulated in a forked process beside the filtered
+one, holds before its step N until mjcbf, done with the filtered run and waiting for it, gets
+the signal and passes it on), ``save`` (while the filtered run's rollout.npz is
 written; the nominal run's is the first), ``plots``
 (before the barrier figure), ``frame:N`` (before video frame N is rendered), ``metrics`` (while
 the filtered run's metrics.json is written). HOW: ``SIGINT``, ``SIGTERM``, or ``SIGINT-group``
@@ -48,6 +50,7 @@ def _wrap(owner: Any, name: str, before: Callable[..., None]) -> None:
 def install(where: str, fire: Callable[[], None]) -> None:
     kind, _, arg = where.partition(":")
     count = [0]
+    main_pid = os.getpid()
 
     def nth(n: int) -> Callable[..., None]:
         def before(*args: Any, **kwargs: Any) -> None:
@@ -64,7 +67,31 @@ def install(where: str, fire: Callable[[], None]) -> None:
     elif kind == "step":
         import mjcbf.sim.loop as loop
 
-        _wrap(loop, "_step", nth(int(arg) + 1))
+        def filtered_nth(n: int) -> Callable[..., None]:
+            count_here = nth(n)
+
+            def before(*args: Any, **kwargs: Any) -> None:
+                if os.getpid() == main_pid:  # not the nominal run's process
+                    count_here()
+
+            return before
+
+        _wrap(loop, "_step", filtered_nth(int(arg) + 1))
+    elif kind == "nominal":
+        import time
+
+        import mjcbf.app.background as background
+        import mjcbf.sim.loop as loop
+
+        def hold(*args: Any, **kwargs: Any) -> None:
+            if os.getpid() != main_pid:  # the nominal run's process
+                count[0] += 1
+                if count[0] == int(arg) + 1:
+                    while True:  # until the Ctrl-C passed on by mjcbf
+                        time.sleep(0.01)
+
+        _wrap(loop, "_step", hold)
+        _wrap(background.Background, "result", nth(1))  # mjcbf waits: the signal comes
     elif kind == "save":
         from mjcbf.sim.rollout import Rollout
 

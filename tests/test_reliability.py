@@ -668,7 +668,7 @@ def _check_complete_file(path: Path) -> None:
 PHASES = {
     "startup": (set(), None),
     "step:250": ({"rollout", "plots"}, {"complete": False, "steps": 250}),
-    "step:1250": (
+    "nominal:250": (
         {"rollout", "nominal"},
         {
             "interrupted_during": "running the nominal comparison",

@@ -14,6 +14,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from mjcbf import __version__
+from mjcbf.app.background import Background
 from mjcbf.app.presenters.base import presenter_for
 from mjcbf.exceptions import OutputError, ScenarioError, VideoUnavailable
 from mjcbf.scenario.budgets import check_video_work
@@ -143,6 +144,8 @@ class _Run:
         self.phase_s = {"simulate_s": 0.0, "plots_s": 0.0, "video_s": 0.0}
         #: locks a run folder and removes its old metrics.json (run_scenario sets it)
         self.claim: Callable[[Path], None] = lambda folder: None
+        #: the nominal run's (rollout, metrics), being simulated beside the filtered one
+        self._nominal: Background[tuple[Rollout, dict]] | None = None
 
     def interrupted(self, during: str) -> None:
         self.metrics["interrupted"] = True
@@ -155,11 +158,20 @@ class _Run:
 
     def simulate(self) -> None:
         """Build, claim the run's folder (after the build: a refused scenario writes nothing),
-        then simulate."""
+        then simulate. With the barrier, the nominal run is built too and simulated at the
+        same time in a forked process (:mod:`mjcbf.app.background`; it writes nothing)."""
         t0 = time.perf_counter()
         setup = build(self.scn, cbf=self.cbf)
         self.claim(self.out_root / run_name(self.scn, self.cbf))
-        self.rollout, self.metrics, self.setup = simulate_setup(self.scn, setup, self.cbf)
+        if self.cbf:
+            scn, nominal_setup = self.scn, build(self.scn, cbf=False, check=False)
+            self._nominal = Background(lambda: simulate_setup(scn, nominal_setup, False)[:2])
+        try:
+            self.rollout, self.metrics, self.setup = simulate_setup(self.scn, setup, self.cbf)
+        except BaseException:
+            if self._nominal is not None:
+                self._nominal.cancel()
+            raise
         self.phase_s["simulate_s"] += time.perf_counter() - t0
         for note in self.setup.notes:
             print(f"mjcbf: {note}", file=self.log)
@@ -168,19 +180,34 @@ class _Run:
 
     def simulate_nominal(self) -> Rollout | None:
         """With the barrier: the nominal run too, written beside it as ``<name>-nocbf``."""
-        if not self.cbf or self.rollout.interrupted:
+        pending, self._nominal = self._nominal, None
+        if pending is None or self.rollout.interrupted:
+            if pending is not None:
+                pending.cancel()
             return None
         t0 = time.perf_counter()
+        stopped = False
         try:
-            setup = build(self.scn, cbf=False)
-            self.claim(self.out_root / run_name(self.scn, False))  # its folder, before it runs
-            nominal, nominal_metrics, _ = simulate_setup(self.scn, setup, False)
-        except KeyboardInterrupt:  # while building or summarizing it: the filtered run is kept
+            self.claim(self.out_root / run_name(self.scn, False))  # its folder, before it ends
+            try:
+                nominal, nominal_metrics = pending.result()
+            except KeyboardInterrupt:  # it stops where it is, as the filtered run would
+                interrupt_handled()
+                stopped = True
+                pending.interrupt()
+                nominal, nominal_metrics = pending.result()
+        except KeyboardInterrupt:  # a second one, or outside its loop: the filtered run is kept
             interrupt_handled()
+            pending.cancel()
             self.interrupted("running the nominal comparison")
             return None
+        except BaseException:  # its folder refused, or it failed: it must not run on
+            pending.cancel()
+            raise
         finally:
             self.phase_s["simulate_s"] += time.perf_counter() - t0
+        if stopped:  # Ctrl-C came: the run stops here, even if the nominal had just finished
+            self.interrupted("running the nominal comparison")
         self.metrics["comparison"] = {
             "nominal_max_abs_u": nominal_metrics["max_abs_u"],
             "spike_ratio": spike_ratio(nominal_metrics, self.metrics),
