@@ -31,6 +31,7 @@ __all__ = [
     "QUALITY",
     "Panel",
     "VideoUnavailable",
+    "add_line",
     "add_polyline",
     "add_segment",
     "add_sphere",
@@ -94,10 +95,30 @@ def add_segment(scene: mujoco.MjvScene, p0: Any, p1: Any, width: float, rgba: An
     scene.ngeom += 1
 
 
+def add_line(scene: mujoco.MjvScene, p0: Any, p1: Any, pixels: float, rgba: Any) -> None:
+    """A flat GL line ``pixels`` wide from p0 to p1 [m]: a few pixels to rasterize where a
+    capsule is a few hundred triangles (a top-down view cannot tell them apart)."""
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    line = mujoco.mjtGeom.mjGEOM_LINE
+    mujoco.mjv_initGeom(g, line, _ZERO3, _ZERO3, _EYE9, np.asarray(rgba, np.float32))
+    mujoco.mjv_connector(
+        g, line, float(pixels), np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+    )
+    scene.ngeom += 1
+
+
 def add_polyline(
-    scene: mujoco.MjvScene, points: np.ndarray, width: float, rgba: Any, max_segments: int = 300
+    scene: mujoco.MjvScene,
+    points: np.ndarray,
+    width: float,
+    rgba: Any,
+    max_segments: int = 300,
+    pixels: float | None = None,
 ) -> None:
-    """A trail as capsules, thinned to at most ``max_segments`` (scene geoms are limited)."""
+    """A trail as capsules ``width`` [m] thick, or as flat lines ``pixels`` wide where given,
+    thinned to at most ``max_segments`` (scene geoms are limited)."""
     if len(points) < 2:
         return
     step = max(1, int(np.ceil((len(points) - 1) / max_segments)))
@@ -109,7 +130,10 @@ def add_polyline(
     lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     for a, b, length in zip(pts[:-1], pts[1:], lengths.tolist(), strict=True):
         if length > 1e-9:
-            add_segment(scene, a, b, width, color)
+            if pixels is None:
+                add_segment(scene, a, b, width, color)
+            else:
+                add_line(scene, a, b, pixels, color)
 
 
 def open_mp4_writer(path: str | Path, fps: float, preset: str) -> Any:
