@@ -24,6 +24,29 @@ WARN: RGB = (245, 190, 60)
 PANEL_BG = (20, 22, 28, 170)  # translucent dark box behind text
 
 
+#: colour bars drawn so far: (id of the map, width, height) -> (the map, its image)
+_GRADIENTS: dict[tuple[int, int, int], tuple[Any, Image.Image]] = {}
+
+
+def _gradient(cmap: Any, width: int, height: int) -> Image.Image:
+    """A vertical RGBA gradient of ``cmap``, its top row the map's end (1.0), bottom its start
+    (one image per colour bar and size, pasted each frame; colour maps are not hashable, the
+    map is kept beside its image so that its id stays its own)."""
+    key = (id(cmap), width, height)
+    hit = _GRADIENTS.get(key)
+    if hit is not None and hit[0] is cmap:
+        return hit[1]
+    rows = (np.asarray(cmap(np.linspace(1.0, 0.0, height)))[:, :3] * 255).astype(np.uint8)
+    rgba = np.empty((height, width, 4), dtype=np.uint8)
+    rgba[:, :, :3] = rows[:, None, :]
+    rgba[:, :, 3] = 255
+    if len(_GRADIENTS) > 32:
+        _GRADIENTS.clear()
+    image = Image.fromarray(rgba, "RGBA")
+    _GRADIENTS[key] = (cmap, image)
+    return image
+
+
 @functools.lru_cache(maxsize=8)
 def font(size: int) -> Any:
     """Pillow's scalable default font at ``size`` px (a bitmap font where FreeType is missing)."""
@@ -150,10 +173,7 @@ class Canvas:
     ) -> None:
         """A vertical colour bar for values lo..hi (top = hi), labelled at both ends."""
         self._drawn(x - self.px(4), y - self.px(22), x + w + self.px(80), y + h + self.px(12))
-        values = np.linspace(hi, lo, max(2, h))
-        colors = (np.asarray(cmap(np.linspace(1.0, 0.0, len(values))))[:, :3] * 255).astype(int)
-        for k, c in enumerate(colors):
-            self.draw.line((x, y + k, x + w, y + k), fill=(*c.tolist(), 255))
+        self.layer.paste(_gradient(cmap, w + 1, max(2, h)), (x, y))
         self.draw.rectangle((x, y, x + w, y + h), outline=WHITE)
         px = self.px(12)
         self._stamp(x + w + self.px(4), y - self.px(6), f"{hi:+.2f}", px, WHITE)

@@ -36,6 +36,20 @@ if TYPE_CHECKING:
 
 #: the colour map of the coil currents, on [-I, I] with I the largest |current| shown
 CURRENT_CMAP = colormaps["RdBu_r"]
+#: its colours (N, 3) in [0, 1], looked up directly: calling the map costs ~60 us a colour,
+#: and a frame has eight
+_CURRENT_LUT = CURRENT_CMAP(np.linspace(0.0, 1.0, CURRENT_CMAP.N))[:, :3]
+
+
+def current_rgb(fraction: float) -> tuple[float, float, float]:
+    """CURRENT_CMAP's colour (r, g, b) in [0, 1] at ``fraction`` in [0, 1] (clipped), as
+    calling the map would give it."""
+    n = _CURRENT_LUT.shape[0]
+    k = int(fraction * n) if fraction == fraction else 0
+    r, g, b = _CURRENT_LUT[min(max(k, 0), n - 1)]
+    return float(r), float(g), float(b)
+
+
 #: orientations at which the singular set is sliced (pi-periodic), and the slice's grid
 SLICE_ANGLES = 72
 SLICE_CELLS = 80
@@ -176,7 +190,7 @@ def _panel(
             data.mocap_pos[mocap] = [x, y, 0.0]
             data.mocap_quat[mocap] = [np.cos(th / 2), 0.0, 0.0, np.sin(th / 2)]
         for c, g in enumerate(system.coil_geoms):
-            model.geom_rgba[g, :3] = CURRENT_CMAP(0.5 + 0.5 * run.u[sample, c] / current)[:3]
+            model.geom_rgba[g, :3] = current_rgb(0.5 + 0.5 * run.u[sample, c] / current)
         model.geom_rgba[:, 3] = base_rgba[:, 3]
 
     def decorate(scene: mujoco.MjvScene, sample: int, data: Any) -> None:
@@ -249,7 +263,7 @@ def _coils(
             1.0,
         )
         q = centre + d * scale
-        r, g, b = CURRENT_CMAP(0.5 + 0.5 * u[c] / current)[:3]
+        r, g, b = current_rgb(0.5 + 0.5 * float(u[c]) / current)
         rgb = (int(255 * r), int(255 * g), int(255 * b))
         ink = (0, 0, 0) if 0.3 * r + 0.59 * g + 0.11 * b > 0.5 else WHITE
         canvas.rectangle(
