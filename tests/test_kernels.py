@@ -23,6 +23,13 @@ RNG = np.random.default_rng(7)
 
 
 @pytest.fixture(autouse=True)
+def _fresh_rng() -> None:
+    """Each test draws its own states, whatever ran before it (pytest -n, -k, reordering)."""
+    global RNG
+    RNG = np.random.default_rng(7)
+
+
+@pytest.fixture(autouse=True)
 def numba_backend():
     """Objects built inside a test use the numba backend; the choice is restored afterwards."""
     before = kernels.get_backend()

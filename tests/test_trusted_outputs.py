@@ -537,7 +537,8 @@ def test_files_a_model_names_are_capped_in_size(tmp_path: Path) -> None:
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(scenario))
     rc, _, err = _call(["run", tmp_path / "s.yaml", "--out", tmp_path / "o", *SHORT])
     assert rc == EXIT_USAGE
-    assert 'huge.obj">: file too large (67,108,865 bytes)' in _one_error_line(err)
+    line = _one_error_line(err)  # long paths (a deep tmp folder) are elided in the middle
+    assert "huge.obj" in line and "model files of at most 64 MiB each" in line
 
 
 def test_needle_physics_steps_in_all_are_bounded() -> None:
