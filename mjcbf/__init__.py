@@ -24,6 +24,8 @@ __version__ = "0.2.0"
 _EXPORTS = {
     # the filter, its result and the errors a caller catches
     "SafetyFilter": "mjcbf.filter.safety_filter",
+    "TorqueSafetyFilter": "mjcbf.filter.torque_filter",
+    "TorqueFilterResult": "mjcbf.filter.torque_filter",
     "FilterResult": "mjcbf.filter.result",
     "FilterStatus": "mjcbf.filter.result",
     "CbfProblem": "mjcbf.filter.result",
@@ -35,6 +37,7 @@ _EXPORTS = {
     # systems
     "ControlAffineSystem": "mjcbf.systems.base",
     "MujocoArm": "mjcbf.systems.mujoco_arm",
+    "ArmDynamics": "mjcbf.systems.arm_dynamics",
     "MagneticNeedle": "mjcbf.cases.needle.system",
     "CoilArray": "mjcbf.cases.needle.magnetics",
     "menagerie_path": "mjcbf.systems.menagerie",
@@ -44,6 +47,9 @@ _EXPORTS = {
     "BarrierValues": "mjcbf.barriers.base",
     "EigenvalueBarrier": "mjcbf.barriers.eigenvalue",
     "StateLimitBarrier": "mjcbf.barriers.state_limits",
+    "SecondOrderEigenvalueBarrier": "mjcbf.barriers.second_order",
+    "JointRangeBarrier": "mjcbf.barriers.second_order",
+    "JointSpeedBarrier": "mjcbf.barriers.second_order",
     "TwoLinkAnalyticBarrier": "mjcbf.cases.arm.two_link",
     "ClassK": "mjcbf.barriers.class_k",
     "LinearClassK": "mjcbf.barriers.class_k",
@@ -90,6 +96,7 @@ _MOVED = {
 }
 
 __all__ = [
+    "ArmDynamics",
     "Barrier",
     "BarrierValues",
     "CbfProblem",
@@ -99,6 +106,8 @@ __all__ = [
     "EigenvalueBarrier",
     "FilterResult",
     "FilterStatus",
+    "JointRangeBarrier",
+    "JointSpeedBarrier",
     "LinearClassK",
     "MagneticNeedle",
     "MjcbfError",
@@ -113,22 +122,25 @@ __all__ = [
     "Rollout",
     "SafetyFilter",
     "ScenarioError",
+    "SecondOrderEigenvalueBarrier",
     "StateLimitBarrier",
     "TaskSpaceController",
+    "TorqueFilterResult",
+    "TorqueSafetyFilter",
     "TwoLinkAnalyticBarrier",
     "Waypoint",
     "WaypointReference",
+    "__version__",
     "analyze",
     "compute_metrics",
     "get_backend",
     "make_class_k",
     "make_solver",
-    "register_solver",
     "menagerie_path",
+    "register_solver",
     "set_backend",
     "simulate",
     "solver_names",
-    "__version__",
 ]
 
 
@@ -154,6 +166,11 @@ if TYPE_CHECKING:
     from mjcbf.barriers.base import Barrier, BarrierValues
     from mjcbf.barriers.class_k import ClassK, LinearClassK, OddQuadraticClassK, make_class_k
     from mjcbf.barriers.eigenvalue import EigenvalueBarrier
+    from mjcbf.barriers.second_order import (
+        JointRangeBarrier,
+        JointSpeedBarrier,
+        SecondOrderEigenvalueBarrier,
+    )
     from mjcbf.barriers.state_limits import StateLimitBarrier
     from mjcbf.cases.arm.two_link import TwoLinkAnalyticBarrier
     from mjcbf.cases.needle.magnetics import CoilArray
@@ -163,12 +180,14 @@ if TYPE_CHECKING:
     from mjcbf.exceptions import MjcbfError, ModelError, NoSolutionFound, QpError, ScenarioError
     from mjcbf.filter.result import CbfProblem, FilterResult, FilterStatus
     from mjcbf.filter.safety_filter import SafetyFilter
+    from mjcbf.filter.torque_filter import TorqueFilterResult, TorqueSafetyFilter
     from mjcbf.qp import make_solver, solver_names
     from mjcbf.qp.base import QpSolution, QpSolver
     from mjcbf.qp.registry import register_solver
     from mjcbf.sim.loop import simulate
     from mjcbf.sim.metrics import compute_metrics
     from mjcbf.sim.rollout import Rollout
+    from mjcbf.systems.arm_dynamics import ArmDynamics
     from mjcbf.systems.menagerie import menagerie_path
     from mjcbf.systems.mujoco_arm import MujocoArm
     from mjcbf.systems.singularity import analyze

@@ -65,6 +65,26 @@ class JacobianDerivatives:
         out = np.where(self._turns, products[:, 0], products[:, 1])
         return out if self._all_rows else out[:, self.rows, :]
 
+    def pair(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """The bilinear form behind dJ/dq_k, on any two sets of twist columns (numpy).
+
+        ``pair(c, c)`` with c the chosen dofs' columns of the full Jacobian (6, n) is dJ/dq_k
+        with all six rows; the time derivative of dJ/dq_k at fixed qdot is
+        ``pair(cdot, c) + pair(c, cdot)`` (the rule above is bilinear in the columns, its
+        pattern constant), which second-order barriers need (``mjcbf.systems.arm_dynamics``).
+
+        Args:
+            first: Columns (6, n) in the role of joint k (the one that turns or moves).
+            second: Columns (6, n) in the role of joint i (the one turned or moved).
+
+        Returns:
+            B(first_k, second_i) stacked as (n, 6, n) over (k, row, i) (a new array).
+        """
+        n = self.n
+        blocks = (first.T @ self._blocks).reshape(12 * n, 6)
+        products = (blocks @ second).reshape(n, 2, 6, n)
+        return np.where(self._turns, products[:, 0], products[:, 1])
+
 
 def _twist_blocks() -> np.ndarray:
     """The linear map (6, 72) from a twist column (v, w) to its two (6, 6) blocks X, Y (see
