@@ -50,6 +50,7 @@ class ArmDynamics:
         arm (MujocoArm): The arm.
         model (mujoco.MjModel): Its model.
         actuator_ids (numpy.ndarray): The actuators of u (n_u,).
+        dofs (numpy.ndarray): The arm's joints' addresses in ``qvel`` (n,).
         n_joint (int): n, the arm's joints.
         n_input (int): n_u, the controls.
         n_task (int): d, the task rows.
@@ -71,6 +72,7 @@ class ArmDynamics:
         self._scratch = mujoco.MjData(m)
         dofs = np.asarray(arm.dof_adr, dtype=int)
         self._dofs = dofs
+        self.dofs = dofs
         self.n_joint = len(dofs)
         self.n_task = arm.n_task
         _, _, axes = split_components(arm.components)
