@@ -97,8 +97,15 @@ def test_peer_tools_on_the_6d_arms(quick) -> None:
             assert _finite(peers[key]["median_us"]) and _finite(peers[key]["min_sigma"])
         assert "SingularityLimit" in peers["mink_singularity_limit"]["limits"]
         assert "VelocityLimit" in peers["mink"]["limits"]
+        # the torque-level step in the same lockstep: the filter kept sigma_min
+        torque = peers["mjcbf_torque"]
+        assert _finite(torque["median_us"]) and _finite(torque["filter_median_us"])
+        assert torque["filter_median_us"] < torque["median_us"]
+        assert torque["min_sigma"] >= 0.1  # the scenario's sqrt(eps)
     targets = [t for t in results["targets"] if "mink step median" in t["target"]]
     assert len(targets) == 1 and all(_finite(t["measured"]) for t in targets)
+    torque_targets = [t for t in results["targets"] if "torque-level filter" in t["target"]]
+    assert len(torque_targets) == 1 and _finite(torque_targets[0]["measured"])
     assert "### Control step, and peer tools on the same path" in md
 
 

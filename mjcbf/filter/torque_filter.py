@@ -159,19 +159,25 @@ class TorqueSafetyFilter:
         self.last_rows: list[AccelerationRows] = []
 
     def rows(
-        self, data: mujoco.MjData | None = None, ctrl: np.ndarray | None = None
+        self,
+        data: mujoco.MjData | None = None,
+        ctrl: np.ndarray | None = None,
+        update: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The QP's normalized rows ``C u >= l`` at the state in ``data`` (default the arm's).
 
         Args:
             data: The ``MjData`` to read; default None: the arm's.
             ctrl: Every actuator's control for the step (see ``ArmDynamics.update``).
+            update: Whether to update the dynamics first; False: the caller did, at this
+                state (a nominal controller reading the same model).
 
         Returns:
             (C (k, n_u), l (k,)): the filter's buffers (copy them to keep them).
         """
         dyn = self.dynamics
-        dyn.update(data, ctrl)
+        if update:
+            dyn.update(data, ctrl)
         C, l = self._C, self._l
         start = 0
         self.last_rows = []
@@ -206,6 +212,7 @@ class TorqueSafetyFilter:
         u_nominal: np.ndarray,
         data: mujoco.MjData | None = None,
         ctrl: np.ndarray | None = None,
+        update: bool = True,
     ) -> TorqueFilterResult:
         """The safe controls nearest ``u_nominal`` at the state in ``data``.
 
@@ -214,12 +221,14 @@ class TorqueSafetyFilter:
             data: The ``MjData`` to read the state from; default None: the arm's ``data``.
             ctrl: Every actuator's control for the step, for those that are not filtered
                 (see ``ArmDynamics.update``); default None: ``data.ctrl``.
+            update: False where the caller updated ``dynamics`` at this state already
+                (``data`` and ``ctrl`` are then unused); default True.
 
         Returns:
             The answer (see :class:`TorqueFilterResult`).
         """
         t0 = time.perf_counter()
-        C, l = self.rows(data, ctrl)
+        C, l = self.rows(data, ctrl, update)
         v = np.clip(np.asarray(u_nominal, dtype=float), self.input_lower, self.input_upper)
         margin = C @ v - l
         status, slack = FilterStatus.INACTIVE, 0.0

@@ -39,6 +39,8 @@ def evaluate_targets(results: dict) -> list[dict]:
         peers = s.get("peers") or {}
         if "mink" in peers:
             out.append(_peer_target(s))
+        if "mjcbf_torque" in peers:
+            out.append(_torque_target(s))
         default_path = _default_path_target(s)
         if default_path is not None:
             out.append(default_path)
@@ -104,6 +106,27 @@ def _peer_target(s: dict) -> dict:
         f"{' + '.join(mink['limits'])} {_fmt(mink['median_us'])} us (min sigma "
         f"{_fmt(mink['min_sigma'])}); mink + SingularityLimit {_fmt(with_limit.get('median_us'))}"
         f" us (min sigma {_fmt(with_limit.get('min_sigma'))})",
+    )
+
+
+#: the torque-level filter call of a 7-joint arm, at most [us] (1 kHz)
+TORQUE_FILTER_US = 1000.0
+
+
+def _torque_target(s: dict) -> dict:
+    torque = s["peers"]["mjcbf_torque"]
+    med = torque.get("filter_median_us")
+    return _target(
+        f"{s['name']}: torque-level filter call median [us]",
+        TORQUE_FILTER_US,
+        med,
+        med is not None and med <= TORQUE_FILTER_US,
+        f"ArmDynamics.update + TorqueSafetyFilter.filter, p90 "
+        f"{_fmt(torque.get('filter_p90_us'))} us; whole torque step "
+        f"{_fmt(torque['median_us'])} us against the velocity-level step "
+        f"{_fmt(s['control_step']['median_us'])} us and mink's "
+        f"{_fmt((s['peers'].get('mink') or {}).get('median_us'))} us in lockstep; least "
+        f"sigma_min {_fmt(torque['min_sigma'])}, {torque['relaxed_steps']} relaxed steps",
     )
 
 
@@ -374,8 +397,11 @@ def _step_table(results: dict) -> list[str]:
         f"mjcbf: {rows[0]['control_step']['definition']}. mink: `set_target` at a new "
         "waypoint, `solve_ik` (FrameTask toward the waypoint's pose, gain kp dt; DAQP) and "
         "`integrate_inplace`, with its ConfigurationLimit and VelocityLimit (the scenario's "
-        "velocity box), then also with `mjcbf.integrations.mink.SingularityLimit`. Medians over "
-        "every step of every run; sigma_min is the least over the path."
+        "velocity box), then also with `mjcbf.integrations.mink.SingularityLimit`. mjcbf torque "
+        "level: the arm torque controlled (servos made motors), `dynamics.update`, an "
+        "operational-space PD, `TorqueSafetyFilter.filter` and the physics steps of a period "
+        "(its update and filter call alone in the targets). Medians over every step of every run; "
+        "sigma_min is the least over the path."
     )
     L.append("")
     L.append(
@@ -392,6 +418,7 @@ def _step_table(results: dict) -> list[str]:
         for key, label in (
             ("mink", "mink, joint + velocity limits"),
             ("mink_singularity_limit", "mink + SingularityLimit"),
+            ("mjcbf_torque", "mjcbf torque level (OSC + TorqueSafetyFilter + physics)"),
         ):
             if key in peers:
                 items.append((label, peers[key], peers[key].get("min_sigma")))

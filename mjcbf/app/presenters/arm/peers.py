@@ -5,7 +5,8 @@ mink (when installed) runs a FrameTask on the scenario's task point toward each 
 (gain = kp * dt: the velocity kp * error, as mjcbf's nominal asks), with ConfigurationLimit (the
 model's joint ranges) and VelocityLimit (the scenario's ``filter.velocity_limit``), DAQP as its
 QP solver; once as is, and once with mjcbf's barrier as a mink Limit
-(``mjcbf.integrations.mink.SingularityLimit``, the scenario's eps and gamma). A step is
+(``mjcbf.integrations.mink.SingularityLimit``, the scenario's eps and gamma). Then mjcbf's
+torque-level step on the torque-controlled arm (``torque_peer``). A step is
 ``set_target`` at a new waypoint, ``solve_ik`` and ``integrate_inplace``. sigma_min is read
 after each step, outside the timing. Needs a 6-D pose task (x, y, z, rx, ry, rz).
 """
@@ -37,10 +38,26 @@ def bench_peers(scn: Scenario) -> list[Any] | dict[str, str]:
     if scn.barrier.eps is None:
         return {"skipped": "the barrier has no eps for SingularityLimit to keep"}
     model, frame = _model_with_frame(scn)
-    return [
+    steppers: list[Any] = [
         MinkStepper(scn, model, frame, with_barrier=False),
         MinkStepper(scn, model, frame, with_barrier=True),
     ]
+    torque = _torque_stepper(scn)
+    if torque is not None:
+        steppers.append(torque)
+    return steppers
+
+
+def _torque_stepper(scn: Scenario) -> Any:
+    """mjcbf's torque-level step on the same path, where the model's servos on the chosen
+    joints can become motors (mjcbf.app.presenters.arm.torque_peer); else None."""
+    from mjcbf.app.presenters.arm.torque_peer import TorqueStepper
+    from mjcbf.exceptions import ModelError
+
+    try:
+        return TorqueStepper(scn)
+    except ModelError:
+        return None
 
 
 def _model_with_frame(scn: Scenario) -> tuple[mujoco.MjModel, str]:
