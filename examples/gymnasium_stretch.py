@@ -100,7 +100,12 @@ def measure(episodes: int) -> dict:
         row["sqrt_eps"] = float(np.sqrt(runs[0]["eps"]))
         row["episodes"] = episodes
         out[name] = row
-        print(name, json.dumps(row, indent=1))
+        print(
+            f"{name}, {episodes} episodes: min sigma_min over every substep, nominal "
+            f"{row['nominal']['min_sigma_min']:.2e}, filtered "
+            f"{row['filtered']['min_sigma_min']:.4f} (sqrt(eps) {row['sqrt_eps']:.4f})"
+        )
+        print(json.dumps(row, indent=1))
     return out
 
 
@@ -116,8 +121,8 @@ def video(out_dir: Path) -> None:
             for a, b in zip(plain["frames"], safe["frames"], strict=True):
                 writer.append_data(np.concatenate([a, b], axis=1))
         print(
-            f"{path}: left nominal (least sigma_min {plain['sigma_min']:.2e}), right filtered "
-            f"({safe['sigma_min']:.4f}, sqrt(eps) {np.sqrt(safe['eps']):.4f})"
+            f"{path}: min sigma_min over the substeps, left nominal {plain['sigma_min']:.2e}, "
+            f"right filtered {safe['sigma_min']:.4f} (sqrt(eps) {np.sqrt(safe['eps']):.4f})"
         )
 
 

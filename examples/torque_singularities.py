@@ -165,6 +165,12 @@ def main() -> None:
         for filtered in (False, True):
             r = run(robot, filtered, args.control_dt)
             results.append(r)
+            print(
+                f"{robot} {'filtered' if filtered else 'nominal '}: min sigma_min over every "
+                f"physics step {r['sigma_min']:.4g} (sqrt(eps) {r['sqrt_eps']:.3g}), max speed "
+                f"/ rated {r['speed_ratio']:.3f}, max torque / limit {r['torque_ratio']:.3f}, "
+                f"least range margin {r['range_margin']:.3f} rad"
+            )
             print(json.dumps(r))
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")

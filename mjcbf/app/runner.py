@@ -91,7 +91,7 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
         rollout,
         float(np.sqrt(scn.barrier.eps)) if scn.barrier.eps else None,
         system.state_limits(),
-        input_limit(scn),
+        input_limit(scn, system),
     ).items():
         metrics.setdefault(key, value)  # a case's own (the needle's map threshold) first
     metrics["wall_time_s"] = wall
@@ -110,9 +110,12 @@ def run_metrics(scn: Scenario, setup: Setup, rollout: Rollout, cbf: bool, wall: 
     return metrics
 
 
-def input_limit(scn: Scenario) -> np.ndarray | None:
-    """The inputs' limits [input units]: the velocity box, else the larger bound of each
-    input; None without either."""
+def input_limit(scn: Scenario, system: Any = None) -> np.ndarray | None:
+    """The inputs' limits [input units]: the system's own bounds (a torque plant's motors),
+    else the velocity box, else the larger bound of each input; None without any."""
+    own = getattr(system, "input_bounds", lambda: None)()
+    if own is not None:
+        return np.maximum(np.abs(own[0]), np.abs(own[1]))
     flt = scn.filter
     if flt.velocity_limit is not None:
         return np.asarray(flt.velocity_limit, dtype=float)

@@ -199,6 +199,10 @@ class TorqueSafetyFilter:
         l[tiny & (l <= 0.0)] = -INF
         return C, l
 
+    def last_problem(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last step's normalized rows ``C u >= l`` (the filter's buffers: copy to keep)."""
+        return self._C, self._l
+
     def sigma_min(self) -> float:
         """The task Jacobian's least singular value at the last state [task per joint unit]."""
         if self._eigen is not None and self.last_rows:

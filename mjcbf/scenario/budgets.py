@@ -67,7 +67,7 @@ def run_bytes(scn: Scenario, system: ControlAffineSystem, k: int, cbf: bool) -> 
     nq = system.data.qpos.size if getattr(system, "data", None) is not None else 0
     n, m, d = system.n_state, system.n_input, system.n_task
     substeps = getattr(scn.system, "physics_dt", None) is not None or (
-        getattr(scn.system, "plant", None) == "actuated"
+        getattr(scn.system, "plant", None) in ("actuated", "torque")
     )
     one = bytes_per_step(n, m, d, k, nq, substeps, scn.faults is not None)
     kept = 8 * (n + nq + 2 * m + 2 * d + 2 * k + 6) + k + 1 if cbf else 0

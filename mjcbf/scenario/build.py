@@ -51,7 +51,9 @@ def build(scn: Scenario, cbf: bool = True, log: TextIO | None = None, check: boo
         scn.barrier_type.check(scn, system)
     barriers = scn.barrier_type.build(scn, system, log=log or sys.stderr)
     check_run_memory(scn, system, sum(b.n_rows for b in barriers), cbf)  # before any step
-    flt = build_filter(scn, system, barriers) if cbf else None
+    flt = None
+    if cbf:  # the case's own (e.g. an arm's torque-level filter), else the CBF-QP
+        flt = scn.case.build_filter(scn, system, barriers) or build_filter(scn, system, barriers)
     warnings = setup_warnings(scn, system, barriers)
     system.set_state(x0)  # the checks must leave no trace
     notes = scn.case.setup_notes(scn, system)

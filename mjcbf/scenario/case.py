@@ -86,6 +86,12 @@ class Case:
         (:class:`~mjcbf.control.TaskSpaceController`) on the scenario's reference."""
         return None
 
+    def build_filter(self, scn: Scenario, system: ControlAffineSystem, barriers: list) -> Any:
+        """The case's own safety filter for the loop (``filter(x, u_ref)``, ``barriers``,
+        ``sampled_data``, ``describe()``); default None: the CBF-QP
+        (:class:`~mjcbf.filter.SafetyFilter`) on ``barriers``."""
+        return None
+
     def setup_notes(self, scn: Scenario, system: ControlAffineSystem) -> list[str]:
         """What the scenario left to defaults and the case chose (printed by ``mjcbf run``)."""
         return []

@@ -32,6 +32,7 @@ from mjcbf.systems.arm_model import (
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.jacobian_derivatives import JacobianDerivatives
 from mjcbf.systems.linalg import svd_thin
+from mjcbf.systems.motor_plant import MotorPlant
 from mjcbf.systems.orientation import (
     POSITION_COMPONENTS,
     TASK_COMPONENTS,
@@ -74,9 +75,12 @@ class MujocoArm(ControlAffineSystem):
             only); default None: the body's origin.
         data: The ``MjData`` of ``model`` to read and write (keyword only); default None: the
             arm makes its own and runs ``mj_forward`` on it.
-        plant: ``"kinematic"`` (qdot = u, exact zero-order hold) or ``"actuated"`` (the
-            model's position servos and dynamics; every chosen joint needs one) (keyword
-            only); default ``"kinematic"``.
+        plant: ``"kinematic"`` (qdot = u, exact zero-order hold), ``"actuated"`` (the
+            model's position servos and dynamics; every chosen joint needs one) or
+            ``"torque"`` (u the controls of a motor on every chosen joint, the model's
+            dynamics; ``drift`` and ``input_matrix`` stay the kinematic ones: a torque filter
+            reads :class:`~mjcbf.systems.arm_dynamics.ArmDynamics`) (keyword only); default
+            ``"kinematic"``.
 
     Raises:
         ModelError: ``model`` or ``data`` is not a MuJoCo model or data of it; not exactly one
@@ -101,7 +105,7 @@ class MujocoArm(ControlAffineSystem):
         n_state (int): The number of chosen joints n (= ``n_input``).
         n_input (int): The input dimension m = n.
         n_task (int): The number of task rows d.
-        plant (str): ``"kinematic"`` or ``"actuated"``.
+        plant (str): ``"kinematic"``, ``"actuated"`` or ``"torque"``.
         servos (ServoPlant | None): The actuated plant's servos (None for the kinematic plant).
     """
 
@@ -199,12 +203,11 @@ class MujocoArm(ControlAffineSystem):
             raise ModelError(f"plant must be one of {list(PLANTS)}, got {plant!r}")
         self.plant = plant
         self.servos: ServoPlant | None = None
-        self._servos = (
-            ServoPlant(model, self.data, self.joint_ids, self.qpos_adr)
-            if plant == "actuated"
-            else None
-        )
-        self.servos = self._servos
+        self._servos: ServoPlant | MotorPlant | None = None
+        if plant == "actuated":
+            self._servos = self.servos = ServoPlant(model, self.data, self.joint_ids, self.qpos_adr)
+        elif plant == "torque":
+            self._servos = MotorPlant(model, self.data, self.joint_ids, self.qpos_adr)
         if data is None:
             mujoco.mj_forward(model, self.data)
 
@@ -329,9 +332,10 @@ class MujocoArm(ControlAffineSystem):
             "rad" if int(self.model.jnt_type[j]) == hinge else "m" for j in self.joint_ids
         )
         task = tuple("rad" if i in self.rotation_index else "m" for i in range(self.n_task))
+        torque = {"rad": "N m", "m": "N"}
         return SignalUnits(
             state=state,
-            input=tuple(f"{u}/s" for u in state),
+            input=tuple(torque[u] if self.plant == "torque" else f"{u}/s" for u in state),
             task=task,
             phi=joined(ratio(t, q) for t in dict.fromkeys(task) for q in dict.fromkeys(state)),
         )
@@ -364,10 +368,11 @@ class MujocoArm(ControlAffineSystem):
 
         Kinematic plant: exact zero-order-hold integration of qdot = u (``mj_integratePos``).
         Actuated plant: the model's dynamics through its servos, whose substep states are
-        kept in ``substep_states``.
+        kept in ``substep_states``; torque plant: the same through its motors.
 
         Args:
-            u: The joint velocities qdot [rad/s or m/s], shape (n,).
+            u: The joint velocities qdot [rad/s or m/s], shape (n,); for the torque plant the
+                motors' controls [N m per unit gear].
             dt: The step [s].
         """
         if self._servos is not None:
@@ -383,6 +388,13 @@ class MujocoArm(ControlAffineSystem):
         mujoco.mj_integratePos(self.model, d.qpos, d.qvel, dt)
         d.time += dt
         mujoco.mj_kinematics(self.model, d)
+
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The torque plant's motor limits (``ctrlrange``) [N m per unit gear]; else None."""
+        if not isinstance(self._servos, MotorPlant):
+            return None
+        r = self.model.actuator_ctrlrange[self._servos.actuator_ids]
+        return r[:, 0].copy(), r[:, 1].copy()
 
     def pending_motion(self) -> np.ndarray | None:
         """Actuated plant: the servos' tracking lag q_ref - q [rad or m] (n,), the motion

@@ -21,7 +21,7 @@ import numpy as np
 
 from mjcbf.exceptions import ModelError
 
-PLANTS = ("kinematic", "actuated")
+PLANTS = ("kinematic", "actuated", "torque")  # torque: mjcbf.systems.motor_plant
 
 
 class ServoPlant:

@@ -61,6 +61,10 @@ class ArmCase(Case):
 
         ref = scn.controller.reference
         assert isinstance(system, MujocoArm) and isinstance(ref, ArmWaypointsConfig)
+        if system.plant == "torque":  # operational-space PD on the torques
+            from mjcbf.cases.arm.torque import TorqueTaskController
+
+            return TorqueTaskController(system, ref.build(), scn.controller.kp)
         margin = float(getattr(scn.barrier, "joint_limit_margin", 0.0) or 0.0)
         lo, hi = system.joint_limits()
         inner_lo, inner_hi = lo + margin, hi - margin
@@ -133,8 +137,14 @@ class ArmCase(Case):
         from mjcbf.systems.mujoco_arm import MujocoArm
 
         cfg = scn.system
+        if cfg.plant == "torque":  # the servos on the chosen joints made motors
+            from mjcbf.cases.arm.torque import motor_model
+
+            model = motor_model(cfg.model, cfg.chosen_joints)
+        else:
+            model = load_model(scn, cfg.model)
         system = MujocoArm(  # the names were checked when the scenario was read
-            load_model(scn, cfg.model),
+            model,
             site=cfg.site,
             joints=cfg.chosen_joints,
             components=cfg.components,
@@ -144,6 +154,19 @@ class ArmCase(Case):
         )
         system.set_state(cfg.initial_state)
         return system
+
+    def build_filter(
+        self, scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
+    ) -> object | None:
+        """``plant: torque``: the torque-level filter (mjcbf.cases.arm.torque); else None."""
+        from mjcbf.systems.mujoco_arm import MujocoArm
+
+        assert isinstance(system, MujocoArm)
+        if system.plant != "torque":
+            return None
+        from mjcbf.cases.arm.torque import TorqueFilterAdapter
+
+        return TorqueFilterAdapter(scn, system, barriers)
 
     def setup_warnings(
         self, scn: Scenario, system: ControlAffineSystem, barriers: list[Barrier]
@@ -196,7 +219,7 @@ class ArmCase(Case):
             notes.append(
                 f"system.plant: kinematic: the model's {', '.join(ignored)} are not simulated, "
                 "qdot = u on the chosen joints (the others hold still); plant: actuated runs the "
-                "model's dynamics through its servos"
+                "model's dynamics through its servos, plant: torque through motors"
             )
         return notes
 

@@ -38,7 +38,8 @@ class ArmConfig:
     chosen_joints: list[str] = field(default_factory=list)
     #: any chosen joint limited in the model
     limited: bool = False
-    #: 'kinematic' (qdot = u, exact) or 'actuated' (the model's servos and dynamics)
+    #: 'kinematic' (qdot = u, exact), 'actuated' (the model's servos and dynamics) or
+    #: 'torque' (motors in place of the servos, the torque-level filter: mjcbf.cases.arm.torque)
     plant: str = "kinematic"
     #: whether the scenario names the plant (else the kinematic default is noted at run time)
     plant_given: bool = False
@@ -104,6 +105,13 @@ def parse_arm(sec: Section, base: Path) -> ArmConfig:
             ServoPlant(arm.model, mujoco.MjData(arm.model), arm.joint_ids, arm.qpos_adr)
         except ModelError as exc:
             sec.fail("plant", str(exc))
+    if cfg.plant == "torque":
+        from mjcbf.cases.arm.torque import motor_model
+
+        try:  # every chosen joint's servo can become a motor, with a torque limit
+            motor_model(cfg.model, list(arm.joint_names))
+        except ModelError as exc:
+            sec.fail("plant", f"torque: {exc}")
     cfg.chosen_joints = list(arm.joint_names)
     lo, hi = arm.joint_limits()
     cfg.limited = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
