@@ -110,6 +110,12 @@ def compare_scenario(
             f"(lambda_i >= barrier.eps), got '{scn.barrier.type}' (system type "
             f"'{scn.system_type}')"
         )
+    if getattr(scn.system, "plant", None) == "torque":
+        raise ScenarioError(
+            f"{scn.file}: system.plant: 'mjcbf compare' runs velocity-level baselines (their "
+            "commands are joint velocities); a torque plant is not comparable with them. Use "
+            "plant: kinematic or actuated, or `mjcbf run` for the torque-level filter"
+        )
     eps = float(scn.barrier.eps)
     out: dict = {
         "scenario": scn.name,

@@ -139,6 +139,13 @@ class ArmCase(Case):
         cfg = scn.system
         if cfg.plant == "torque":  # the servos on the chosen joints made motors
             from mjcbf.cases.arm.torque import motor_model
+            from mjcbf.exceptions import ScenarioError
+
+            if scn.faults is not None:
+                raise ScenarioError(
+                    f"{scn.file}: faults: not supported with system.plant: torque (the "
+                    "torque filter and its nominal read the simulated arm's own state)"
+                )
 
             model = motor_model(cfg.model, cfg.chosen_joints)
         else:
