@@ -87,8 +87,7 @@ def eigenvalue_derivatives(
     """
     d, n = J.shape
     u, s, vt = np.linalg.svd(J, full_matrices=False)
-    left = gram_side(d, n) == "left"
-    if left:
+    if gram_side(d, n) == "left":
         E = u
         Md = Jdot @ J.T
         Mdd = Jddot0 @ J.T + Jdot @ Jdot.T
@@ -96,20 +95,22 @@ def eigenvalue_derivatives(
         E = vt.T
         Md = Jdot.T @ J
         Mdd = Jddot0.T @ J + Jdot.T @ Jdot
-    Md = Md + Md.T
-    Mdd = Mdd + Mdd.T  # (the 2 Jdot Jdot^T is the symmetric part of both halves)
+    Md += Md.T
+    Mdd += Mdd.T  # (the 2 Jdot Jdot^T is the symmetric part of both halves)
     G = E.T @ Md @ E
     lam = s * s
-    lamdot = np.diag(G).copy()
-    lamddot = np.einsum("ji,jk,ki->i", E, Mdd, E)
+    lamdot = G.diagonal().copy()
+    lamddot = np.einsum("ji,ji->i", E, Mdd @ E)
     gap = lam[:, None] - lam[None, :]
     np.fill_diagonal(gap, np.inf)
     if gap_floor > 0.0:
-        small = np.abs(gap) < gap_floor
-        gap[small] = np.where(gap[small] >= 0.0, gap_floor, -gap_floor)
-    lamddot += 2.0 * np.sum(G * G / gap, axis=1)
+        gap = np.where(np.abs(gap) < gap_floor, np.copysign(gap_floor, gap), gap)
+    G *= G
+    G /= gap
+    lamddot += 2.0 * G.sum(axis=1)
     # grad_i,k = 2 s_i u_i^T dJ_k v_i
-    grad = 2.0 * np.einsum("di,kdn,in->ik", u * s, dJ, vt)
+    grad = np.einsum("kim,im->ik", (u * s).T @ dJ, vt)
+    grad *= 2.0
     order = slice(None, None, -1)
     return lam[order], lamdot[order], lamddot[order], grad[order]
 

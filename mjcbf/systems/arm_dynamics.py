@@ -177,17 +177,18 @@ class ArmDynamics:
         arm = self.arm
         point = arm.point_position(s)
         mujoco.mj_jac(self.model, s, self._jac[:3], self._jac[3:], point, arm.point_body)
+        n = self.n_joint
         c = self._jac[:, self._dofs]  # (6, n) twist columns
         pair = self._derivatives.pair
         d_all = pair(c, c)  # dJ/dq_k, all six rows (n, 6, n)
         qd = self.qdot
-        cdot = np.einsum("k,kri->ri", qd, d_all)  # Jdot, six rows
+        cdot = (qd @ d_all.reshape(n, 6 * n)).reshape(6, n)  # Jdot, six rows
         dd = pair(cdot, c)
         dd += pair(c, cdot)
         axes = self._axes
         self.J[:] = c[axes]
         self.Jdot[:] = cdot[axes]
-        self.Jddot0[:] = np.einsum("k,kri->ri", qd, dd[:, axes, :])
+        self.Jddot0[:] = (qd @ dd.reshape(n, 6 * n)).reshape(6, n)[axes]
         self.dJ[:] = d_all[:, axes, :]
 
     def joint_acceleration(self, u: np.ndarray) -> np.ndarray:
