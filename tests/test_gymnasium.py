@@ -80,3 +80,22 @@ def test_under_sync_vector_env() -> None:
     assert np.all(info["sigma_min"] >= 0.02)
     assert info["filter_acted"].dtype == bool
     envs.close()
+
+
+def test_speed_rows_hold_the_joint_speeds() -> None:
+    env = SingularityFilter(gym.make("Reacher-v5"), speed_limit=4.0)
+    plain = gym.make("Reacher-v5")
+    fastest, fastest_plain = 0.0, 0.0
+    for e, seed in ((env, 0), (plain, 0)):
+        e.reset(seed=seed)
+        e.action_space.seed(seed)
+        for _ in range(50):
+            e.step(np.ones(2, dtype=np.float32))
+            speed = float(np.abs(e.unwrapped.data.qvel[:2]).max())
+            if e is env:
+                fastest = max(fastest, speed)
+            else:
+                fastest_plain = max(fastest_plain, speed)
+    assert fastest_plain > 8.0  # full torque spins the arm up
+    assert fastest <= 4.0 + 1e-6
+    assert "qdot1_upper" in env.torque_filter.labels
