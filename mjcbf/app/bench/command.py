@@ -65,6 +65,14 @@ def benchmark(scenarios: list[Path], quick: bool = False, log: TextIO = sys.stde
     with tempfile.TemporaryDirectory(prefix="mjcbf-bench-") as tmp_s:
         tmp = Path(tmp_s)
         for path in scenarios:
+            if getattr(load_scenario(path).system, "plant", None) == "torque":
+                # the pieces and the solver replay are the velocity-level filter's
+                print(
+                    f"[bench] skipping {Path(path).name}: system.plant: torque is timed as the "
+                    "Menagerie arms' torque-level peer (mjcbf_torque)",
+                    file=log,
+                )
+                continue
             results["scenarios"].append(bench_scenario(Path(path), quick, tmp, log, sections))
         shown = next(
             (
