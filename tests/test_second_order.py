@@ -241,3 +241,16 @@ def test_names_are_exported() -> None:
     assert mjcbf.TorqueSafetyFilter is TorqueSafetyFilter
     assert mjcbf.ArmDynamics is ArmDynamics
     assert mjcbf.SecondOrderEigenvalueBarrier is SecondOrderEigenvalueBarrier
+
+
+def test_torque_box_from_ctrlrange_forcerange_and_actuatorfrcrange() -> None:
+    xml = XML.replace(
+        '<motor joint="j2" gear="3" ctrlrange="-5 5"/>',
+        '<motor joint="j2" gear="3" ctrlrange="-5 5" forcerange="-2 4"/>',
+    ).replace(
+        'range="-2.5 2.5" damping="0.1"', 'range="-2.5 2.5" damping="0.1" actuatorfrcrange="-3 1.5"'
+    )
+    dyn = ArmDynamics(MujocoArm(mujoco.MjModel.from_xml_string(xml), site="tip"))
+    # j2: ctrl in [-5, 5] and force = ctrl in [-2, 4]; j3 (gear 1): joint force in [-3, 1.5]
+    np.testing.assert_allclose(dyn.input_lower, [-4, -2, -3, -1])
+    np.testing.assert_allclose(dyn.input_upper, [4, 4, 1.5, 1])
