@@ -254,3 +254,18 @@ def test_torque_box_from_ctrlrange_forcerange_and_actuatorfrcrange() -> None:
     # j2: ctrl in [-5, 5] and force = ctrl in [-2, 4]; j3 (gear 1): joint force in [-3, 1.5]
     np.testing.assert_allclose(dyn.input_lower, [-4, -2, -3, -1])
     np.testing.assert_allclose(dyn.input_upper, [4, 4, 1.5, 1])
+
+
+def test_rows_the_box_cannot_meet_are_relaxed_and_reported() -> None:
+    model = mujoco.MjModel.from_xml_string(XML.replace('gravity="0 0 -9.81"', 'gravity="0 0 0"'))
+    d = mujoco.MjData(model)
+    d.qpos[:4] = [0.3, 0.6, -0.5, 0.2]  # near the stretched elbow (j3 = 0)
+    d.qvel[:4] = [0.0, 0.0, 10.0, 0.0]  # and stretching fast, 10 times the speed limit
+    mujoco.mj_forward(model, d)
+    dyn = ArmDynamics(MujocoArm(model, site="tip", data=d))
+    small = np.full(4, 0.05)  # a torque box far too small to brake in time
+    barriers = [SecondOrderEigenvalueBarrier(0.01), JointSpeedBarrier(1.0, 4)]
+    flt = TorqueSafetyFilter(dyn, barriers, input_lower=-small, input_upper=small)
+    res = flt.filter(np.zeros(4))
+    assert res.status == "relaxed" and res.slack > 0 and res.max_violation > 0
+    assert np.all(np.abs(res.u) <= small)  # the box holds all the same

@@ -10,9 +10,11 @@ QP::
 with the box from the model (``ctrlrange``, ``forcerange``, ``actuatorfrcrange``), each row
 divided by its norm. The nominal v (clipped into the box) is returned as is when it meets every
 row; else DAQP (or the backend named) solves it. Where the box leaves no input that meets every
-row (the arm too fast to stop in time), one slack s >= 0 on the barrier rows is taken at the
-cost ``penalty s + s^2 / 2`` and the step is reported ``relaxed``: never a silent violation.
-The box always holds.
+row (the arm too fast to stop in time), one slack s >= 0 on the singularity and range rows is
+taken at the cost ``penalty s + s^2 / 2`` (the speed rows stay hard), and where even that has
+no solution, on every row (the box alone is always feasible); the step is reported
+``relaxed``: never a silent violation. The box always holds. A relaxed QP the backend cannot
+solve raises :class:`~mjcbf.exceptions.NoSolutionFound`.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from mjcbf.barriers.second_order import (
     JointSpeedBarrier,
     SecondOrderEigenvalueBarrier,
 )
-from mjcbf.exceptions import ModelError
-from mjcbf.filter.result import FilterStatus
+from mjcbf.exceptions import ModelError, NoSolutionFound
+from mjcbf.filter.result import CbfProblem, FilterStatus
 from mjcbf.qp.base import INF, QpSolver
 from mjcbf.qp.registry import make_solver
 from mjcbf.systems.arguments import checked_number
@@ -252,10 +254,18 @@ class TorqueSafetyFilter:
                 sol = self._slack_solver.solve(
                     self._Hs, self._gs, self._Cs, l, self._lbs, self._ubs
                 )
-                if not sol.solved:
-                    raise ModelError(
-                        f"torque filter: the relaxed QP failed ({sol.status}); rows {self.labels}"
+                if not sol.solved:  # the speed rows too: with the box alone always feasible
+                    self._Cs[:, m] = 1.0
+                    sol = self._slack_solver.solve(
+                        self._Hs, self._gs, self._Cs, l, self._lbs, self._ubs
                     )
+                    self._Cs[:, m] = self._barrier_rows
+                if not sol.solved:
+                    problem = CbfProblem(
+                        H=self._Hs, g=self._gs, C=self._Cs, l=l, lb=self._lbs, ub=self._ubs,
+                        h=self._h, row_scale=np.ones(self.n_rows), v=v,
+                    )  # fmt: skip
+                    raise NoSolutionFound(problem, sol)
                 u, slack = np.array(sol.x[:m]), float(sol.x[m])
                 status = FilterStatus.RELAXED if slack > 1e-9 else FilterStatus.SOLVED
             np.clip(u, self.input_lower, self.input_upper, out=u)
