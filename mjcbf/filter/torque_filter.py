@@ -232,6 +232,9 @@ class TorqueSafetyFilter:
 
         Returns:
             The answer (see :class:`TorqueFilterResult`).
+
+        Raises:
+            NoSolutionFound: The backend solved neither the QP nor its relaxed forms.
         """
         t0 = time.perf_counter()
         C, l = self.rows(data, ctrl, update)
