@@ -133,3 +133,15 @@ def test_torque_scenarios_refuse_what_they_cannot_do() -> None:
     noisy = load_scenario(SCENARIOS / "ur5e_torque.yaml", ["faults.measurement_noise=0.01"])
     with pytest.raises(ScenarioError, match="faults: not supported with system.plant: torque"):
         build(noisy, cbf=False)
+
+
+def test_a_servo_without_a_force_range_has_no_torque_limit(tmp_path, capsys) -> None:
+    from mjcbf.app.cli import main
+
+    rc = main(
+        ["run", str(SCENARIOS / "two_link_singularity.yaml"), "--set", "system.plant=torque",
+         "--out", str(tmp_path), "--no-video"]
+    )  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "system.plant: torque: actuator 'shoulder' on joint 'shoulder' has no forcerange" in err

@@ -60,8 +60,9 @@ def with_motors(
             lo, hi = (float(v) for v in act.forcerange)
             if not (act.forcelimited != mujoco.mjtLimited.mjLIMITED_FALSE and hi > lo):
                 raise ModelError(
-                    f"actuator '{act.name}' on joint '{joint}' has no forcerange: give "
-                    "torque_limits"
+                    f"actuator '{act.name}' on joint '{joint}' has no forcerange, so no torque "
+                    "limit: give the actuator a forcerange in the MJCF (or torque_limits= in "
+                    "the API)"
                 )
             limit = min(abs(lo), abs(hi))
         act.set_to_motor()
