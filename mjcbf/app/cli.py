@@ -228,7 +228,13 @@ def _print_deadlock(m: dict) -> None:
             "docs/not-stuck.md)"
         )
     for e in m.get("escapes") or []:
-        print(f"  escape at t = {e['t']:.2f} s: waypoint {e['waypoint']} along its joint path")
+        print(f"  escape at t = {e['t']:.2f} s: waypoint {e['waypoint']} along a joint path")
+    for d in m.get("detours") or []:
+        found = f"{d['via_points']} via-points" if d["found"] else "none found"
+        print(
+            f"  detour planned at t = {d['t']:.2f} s to waypoint {d['waypoint']}: {found} "
+            f"({1e3 * d['planning_time_s']:.0f} ms)"
+        )
 
 
 #: a spike ratio below this is no spike: the nominal run's peak input was not far above the

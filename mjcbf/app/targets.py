@@ -37,9 +37,10 @@ REGULAR, CLEAR = 1.5, 1.2
 
 #: method key -> label; the mjcbf variants first
 METHODS = {
-    "cbf": "mjcbf filter (task-space nominal, posture)",
-    "cbf_escape": "mjcbf filter + escape along the joint path",
-    "cbf_joint": "mjcbf filter, joint-path reference",
+    "cbf": "mjcbf filter, defaults (task-space nominal, posture, escape by a planned detour)",
+    "cbf_planned": "mjcbf filter, planned joint-path reference (+ escape)",
+    "cbf_no_escape": "mjcbf filter, task-space nominal, posture, no escape",
+    "cbf_joint": "mjcbf filter, straight joint-path reference",
     "manipulability_barrier": "CBF on Yoshikawa's w = sqrt(det M) (OSCBF-style)",
     "pinv": "pseudo-inverse (no filter)",
     "scaling": "velocity scaling (MoveIt Servo's rule)",
@@ -49,6 +50,7 @@ METHODS = {
     "mink_posture": "mink + PostureTask (goal joints)",
     "mink_singularity_limit": "mink + mjcbf SingularityLimit",
 }
+CBF_METHODS = ("cbf", "cbf_planned", "cbf_no_escape", "cbf_joint")
 MINK_METHODS = ("mink", "mink_damping", "mink_posture", "mink_singularity_limit")
 
 
@@ -108,8 +110,8 @@ def _scenario_for(base: Any, target: dict, method: str) -> Any:
     ref = scn.controller.reference
     ref.waypoints = [WaypointConfig(np.array(scn.system.arm().task(goal)), scn.duration)]
     ref.joints = [goal]
-    ref.interpolate = "joint" if method == "cbf_joint" else "task"
-    ref.escape = method == "cbf_escape"
+    ref.interpolate = {"cbf_joint": "joint", "cbf_planned": "planned"}.get(method, "task")
+    ref.escape = method in ("cbf", "cbf_planned")
     return scn
 
 
@@ -122,13 +124,14 @@ def run_target(base: Any, target: dict, methods: list[str]) -> list[dict]:
 def _run_one(base: Any, target: dict, method: str) -> dict:
     scn = _scenario_for(base, target, method)
     t0 = time.perf_counter()
+    plans: list[dict] = []
     if method in MINK_METHODS:
         q, step_us = _run_mink(scn, method)
     else:
-        q, step_us = _run_mjcbf(scn, method)
+        q, step_us = _run_mjcbf(scn, method, plans)
     wall = time.perf_counter() - t0
     return {"method": method, "index": target["index"], "clear": target["clear"],
-            "wall_s": wall, **_score(scn, q, step_us)}  # fmt: skip
+            "wall_s": wall, **_score(scn, q, step_us), "detours": plans}  # fmt: skip
 
 
 #: Scoring every step of every run costs as much as a run; the error, sigma_min and ranges are
@@ -137,12 +140,15 @@ def _run_one(base: Any, target: dict, method: str) -> dict:
 SCORE_STRIDE = 4
 
 
-def _run_mjcbf(scn: Any, method: str) -> tuple[np.ndarray, np.ndarray]:
+def _run_mjcbf(
+    scn: Any, method: str, plans: list[dict] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The joint trajectory (steps + 1, n) and the step times [us] of an mjcbf method or a
-    baseline (the baselines without rows, saturated to the velocity box as in compare)."""
+    baseline (the baselines without rows, saturated to the velocity box as in compare);
+    ``plans`` gets the detours the controller planned."""
     from mjcbf.app.compare import _run_method
 
-    if method in ("cbf", "cbf_escape", "cbf_joint"):
+    if method in CBF_METHODS:
         from mjcbf.scenario.build import build
         from mjcbf.sim.loop import simulate
 
@@ -150,6 +156,8 @@ def _run_mjcbf(scn: Any, method: str) -> tuple[np.ndarray, np.ndarray]:
         r = simulate(
             setup.system, setup.controller, scn.duration, scn.control_dt, setup.safety_filter
         )
+        if plans is not None:
+            plans.extend(getattr(setup.controller, "plans", []))
         return np.vstack([r.x, setup.system.state()]), r.filter_time_us  # (the filter's)
     if method == "manipulability_barrier":
         return _run_manipulability(scn)
@@ -375,6 +383,8 @@ def table(records: list[dict], methods: list[str], eps: float) -> list[dict]:
             "steps_below_threshold_total": int(sum(r["steps_below_threshold"] for r in rs)),
             "steps_out_of_range_total": int(sum(r["steps_out_of_range"] for r in rs)),
             "step_us_median": _median([r["step_us_median"] for r in rs]),
+            "planning_ms": [1e3 * p["planning_time_s"] for r in rs for p in r.get("detours", [])],
+            "detours_found": sum(p["found"] for r in rs for p in r.get("detours", [])),
         })  # fmt: skip
     return rows
 
@@ -392,7 +402,8 @@ def markdown(result: dict) -> str:
         f"{sum(t['clear'] for t in result['targets'])} clear; sqrt(eps) = {th:.3g}\n\n"
         "| method | success | success (clear) | runs at >= sqrt(eps) | min sigma | "
         "stuck [s] (mean) | RMS error (median) | peak speed [rad/s] | steps < sqrt(eps) | "
-        "steps out of range | us/step |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "steps out of range | us/step | detours planned (found) | planning [ms] "
+        "(median / max) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
 
     def pct(v: float | None) -> str:
@@ -403,10 +414,20 @@ def markdown(result: dict) -> str:
         f"{pct(r['holds_threshold'])} | {r['min_sigma']:.3g} | {r['stuck_time_s_mean']:.2f} | "
         f"{r['rms_task_error_median']:.3g} | {r['peak_joint_speed_max']:.3g} | "
         f"{r['steps_below_threshold_total']} | {r['steps_out_of_range_total']} | "
-        f"{'n/a' if r['step_us_median'] is None else format(r['step_us_median'], '.0f')} |"
+        f"{'n/a' if r['step_us_median'] is None else format(r['step_us_median'], '.0f')} | "
+        f"{_planning(r)} |"
         for r in result["table"]
     ]
     return head + "\n".join(lines) + "\n"
+
+
+def _planning(row: dict) -> str:
+    ms = row.get("planning_ms") or []
+    if not ms:
+        return "- | -"
+    return (
+        f"{len(ms)} ({row['detours_found']}) | {float(np.median(ms)):.0f} / {float(np.max(ms)):.0f}"
+    )
 
 
 def write(result: dict, out_dir: Path) -> list[Path]:

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from mjcbf import accel
+from mjcbf.control.detour import DetourPlanner, JointPolyline
 from mjcbf.control.joint_space import (
     PATH_TIME_FRACTION,
     JointPath,
@@ -17,6 +18,9 @@ from mjcbf.control.joint_space import (
 from mjcbf.control.references import Reference, WaypointReference
 from mjcbf.systems.base import ControlAffineSystem
 from mjcbf.systems.linalg import PINV_RCOND, pinv_from_svd
+
+#: a planner's escapes per waypoint at most (each one plans from where the arm stalled)
+MAX_ESCAPES = 3
 
 
 class TaskSpaceController:
@@ -108,18 +112,27 @@ class JointSpaceAwareController(TaskSpaceController):
             a task target; already inside the ranges.
         posture: The null-space posture (None: none). Its target is replaced by the joint
             path's q(t) while one is followed.
-        interpolate: Whether each waypoint with joints is approached along a joint path
-            (the task reference its forward kinematics) from the state at its start.
+        interpolate: How each waypoint with joints is approached: 'task' (the task-space
+            step), 'joint' (along the straight joint path from the state at its start, the
+            task reference its forward kinematics) or 'planned' (along the ``planner``'s
+            detour where it finds one, else the straight joint path). True means 'joint'.
         escape: Whether a stalled waypoint with joints is then approached along a joint path
-            from where the arm is.
+            from where the arm is: the ``planner``'s detour where there is a planner (only to
+            a waypoint whose joints are regular and inside the ranges; at most
+            :data:`MAX_ESCAPES` a waypoint), else the straight path to its joints.
+        planner: Plans detours around the singular set (None: straight joint paths only).
         speed_limit: The joints' speed limits (n,) [rad/s or m/s] the paths are timed by
             (None: :data:`~mjcbf.control.joint_space.DEFAULT_PATH_SPEED`).
         dt: The control step [s] (the stall detector's window).
         tolerance: The task error norm under which a waypoint counts as reached [task
-            units]; default 5e-3.
+            units]; default 5e-3: the position rows' (or every row's, for a system
+            without ``task_split``).
+        rotation_tolerance: The orientation rows' [rad]; default 0.02.
 
     Attributes:
         escapes (list[tuple[float, int]]): (time [s], waypoint index) of every escape taken.
+        plans (list[dict]): Every detour planned: time [s], waypoint, whether one was found,
+            its via-points, the planning time [s].
     """
 
     def __init__(
@@ -130,33 +143,82 @@ class JointSpaceAwareController(TaskSpaceController):
         kinematics: ControlAffineSystem,
         joints: list[np.ndarray | None],
         posture: Posture | None = None,
-        interpolate: bool = False,
+        interpolate: bool | str = False,
         escape: bool = True,
         speed_limit: np.ndarray | None = None,
         dt: float = 0.002,
         tolerance: float = 5e-3,
+        planner: DetourPlanner | None = None,
+        rotation_tolerance: float = 0.02,
     ) -> None:
         super().__init__(system, reference, kp)
         self.waypoints: WaypointReference = reference
         self.kinematics = kinematics
         self.joints = list(joints)
         self.posture = posture
-        self.interpolate, self.escape = bool(interpolate), bool(escape)
+        if interpolate is True or interpolate is False:
+            interpolate = "joint" if interpolate else "task"
+        self.interpolate, self.escape = str(interpolate), bool(escape)
         self.speed_limit = speed_limit
-        self.stall = StallDetector(dt, tolerance)
+        self.planner = planner
+        split = getattr(system, "task_split", None)
+        pos, rot = split() if split is not None else (list(range(system.n_task)), [])
+        self._groups = [g for g in (pos, rot) if g]
+        tolerances = tuple(tolerance if g is pos else rotation_tolerance for g in self._groups)
+        self.stall = StallDetector(dt, tolerances, float(np.min(self.kp)))
         self.escapes: list[tuple[float, int]] = []
+        self.plans: list[dict] = []
         self._segment = -1
-        self._path: JointPath | None = None
+        self._path: JointPath | JointPolyline | None = None
+        self._escapes_here = 0
         self._redundant = system.n_input > system.n_task
+        # a planner escapes only toward waypoints whose joints are regular and in range (one
+        # given at a singular pose or past a range is the filter's to hold short of)
+        self._plannable = [
+            q is not None and planner is not None and planner.regular_goal(q) for q in joints
+        ]
+
+    def _latest(self, k: int, t: float) -> float:
+        return t + PATH_TIME_FRACTION * max(self.waypoints.waypoints[k].until - t, 0.0)
+
+    def _plan(self, k: int, t: float, x: np.ndarray) -> JointPolyline | None:
+        """The planner's detour from x to waypoint k (None: none found)."""
+        assert self.planner is not None
+        z_goal = self.waypoints.waypoints[k].target
+        plan = self.planner.plan(x, self.joints[k], z_goal)
+        self.plans.append({
+            "t": t, "waypoint": k, "found": plan is not None,
+            "planning_time_s": self.planner.attempts[-1].planning_time_s,
+            "via_points": 0 if plan is None else len(plan.points) - 2,
+            "goal": None if plan is None else plan.goal,
+        })  # fmt: skip
+        if plan is None:
+            return None
+        return JointPolyline(plan.points, t, self.speed_limit, latest=self._latest(k, t))
 
     def _start_segment(self, k: int, t: float, x: np.ndarray) -> None:
-        self._segment, self._path = k, None
+        self._segment, self._path, self._escapes_here = k, None, 0
         self.stall.reset()
         q = self.joints[k] if k < len(self.joints) else None
-        if self.interpolate and q is not None:
-            ends = self.waypoints.waypoints
-            latest = t + PATH_TIME_FRACTION * max(ends[k].until - t, 0.0)
-            self._path = JointPath.timed(x, q, t, self.speed_limit, latest)
+        if self.interpolate == "task" or q is None:
+            return
+        if self.interpolate == "planned" and self._plannable[k]:
+            self._path = self._plan(k, t, x)
+        if self._path is None:
+            self._path = JointPath.timed(x, q, t, self.speed_limit, self._latest(k, t))
+
+    def _escaped(self, k: int, t: float, x: np.ndarray) -> JointPath | JointPolyline | None:
+        """A path out of a stall toward waypoint k (None: none)."""
+        goal = self.joints[k]
+        if goal is None or self._escapes_here >= MAX_ESCAPES:
+            return None
+        if self.planner is None:  # the straight joint path, once
+            self._escapes_here = MAX_ESCAPES
+            return JointPath.timed(x, goal, t, self.speed_limit)
+        if not self._plannable[k]:
+            return None
+        self._escapes_here += 1
+        return self._plan(k, t, x)
 
     def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The nominal input: task tracking, the posture in the null space, the escape.
@@ -187,10 +249,14 @@ class JointSpaceAwareController(TaskSpaceController):
             gain = self.posture.gain if self.posture is not None else 1.0
             _, s, vt = sys.phi_svd(x)
             u = u + null_space_term(vt, s, gain * (posture_q - x))
-        goal = self.joints[k]
-        if self.escape and self._path is None and goal is not None:
+        path_done = self._path is None or t >= self._path.t0 + self._path.duration
+        if self.escape and path_done and self.joints[k] is not None:
             target = self.reference(t)[0]
-            if self.stall.stalled(float(np.linalg.norm(sys.task_error(target, sys.task(x))))):
-                self._path = JointPath.timed(x, goal, t, self.speed_limit)
-                self.escapes.append((t, k))
+            e = sys.task_error(target, sys.task(x))
+            if self.stall.stalled(np.array([np.linalg.norm(e[g]) for g in self._groups])):
+                self.stall.reset()  # a new window before the next try
+                path = self._escaped(k, t, x)
+                if path is not None:
+                    self._path = path
+                    self.escapes.append((t, k))
         return u, z_ref

@@ -27,8 +27,10 @@ DEFAULT_PATH_SPEED = 1.0
 PATH_TIME_FRACTION = 0.7
 #: [s] the window over which the stall detector looks for progress
 STALL_WINDOW_S = 0.5
-#: The fraction by which the task error must shrink over the window to count as progress
-STALL_PROGRESS = 0.05
+#: Progress: the task error shrinks over the window by at least this fraction of what the
+#: nominal's gain alone would shrink it by (1 - exp(-kp window): 63 % at kp = 2 /s); a run
+#: that creeps along a boundary at a tenth of that counts as stalled
+STALL_PROGRESS = 0.25
 
 
 @dataclass
@@ -111,18 +113,24 @@ class JointPath:
 
 
 class StallDetector:
-    """Whether the task error has stopped shrinking: above ``tolerance`` and less than
-    :data:`STALL_PROGRESS` smaller than :data:`STALL_WINDOW_S` ago.
+    """Whether the task error has stopped shrinking: some group of task rows (the positions,
+    the orientations) is above its tolerance and smaller than :data:`STALL_WINDOW_S` ago by
+    less than :data:`STALL_PROGRESS` of what the gain ``kp`` alone would have taken off. (Per
+    group: an orientation error that converges must not hide a position held short.)
 
     Args:
         dt: The control step [s].
-        tolerance: The error norm below which a target counts as reached [task units].
+        tolerance: The error norm below which a target counts as reached [task units], one
+            per group.
+        kp: The nominal's task gain [1/s] (its smallest row).
     """
 
-    def __init__(self, dt: float, tolerance: float) -> None:
+    def __init__(self, dt: float, tolerance: float | tuple[float, ...], kp: float = 2.0) -> None:
         self.window = max(1, int(round(STALL_WINDOW_S / dt)))
-        self.tolerance = float(tolerance)
-        self._errors = np.full(self.window, math.inf)
+        self.tolerance = np.atleast_1d(np.asarray(tolerance, dtype=float))
+        expected = 1.0 - math.exp(-float(kp) * self.window * dt)
+        self.progress = STALL_PROGRESS * expected
+        self._errors = np.full((self.window, self.tolerance.size), math.inf)
         self._i = 0
 
     def reset(self) -> None:
@@ -130,10 +138,11 @@ class StallDetector:
         self._errors[:] = math.inf
         self._i = 0
 
-    def stalled(self, error: float) -> bool:
-        """Record this step's error norm; whether the run has stalled."""
+    def stalled(self, error: float | np.ndarray) -> bool:
+        """Record this step's error norm (one per group); whether the run has stalled."""
+        e = np.broadcast_to(np.asarray(error, dtype=float), self.tolerance.shape)
         slot = self._i % self.window
-        before = self._errors[slot]  # the error one window ago (inf until the window is full)
-        self._errors[slot] = error
+        before = self._errors[slot].copy()  # one window ago (inf until the window is full)
+        self._errors[slot] = e
         self._i += 1
-        return error > self.tolerance and error > (1.0 - STALL_PROGRESS) * before
+        return bool(np.any((e > self.tolerance) & (e > (1.0 - self.progress) * before)))

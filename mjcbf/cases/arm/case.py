@@ -89,6 +89,18 @@ class ArmCase(Case):
                 posture = Posture(at, ref.posture.gain)
             else:
                 posture = Posture(inside(np.asarray(target, dtype=float)), ref.posture.gain)
+        planner = None
+        eps = getattr(scn.barrier, "eps", None)
+        if eps:  # a detour planner needs the filter's threshold sqrt(eps)
+            from mjcbf.control.detour import DetourPlanner
+
+            planner = DetourPlanner(
+                scn.system.arm(),
+                inner_lo,
+                inner_hi,
+                float(np.sqrt(eps)),
+                speed_limit=scn.filter.velocity_limit,
+            )
         return JointSpaceAwareController(
             system,
             ref.build(),
@@ -96,10 +108,11 @@ class ArmCase(Case):
             kinematics=scn.system.arm(),
             joints=joints,
             posture=posture,
-            interpolate=ref.interpolate == "joint",
+            interpolate=ref.interpolate,
             escape=ref.escape,
             speed_limit=scn.filter.velocity_limit,
             dt=scn.control_dt,
+            planner=planner,
         )
 
     def parse_mismatch(self, sec: Section, cfg: ArmConfig) -> dict[str, float | str]:
@@ -236,6 +249,7 @@ class ArmCase(Case):
         out = deadlock_metrics(rollout, error, ref.segment_ends, pos, rot, scn.controller.kp)
         escapes = getattr(setup.controller, "escapes", [])
         out["escapes"] = [{"t": t, "waypoint": k} for t, k in escapes]
+        out["detours"] = list(getattr(setup.controller, "plans", []))  # (planned, or tried)
         return out
 
     def sweep_metric_keys(self, scn: Scenario) -> tuple[str, ...]:

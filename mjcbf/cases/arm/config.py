@@ -180,7 +180,7 @@ def _arm_of(sec: Section, cfg: ArmConfig, model: Any) -> MujocoArm:
 
 
 #: ``controller.interpolate``: how a waypoint given as joints is approached
-INTERPOLATIONS = ("task", "joint")
+INTERPOLATIONS = ("task", "joint", "planned")
 #: ``controller.posture.target`` words: the current waypoint's joints, or the initial state
 POSTURE_TARGETS = ("waypoint", "initial")
 
@@ -205,7 +205,8 @@ class ArmWaypointsConfig(WaypointsConfig):
     #: None: off (the scenario says ``posture: off``, or the arm is not redundant and says
     #: nothing)
     posture: PostureConfig | None = None
-    escape: bool = False
+    #: on by default: only a waypoint whose joints are regular and in range is escaped to
+    escape: bool = True
 
 
 def parse_arm_reference(ctl: Section, cfg: ArmConfig) -> ArmWaypointsConfig:
@@ -225,7 +226,7 @@ def parse_arm_reference(ctl: Section, cfg: ArmConfig) -> ArmWaypointsConfig:
     base = parse_waypoints(ctl, target)
     out = ArmWaypointsConfig(base.waypoints, joints=joints)
     out.interpolate = ctl.choice("interpolate", INTERPOLATIONS, "task")
-    out.escape = ctl.boolean("escape", False)
+    out.escape = ctl.boolean("escape", True)
     redundant = len(cfg.chosen_joints) > len(cfg.components)
     raw = ctl.raw("posture", None)
     if raw is None:
