@@ -31,15 +31,18 @@ def _panda_three_poses(tmp_path: Path, controller: dict) -> dict:
     scn["filter"]["velocity_limit"] = 2.0
     path = tmp_path / f"panda3-{len(controller)}.yaml"
     path.write_text(yaml.safe_dump(copy.deepcopy(scn)))
-    rollout, metrics, _ = simulate_scenario(load_scenario(path), True)
-    final = rollout.z_ref[-1] - rollout.z[-1]
+    scenario = load_scenario(path)
+    rollout, metrics, _ = simulate_scenario(scenario, True)
+    # to the third pose itself (not to the reference, which a joint path moves)
+    arm = scenario.system.arm()
+    final = arm.task_error(arm.task(np.array(THIRD_POSE)), rollout.z[-1])
     metrics["final_position_error_m"] = float(np.linalg.norm(final[:3]))
     return metrics
 
 
 @pytest.mark.slow
 def test_a_stuck_run_is_reported_and_the_joint_path_reaches_the_pose(tmp_path: Path) -> None:
-    stuck = _panda_three_poses(tmp_path, {})
+    stuck = _panda_three_poses(tmp_path, {"escape": False})
     assert stuck["final_position_error_m"] > 0.05  # the task-space step stalls short of it
     assert stuck["stuck_time_s"] > 0.5
     assert stuck["waypoints_reached"][2] is False
@@ -50,6 +53,18 @@ def test_a_stuck_run_is_reported_and_the_joint_path_reaches_the_pose(tmp_path: P
     assert joint["waypoints_reached"][2] is True
     assert joint["min_sigma"] >= 0.1 - 1e-6
     assert joint["joint_range_violation_steps"] == 0
+
+
+@pytest.mark.slow
+def test_the_panda_case_reaches_its_third_pose_by_default(tmp_path: Path) -> None:
+    """No flag: the task-space step stalls, the escape plans a detour and reaches the pose."""
+    m = _panda_three_poses(tmp_path, {})
+    assert m["final_position_error_m"] < 5e-3
+    assert m["waypoints_reached"][2] is True
+    assert m["min_sigma"] >= 0.1 - 1e-6
+    assert m["joint_range_violation_steps"] == 0
+    assert [e["waypoint"] for e in m["escapes"]] == [2]  # (never to the singular first pose)
+    assert m["detours"] and m["detours"][0]["found"]
 
 
 @pytest.mark.slow
@@ -100,3 +115,49 @@ def test_compare_targets_writes_its_table_from_seeded_targets(tmp_path: Path) ->
     assert main(args) == 0
     again = json.loads((out / "targets.json").read_text())
     assert again["targets"] == result["targets"]
+
+
+def test_a_stall_is_judged_per_group_of_task_rows() -> None:
+    """An orientation error that converges does not hide a position held short."""
+    from mjcbf.control.joint_space import StallDetector
+
+    det = StallDetector(0.1, (5e-3, 0.02), kp=2.0)  # a window of 5 steps
+    out = [det.stalled(np.array([0.2, 1.0 * 0.5**k])) for k in range(12)]
+    assert not any(out[:5]) and all(out[5:])  # the position never moves
+    det.reset()
+    out = [det.stalled(np.array([0.2 * 0.8**k, 1.0 * 0.8**k])) for k in range(12)]
+    assert not any(out)  # both shrink as the gain asks
+
+
+def test_the_detour_planner_finds_a_clear_path_where_the_straight_one_crosses() -> None:
+    """Seeded targets whose straight joint path nears the singular set: the planner's paths
+    stay inside the ranges at sigma_min >= 1.2 sqrt(eps) (sampled 800 times along the path),
+    end at the goal pose, and are the same on a second call."""
+    from mjcbf.app.targets import draw_targets
+    from mjcbf.control.detour import PATH_CLEAR, DetourPlanner, JointPolyline
+
+    scn = load_scenario(ROOT / "scenarios" / "ur5e_singularities.yaml")
+    arm = scn.system.arm()
+    lo, hi = arm.joint_limits()
+    planner = DetourPlanner(arm, lo + 0.05, hi - 0.05, 0.1, speed_limit=np.full(6, np.pi))
+    blocked = [t for t in draw_targets(scn, 12, 0) if not t["clear"]]
+    found = 0
+    for t in blocked:
+        x, goal = np.array(t["start"]), np.array(t["goal"])
+        plan = planner.plan(x, goal, arm.task(goal))
+        if plan is None:
+            continue
+        found += 1
+        again = planner.plan(x, goal, arm.task(goal))
+        assert again is not None and all(
+            np.array_equal(a, b) for a, b in zip(plan.points, again.points, strict=True)
+        )
+        path = JointPolyline(plan.points, 0.0, np.full(6, np.pi))
+        qs = [path(s)[0] for s in np.linspace(0.0, path.duration, 800)]
+        assert np.allclose(qs[0], x) and np.allclose(qs[-1], plan.points[-1])
+        sig = [float(arm.phi_svd(q)[1][-1]) for q in qs]
+        assert min(sig) >= min(PATH_CLEAR * 0.1, sig[0]) - 5e-3
+        assert all(np.all((q >= lo + 0.05 - 1e-9) & (q <= hi - 0.05 + 1e-9)) for q in qs)
+        err = arm.task_error(arm.task(goal), arm.task(plan.points[-1]))
+        assert np.linalg.norm(err) < 1e-5
+    assert len(blocked) >= 5 and found >= 2

@@ -221,7 +221,9 @@ class JointSpaceAwareController(TaskSpaceController):
         return self._plan(k, t, x)
 
     def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The nominal input: task tracking, the posture in the null space, the escape.
+        """The nominal input: task tracking and the posture in the null space, or, while a
+        joint path is followed, ``qdot_d + kp (q_d - q)`` (kp: the smallest task gain), the
+        task reference its forward kinematics; the escape.
 
         Args:
             t: The time [s].
@@ -244,8 +246,12 @@ class JointSpaceAwareController(TaskSpaceController):
             z_ref, zdot_ref = self.reference(t)
             posture_q = None if self.posture is None else self.posture.at(t, k)
         err = sys.task_error(z_ref, sys.task(x))
-        u = self.pinv_times(x, zdot_ref + self.kp * err)
-        if posture_q is not None and self._redundant:
+        on_path = self._path is not None and t < self._path.t0 + self._path.duration
+        if on_path:  # tracked in joint space: a redundant arm's free joints follow it too
+            u = qdot_d + float(np.min(self.kp)) * (q_d - x)
+        else:
+            u = self.pinv_times(x, zdot_ref + self.kp * err)
+        if posture_q is not None and self._redundant and not on_path:
             gain = self.posture.gain if self.posture is not None else 1.0
             _, s, vt = sys.phi_svd(x)
             u = u + null_space_term(vt, s, gain * (posture_q - x))

@@ -38,6 +38,9 @@ from mjcbf.systems.base import ControlAffineSystem
 GOAL_REGULAR = 1.5
 #: path samples: sigma_min >= PATH_CLEAR sqrt(eps)
 PATH_CLEAR = 1.2
+#: [rad or m] how far inside the ranges an IK goal must lie (a joint-range row slows the last
+#: approach to its boundary at the rate gamma: a goal on it is reached only slowly)
+GOAL_INSET = 0.1
 #: [rad or m] the largest joint step between two checked samples of a path
 CHECK_STEP = 0.04
 #: inverse kinematics: random seeds (besides the arm's state and the waypoint's joints)
@@ -127,6 +130,8 @@ class DetourPlanner:
         hi = np.where(np.isfinite(self.upper), self.upper, math.pi)
         self._draw_lo, self._draw_hi = lo, hi
         self._wide = (hi - lo) > 2 * math.pi  # a revolute joint that turns more than once
+        inset = np.minimum(GOAL_INSET, 0.25 * (hi - lo))
+        self._ik_lo, self._ik_hi = lo + inset, hi - inset
 
     # --- checks ----------------------------------------------------------------------------
     def sigma(self, q: np.ndarray) -> float:
@@ -137,9 +142,10 @@ class DetourPlanner:
         """Whether q is inside the ranges the path keeps to."""
         return bool(np.all((q >= self.lower) & (q <= self.upper)))
 
-    def regular_goal(self, q: np.ndarray) -> bool:
-        """Inside the ranges and sigma_min >= GOAL_REGULAR sqrt(eps)."""
-        return self.inside(q) and self.sigma(q) >= GOAL_REGULAR * self.threshold
+    def regular_goal(self, q: np.ndarray, inset: float = 0.0) -> bool:
+        """Inside the ranges (less ``inset``) and sigma_min >= GOAL_REGULAR sqrt(eps)."""
+        inside = bool(np.all((q >= self.lower + inset) & (q <= self.upper - inset)))
+        return inside and self.sigma(q) >= GOAL_REGULAR * self.threshold
 
     def clear(self, a: np.ndarray, b: np.ndarray, floor: float | None = None) -> bool:
         """Whether every sample of the straight path a -> b (not a itself) is inside the
@@ -159,7 +165,8 @@ class DetourPlanner:
     # --- goals -----------------------------------------------------------------------------
     def _ik(self, q: np.ndarray, z_goal: np.ndarray) -> np.ndarray | None:
         kin, lam2 = self.kin, 1e-4
-        q = np.clip(q, self._draw_lo, self._draw_hi)
+        lo, hi = self._ik_lo, self._ik_hi
+        q = np.clip(q, lo, hi)
         for _ in range(IK_ITERATIONS):
             e = kin.task_error(z_goal, kin.task(q))
             if float(np.linalg.norm(e)) < IK_TOLERANCE:
@@ -169,7 +176,7 @@ class DetourPlanner:
             step = float(np.max(np.abs(dq), initial=0.0))
             if step > 0.5:
                 dq *= 0.5 / step
-            q = np.clip(q + dq, self._draw_lo, self._draw_hi)
+            q = np.clip(q + dq, lo, hi)
         e = kin.task_error(z_goal, kin.task(q))
         return q if float(np.linalg.norm(e)) < IK_TOLERANCE else None
 
@@ -197,7 +204,7 @@ class DetourPlanner:
             if q is None:
                 return
             q = self._toward(q, x)
-            if not self.regular_goal(q):
+            if not self.regular_goal(q, 0.0 if source == "waypoint" else GOAL_INSET - 1e-9):
                 return
             if any(float(np.max(np.abs(q - g))) < 1e-2 for g, _ in found):
                 return
