@@ -161,3 +161,32 @@ def test_the_detour_planner_finds_a_clear_path_where_the_straight_one_crosses() 
         err = arm.task_error(arm.task(goal), arm.task(plan.points[-1]))
         assert np.linalg.norm(err) < 1e-5
     assert len(blocked) >= 5 and found >= 2
+
+
+@pytest.mark.slow
+def test_compare_targets_reuses_the_rows_it_does_not_rerun(tmp_path: Path, capsys) -> None:
+    """``--reuse``: the methods not run come from the earlier targets.json, as they are;
+    another target set is refused."""
+    import json
+
+    from mjcbf.app.cli import main
+
+    ur5e = ROOT / "scenarios" / "ur5e_singularities.yaml"
+    common = ["--targets", "2", "--set", "simulation.duration=0.2"]
+    first = tmp_path / "first"
+    assert main(["compare", str(ur5e), *common, "--methods", "cbf,pinv", "--out", str(first)]) == 0
+    earlier = first / "ur5e_singularities-targets" / "targets.json"
+    old = json.loads(earlier.read_text())
+    second = tmp_path / "second"
+    args = ["compare", str(ur5e), *common, "--methods", "cbf_planned", "--out", str(second)]
+    assert main([*args, "--reuse", str(earlier)]) == 0
+    new = json.loads((second / "ur5e_singularities-targets" / "targets.json").read_text())
+    assert [r["method"] for r in new["table"]] == ["cbf", "cbf_planned", "pinv"]
+    assert [r for r in new["records"] if r["method"] == "pinv"] == [
+        r for r in old["records"] if r["method"] == "pinv"
+    ]
+    assert new["reused"]["methods"] == ["cbf", "pinv"]
+    other = ["compare", str(ur5e), "--targets", "2", "--seed", "1", "--methods", "pinv"]
+    out = ["--out", str(tmp_path / "third"), "--reuse", str(earlier)]
+    assert main([*other, *out, "--set", "simulation.duration=0.2"]) != 0
+    assert "not the same target set" in capsys.readouterr().err

@@ -66,6 +66,15 @@ def add_arguments(c: Any) -> None:
     )
     c.add_argument("--seed", type=int, default=0, help="the target set's seed (default 0)")
     c.add_argument("--workers", type=int, default=1, help="processes for --targets (default 1)")
+    c.add_argument(
+        "--reuse",
+        type=Path,
+        default=None,
+        metavar="TARGETS_JSON",
+        help="with --targets and --methods: the other methods' records from an earlier "
+        "targets.json of the same target set, as they are (reuse only what a change does "
+        "not touch)",
+    )
 
 
 # --- the target set -------------------------------------------------------------------------
@@ -318,6 +327,29 @@ def run_targets(
             "table": table(records, methods, eps)}  # fmt: skip
 
 
+def reused(result: dict, path: Path) -> dict:
+    """``result`` with the records of the methods it did not run taken from the earlier
+    targets.json ``path`` (which must hold the same targets); the table over both, in
+    :data:`METHODS`' order."""
+    from mjcbf.exceptions import ScenarioError
+
+    old = json.loads(Path(path).read_text())
+    a, b = old.get("targets") or [], result["targets"]
+    same = len(a) == len(b) and all(
+        t["clear"] == u["clear"] and np.allclose(t["start"] + t["goal"], u["start"] + u["goal"])
+        for t, u in zip(a, b, strict=False)
+    )
+    if not same:
+        raise ScenarioError(f"--reuse {path}: not the same target set (scenario, n, seed)")
+    ran = {r["method"] for r in result["records"]}
+    kept = [r for r in old["records"] if r["method"] in METHODS and r["method"] not in ran]
+    records = result["records"] + kept
+    methods = [m for m in METHODS if m in ran or any(r["method"] == m for r in kept)]
+    reuse = sorted({r["method"] for r in kept}, key=list(METHODS).index)
+    return {**result, "records": records, "table": table(records, methods, result["eps"]),
+            "reused": {"from": str(path), "methods": reuse}}  # fmt: skip
+
+
 def _save_partial(path: Path | None, k: int, records: list[dict], targets: list[dict]) -> None:
     if path is not None and k % 10 == 0:
         from mjcbf.storage.io import write_json
@@ -405,6 +437,12 @@ def markdown(result: dict) -> str:
         "steps out of range | us/step | detours planned (found) | planning [ms] "
         "(median / max) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
+    if result.get("reused"):
+        names = ", ".join(result["reused"]["methods"])
+        head = (
+            head.split("\n\n")[0] + f" (rows {names}: from {result['reused']['from']}, an "
+            "earlier run of the same targets)\n\n" + head.split("\n\n", 1)[1]
+        )
 
     def pct(v: float | None) -> str:
         return "n/a" if v is None else f"{100 * v:.0f} %"
@@ -504,6 +542,8 @@ def run_command(args: Any) -> int:
         args.workers,
         partial=Path(args.out) / f"{name}-targets" / "partial.json",
     )
+    if getattr(args, "reuse", None) is not None:
+        result = reused(result, args.reuse)
     out_dir = Path(args.out) / f"{result['scenario']}-targets"
     write(result, out_dir)
     print(markdown(result))

@@ -172,11 +172,17 @@ class JointSpaceAwareController(TaskSpaceController):
         self._path: JointPath | JointPolyline | None = None
         self._escapes_here = 0
         self._redundant = system.n_input > system.n_task
-        # a planner escapes only toward waypoints whose joints are regular and in range (one
-        # given at a singular pose or past a range is the filter's to hold short of)
+        # a planner escapes only toward waypoints whose joints are regular, in range and the
+        # waypoint's pose (one given at a singular pose or past a range, its joints clipped, is
+        # the filter's to hold short of)
         self._plannable = [
-            q is not None and planner is not None and planner.regular_goal(q) for q in joints
+            q is not None
+            and planner is not None
+            and planner.regular_goal(q)
+            and float(np.linalg.norm(kinematics.task_error(w.target, kinematics.task(q)))) < 1e-6
+            for q, w in zip(self.joints, reference.waypoints, strict=False)
         ]
+        self._plannable += [False] * (len(self.joints) - len(self._plannable))
 
     def _latest(self, k: int, t: float) -> float:
         return t + PATH_TIME_FRACTION * max(self.waypoints.waypoints[k].until - t, 0.0)

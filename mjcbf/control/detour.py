@@ -14,7 +14,9 @@ deadlock). :class:`DetourPlanner` looks, once per waypoint or escape, for a way 
 2. **A clear path.** Straight to a goal where every sample on it stays inside the ranges at
    sigma_min >= :data:`PATH_CLEAR` sqrt(eps), nearest goal first; else a bidirectional RRT
    (RRT-connect: one tree from the arm, one rooted at the goals) of at most
-   :data:`RRT_ITERATIONS` iterations, then shortcut. Seeded: the same call plans the same path.
+   :data:`RRT_ITERATIONS` iterations and :data:`CHECK_BUDGET` sigma_min evaluations (so a
+   search that finds nothing gives up in about a second), then shortcut. Seeded: the same
+   call plans the same path.
 3. The controller follows the via-points (:class:`JointPolyline`) through the same safety
    filter, so every row still holds while it does.
 
@@ -55,6 +57,10 @@ RRT_ITERATIONS = 300
 RRT_STEP = 0.5
 #: shortcut attempts on a found path
 SHORTCUTS = 40
+#: sigma_min evaluations a path search may spend (about 50 us each): it gives up after them
+CHECK_BUDGET = 20000
+#: nodes a tree of the RRT may hold
+MAX_NODES = 1500
 #: a planned path squeezed into its waypoint's time peaks at most at this fraction of the limits
 MAX_FIT_FRACTION = 0.9
 
@@ -126,6 +132,7 @@ class DetourPlanner:
         self.weight = float(np.min(v)) / np.asarray(v, dtype=float)  # time-like distance
         self.seed = int(seed)
         self.attempts: list[PlanAttempt] = []
+        self._checks = 0
         lo = np.where(np.isfinite(self.lower), self.lower, -math.pi)
         hi = np.where(np.isfinite(self.upper), self.upper, math.pi)
         self._draw_lo, self._draw_hi = lo, hi
@@ -155,6 +162,7 @@ class DetourPlanner:
         # the far end first: most blocked edges fail there or in the middle
         for s in (1.0, *np.linspace(0.0, 1.0, steps + 1)[1:-1]):
             q = a + s * (b - a)
+            self._checks += 1
             if not self.inside(q) or self.sigma(q) < floor:
                 return False
         return True
@@ -232,6 +240,7 @@ class DetourPlanner:
             z_goal: The waypoint's pose (d,).
         """
         started = time.perf_counter()
+        self._checks = 0
         x = np.asarray(x, dtype=float)
         goals = self.goals(x, q_goal, z_goal)
         # the arm may be on the boundary (stuck): paths leave it without losing sigma_min
@@ -277,10 +286,12 @@ class DetourPlanner:
 
         def extend(nodes: list, parent: list, from_start: bool, target: np.ndarray) -> int | None:
             """One step of the tree toward target; the new node's index (None: blocked)."""
-            d = [self._distance(n, target) for n in nodes]
+            if self._checks > CHECK_BUDGET or len(nodes) >= MAX_NODES:
+                return None
+            d = np.linalg.norm(self.weight * (np.asarray(nodes) - target), axis=1)
             i = int(np.argmin(d))
             q = nodes[i]
-            gap = d[i]
+            gap = float(d[i])
             new = target if gap <= RRT_STEP else q + (target - q) * (RRT_STEP / gap)
             a_end = from_start and parent[i] == -1  # an edge from the arm's own state
             if not self.clear(q, new, self._floor(a_end, start_floor)):
@@ -305,6 +316,8 @@ class DetourPlanner:
             return out
 
         for it in range(RRT_ITERATIONS):
+            if self._checks > CHECK_BUDGET:
+                return None
             (n1, p1, s1), (n2, p2, s2) = trees if it % 2 == 0 else trees[::-1]
             target = rng.uniform(self._draw_lo, self._draw_hi)
             k = extend(n1, p1, s1, target)
