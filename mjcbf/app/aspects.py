@@ -45,10 +45,11 @@ def same_aspect_sigma(scn: Any, targets: list[dict]) -> list[float | None]:
     lo, hi = arm.joint_limits()
     margin = float(getattr(scn.barrier, "joint_limit_margin", 0.0) or 0.0)
     th = math.sqrt(float(scn.barrier.eps or 0.0))
-    planner = detour.DetourPlanner(arm, lo + margin, hi - margin, th)
     saved = detour.GOAL_REGULAR, detour.IK_SEEDS, detour.MAX_GOALS, detour.GOAL_INSET
+    # every solution counts here: none is left out for lying near a range or the threshold
     detour.GOAL_REGULAR, detour.IK_SEEDS, detour.MAX_GOALS, detour.GOAL_INSET = 0.0, SEEDS, 99, 0.0
     try:
+        planner = detour.DetourPlanner(arm, lo + margin, hi - margin, th)
         out: list[float | None] = []
         for t in targets:
             x, g = np.array(t["start"]), np.array(t["goal"])

@@ -227,9 +227,10 @@ class JointSpaceAwareController(TaskSpaceController):
         return self._plan(k, t, x)
 
     def compute(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The nominal input: task tracking and the posture in the null space, or, while a
-        joint path is followed, ``qdot_d + kp (q_d - q)`` (kp: the smallest task gain), the
-        task reference its forward kinematics; the escape.
+        """The nominal input: task tracking and the posture in the null space (the task
+        reference a joint path's forward kinematics while one is followed), or, for a
+        redundant arm on a joint path, ``qdot_d + kp (q_d - q)`` (kp: the smallest task
+        gain); the escape.
 
         Args:
             t: The time [s].
@@ -252,12 +253,16 @@ class JointSpaceAwareController(TaskSpaceController):
             z_ref, zdot_ref = self.reference(t)
             posture_q = None if self.posture is None else self.posture.at(t, k)
         err = sys.task_error(z_ref, sys.task(x))
+        # a redundant arm tracks a joint path in joint space (so its free joints follow it
+        # too); a non-redundant one its forward kinematics, corrected in task space (on the
+        # UR5e, joint-space tracking held far more runs on a path that crosses the boundary)
         on_path = self._path is not None and t < self._path.t0 + self._path.duration
-        if on_path:  # tracked in joint space: a redundant arm's free joints follow it too
+        joint_tracking = on_path and self._redundant
+        if joint_tracking:
             u = qdot_d + float(np.min(self.kp)) * (q_d - x)
         else:
             u = self.pinv_times(x, zdot_ref + self.kp * err)
-        if posture_q is not None and self._redundant and not on_path:
+        if posture_q is not None and self._redundant and not joint_tracking:
             gain = self.posture.gain if self.posture is not None else 1.0
             _, s, vt = sys.phi_svd(x)
             u = u + null_space_term(vt, s, gain * (posture_q - x))
