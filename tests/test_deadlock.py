@@ -129,6 +129,7 @@ def test_a_stall_is_judged_per_group_of_task_rows() -> None:
     assert not any(out)  # both shrink as the gain asks
 
 
+@pytest.mark.slow
 def test_the_detour_planner_finds_a_clear_path_where_the_straight_one_crosses() -> None:
     """Seeded targets whose straight joint path nears the singular set: the planner's paths
     stay inside the ranges at sigma_min >= 1.2 sqrt(eps) (sampled 800 times along the path),
