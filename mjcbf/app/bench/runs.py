@@ -163,14 +163,15 @@ def time_run_with_video(scn: Scenario, tmp: Path) -> dict:
 
 def time_cli_run(path: Path, tmp: Path) -> dict:
     """``mjcbf run SCENARIO`` in a new process (imports included) [s]."""
-    cmd = [sys.executable, "-m", "mjcbf", "run", str(path), "--out", str(tmp / "cli")]
-    cmd += ["--video", str(tmp / "cli.mp4")]
+    runs = tmp / f"cli-{path.stem}"  # its own folder: only this scenario's runs are read back
+    cmd = [sys.executable, "-m", "mjcbf", "run", str(path), "--out", str(runs)]
+    cmd += ["--video", str(tmp / f"cli-{path.stem}.mp4")]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ), check=False)
     wall = time.perf_counter() - t0
     out: dict[str, Any] = {"command": "mjcbf run " + path.name, "wall_s": wall}
     out["exit_code"] = proc.returncode
-    found = sorted((tmp / "cli").glob("*/metrics.json"))
+    found = sorted(runs.glob("*/metrics.json"))
     for metrics in found:
         phases = json.loads(metrics.read_text()).get("phases_s", {})
         if phases.get("video_s"):  # the filtered run's: it renders the video
