@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from mjcbf.exceptions import ModelError
+from mjcbf.systems.servo_plant import step_physics
 
 
 class MotorPlant:
@@ -54,15 +55,8 @@ class MotorPlant:
 
     def step(self, u: np.ndarray, dt: float) -> None:
         """Hold the controls u [ctrl units, N m for unit gear] for dt [s]."""
-        m, d = self.model, self.data
-        d.ctrl[self.actuator_ids] = u
-        n = max(1, int(round(dt / m.opt.timestep)))
-        if self.substep_states.shape[0] != n:
-            self.substep_states = np.zeros((n, len(self.qpos_adr)))
-            self.substeps = n
-        for k in range(n):
-            mujoco.mj_step(m, d)
-            self.substep_states[k] = d.qpos[self.qpos_adr]
+        self.data.ctrl[self.actuator_ids] = u
+        step_physics(self, dt)
 
     def tracking_lag(self) -> np.ndarray:
         """Zeros: a motor has no target to lag behind."""

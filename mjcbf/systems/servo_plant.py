@@ -16,12 +16,28 @@ between control samples.
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numpy as np
 
 from mjcbf.exceptions import ModelError
 
 PLANTS = ("kinematic", "actuated", "torque")  # torque: mjcbf.systems.motor_plant
+
+
+def step_physics(plant: Any, dt: float) -> None:
+    """MuJoCo's steps of one control period dt [s] (at least one) with the controls already
+    set, the joint positions after each kept in ``plant.substep_states`` (its buffer reused
+    while the count stays): what a servo or a motor plant does between control samples."""
+    m, d = plant.model, plant.data
+    n = max(1, int(round(dt / m.opt.timestep)))
+    if plant.substep_states.shape[0] != n:
+        plant.substep_states = np.zeros((n, len(plant.qpos_adr)))
+        plant.substeps = n
+    for k in range(n):
+        mujoco.mj_step(m, d)
+        plant.substep_states[k] = d.qpos[plant.qpos_adr]
 
 
 class ServoPlant:
@@ -62,19 +78,13 @@ class ServoPlant:
 
     def step(self, u: np.ndarray, dt: float) -> None:
         """Hold the command u [rad/s or m/s] for dt [s] through the servos."""
-        m, d = self.model, self.data
+        d = self.data
         self._q_ref += u * dt
         d.ctrl[self._pos_act] = (
             self._q_ref[self._pos_joint] + self._feedforward * u[self._pos_joint]
         )
         d.ctrl[self._vel_act] = u[self._vel_joint]
-        n = max(1, int(round(dt / m.opt.timestep)))
-        if self.substep_states.shape[0] != n:
-            self.substep_states = np.zeros((n, len(self._q_ref)))
-            self.substeps = n
-        for k in range(n):
-            mujoco.mj_step(m, d)
-            self.substep_states[k] = d.qpos[self.qpos_adr]
+        step_physics(self, dt)
         self.max_lag = max(self.max_lag, float(np.abs(self.tracking_lag()).max(initial=0.0)))
 
     def tracking_lag(self) -> np.ndarray:
